@@ -1,0 +1,695 @@
+//! LOLIMOT (Nelles): local linear model tree training.
+//!
+//! linfa-style: [`LolimotParams`] (unchecked builder) → [`LolimotParams::check`] →
+//! [`ValidLolimotParams::fit`] → [`Fitted`] (the model and the training history).
+//!
+//! | Name | Default | Purpose | Range |
+//! |---|---|---|---|
+//! | `max_models` | 21 | largest number of local models (the seed: 20 splits) | ≥ 1 |
+//! | `k_sigma` | 1/3 | validity width = k_σ · rectangle extent | > 0 |
+//! | `ridge` | 1e-8 | ridge on the slopes (times Σ Φ), offset unpenalised | ≥ 0 |
+//! | `termination` | `MaxModels` | or `Aicc` / `Validation`: return the best model seen | |
+//!
+//! Each iteration splits the local model with the largest local loss Σ Φ_i e² in halves along
+//! every input in turn, estimates only the two new local models by weighted least squares
+//! (minimising Σ Φ e², i.e. rows weighted by √Φ), and keeps the split with the lowest global loss.
+//! A split is refused when a new model would have fewer effective points (Σ Φ) than parameters.
+//!
+//! Speed: the validity sum S and the weighted output Σ μ ŷ of all models are cached per point, so
+//! a trial split only computes the two new Gaussians; points where the parent's validity is below
+//! 1e-12 are skipped in a trial (the children's validity there is smaller still, see `ACTIVE`).
+
+use crate::model::{LocalModel, LoliModel, MAX_INPUTS};
+use nalgebra::{DMatrix, DVector};
+use rayon::prelude::*;
+use thiserror::Error;
+
+#[derive(Debug, Error, PartialEq)]
+pub enum LolimotError {
+    #[error("max_models must be at least 1, got {0}")]
+    InvalidMaxModels(usize),
+    #[error("k_sigma must be a positive number, got {0}")]
+    InvalidKSigma(f64),
+    #[error("ridge must be a non-negative number, got {0}")]
+    InvalidRidge(f64),
+    #[error("no inputs given")]
+    NoInputs,
+    #[error("{0} inputs given, at most {MAX_INPUTS} are supported")]
+    TooManyInputs(usize),
+    #[error("input {input} has {got} samples but the output has {expected}")]
+    Length { input: usize, got: usize, expected: usize },
+    #[error("too few samples: {got} for {inputs} inputs (need at least {need})")]
+    TooFewSamples { got: usize, inputs: usize, need: usize },
+    #[error("input {input} ('{name}') is constant over the training data: it cannot be scaled")]
+    ConstantInput { input: usize, name: String },
+    #[error("input {input} ('{name}') has a non-finite value at sample {sample}")]
+    NonFinite { input: usize, name: String, sample: usize },
+    #[error("the output has a non-finite value at sample {0}")]
+    NonFiniteOutput(usize),
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Termination {
+    /// Grow to `max_models` and return the last model.
+    MaxModels,
+    /// Return the model with the lowest corrected Akaike criterion (effective parameters).
+    Aicc,
+    /// Return the model with the lowest validation loss (needs validation data).
+    Validation,
+}
+
+#[derive(Debug, Clone)]
+pub struct LolimotParams {
+    max_models: usize,
+    k_sigma: f64,
+    ridge: f64,
+    termination: Termination,
+}
+
+#[derive(Debug, Clone)]
+pub struct ValidLolimotParams(LolimotParams);
+
+impl Default for LolimotParams {
+    fn default() -> Self {
+        LolimotParams { max_models: 21, k_sigma: 1.0 / 3.0, ridge: 1e-8, termination: Termination::MaxModels }
+    }
+}
+
+impl LolimotParams {
+    pub fn new() -> Self {
+        Self::default()
+    }
+    pub fn max_models(mut self, n: usize) -> Self {
+        self.max_models = n;
+        self
+    }
+    pub fn k_sigma(mut self, k: f64) -> Self {
+        self.k_sigma = k;
+        self
+    }
+    pub fn ridge(mut self, r: f64) -> Self {
+        self.ridge = r;
+        self
+    }
+    pub fn termination(mut self, t: Termination) -> Self {
+        self.termination = t;
+        self
+    }
+    pub fn check(self) -> Result<ValidLolimotParams, LolimotError> {
+        if self.max_models < 1 {
+            return Err(LolimotError::InvalidMaxModels(self.max_models));
+        }
+        if !(self.k_sigma.is_finite() && self.k_sigma > 0.0) {
+            return Err(LolimotError::InvalidKSigma(self.k_sigma));
+        }
+        if !(self.ridge.is_finite() && self.ridge >= 0.0) {
+            return Err(LolimotError::InvalidRidge(self.ridge));
+        }
+        Ok(ValidLolimotParams(self))
+    }
+}
+
+/// Training (and optional validation) data, inputs as columns in physical units.
+pub struct Dataset<'a> {
+    pub names: Vec<String>,
+    pub x: Vec<&'a [f64]>,
+    pub y: &'a [f64],
+}
+
+impl<'a> Dataset<'a> {
+    pub fn new(names: Vec<String>, x: Vec<&'a [f64]>, y: &'a [f64]) -> Self {
+        Dataset { names, x, y }
+    }
+    fn check(&self) -> Result<(), LolimotError> {
+        let d = self.x.len();
+        if d == 0 {
+            return Err(LolimotError::NoInputs);
+        }
+        if d > MAX_INPUTS {
+            return Err(LolimotError::TooManyInputs(d));
+        }
+        let n = self.y.len();
+        for (j, c) in self.x.iter().enumerate() {
+            if c.len() != n {
+                return Err(LolimotError::Length { input: j, got: c.len(), expected: n });
+            }
+            if let Some(k) = c.iter().position(|v| !v.is_finite()) {
+                return Err(LolimotError::NonFinite { input: j, name: self.name(j), sample: k });
+            }
+        }
+        if let Some(k) = self.y.iter().position(|v| !v.is_finite()) {
+            return Err(LolimotError::NonFiniteOutput(k));
+        }
+        let need = 4 * (d + 1);
+        if n < need {
+            return Err(LolimotError::TooFewSamples { got: n, inputs: d, need });
+        }
+        Ok(())
+    }
+    fn name(&self, j: usize) -> String {
+        self.names.get(j).cloned().unwrap_or_else(|| format!("x{j}"))
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct HistoryEntry {
+    pub models: usize,
+    pub nrmse_train: f64,
+    pub nrmse_validation: Option<f64>,
+    pub aicc: Option<f64>,
+}
+
+#[derive(Debug, Clone)]
+pub struct Fitted {
+    model: LoliModel,
+    history: Vec<HistoryEntry>,
+    k_sigma: f64,
+}
+
+impl Fitted {
+    pub fn model(&self) -> &LoliModel {
+        &self.model
+    }
+    pub fn into_model(self) -> LoliModel {
+        self.model
+    }
+    /// One entry per model count, 1 … final.
+    pub fn history(&self) -> &[HistoryEntry] {
+        &self.history
+    }
+    pub fn k_sigma(&self) -> f64 {
+        self.k_sigma
+    }
+}
+
+/// RMS error divided by the standard deviation of the measurement.
+pub fn nrmse(y: &[f64], yhat: &[f64]) -> f64 {
+    let n = y.len() as f64;
+    let mean = y.iter().sum::<f64>() / n;
+    let var = y.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n;
+    let mse = y.iter().zip(yhat).map(|(a, b)| (a - b).powi(2)).sum::<f64>() / n;
+    (mse / var).sqrt()
+}
+
+/// Evaluates a model on columns.
+pub fn predict(model: &LoliModel, x: &[&[f64]]) -> Vec<f64> {
+    let n = x.first().map_or(0, |c| c.len());
+    let d = x.len();
+    (0..n)
+        .into_par_iter()
+        .with_min_len(4096)
+        .map(|k| {
+            let mut row = [0.0; MAX_INPUTS];
+            for j in 0..d {
+                row[j] = x[j][k];
+            }
+            model.eval(&row[..d])
+        })
+        .collect()
+}
+
+/// Validity below this fraction of S is neglected in trial splits.
+const ACTIVE: f64 = 1e-12;
+
+#[derive(Debug, Clone)]
+struct Leaf {
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+    w: Vec<f64>,
+    splittable: bool,
+}
+
+impl Leaf {
+    fn centre_sigma(&self, k_sigma: f64) -> (Vec<f64>, Vec<f64>) {
+        let c = self.lo.iter().zip(&self.hi).map(|(l, h)| 0.5 * (l + h)).collect();
+        let s = self.lo.iter().zip(&self.hi).map(|(l, h)| k_sigma * (h - l)).collect();
+        (c, s)
+    }
+}
+
+struct Trainer<'a> {
+    d: usize,
+    n: usize,
+    z: Vec<f64>,
+    y: &'a [f64],
+    k: f64,
+    ridge: f64,
+}
+
+/// Weighted normal equations of an affine model in z.
+struct Gram {
+    p: usize,
+    g: [f64; (MAX_INPUTS + 1) * (MAX_INPUTS + 1)],
+    r: [f64; MAX_INPUTS + 1],
+    sw: f64,
+}
+
+impl Gram {
+    fn new(d: usize) -> Self {
+        Gram { p: d + 1, g: [0.0; (MAX_INPUTS + 1) * (MAX_INPUTS + 1)], r: [0.0; MAX_INPUTS + 1], sw: 0.0 }
+    }
+    #[inline]
+    fn add(&mut self, z: &[f64], y: f64, w: f64) {
+        let p = self.p;
+        self.sw += w;
+        let mut x = [1.0; MAX_INPUTS + 1];
+        x[1..p].copy_from_slice(z);
+        for a in 0..p {
+            let wa = w * x[a];
+            self.r[a] += wa * y;
+            for b in a..p {
+                self.g[a * p + b] += wa * x[b];
+            }
+        }
+    }
+    fn solve(&self, ridge: f64) -> Vec<f64> {
+        let p = self.p;
+        let mut m = DMatrix::<f64>::from_fn(p, p, |a, b| if a <= b { self.g[a * p + b] } else { self.g[b * p + a] });
+        let rhs = DVector::from_column_slice(&self.r[..p]);
+        let mut lam = ridge * self.sw.max(1e-300);
+        for attempt in 0..8 {
+            let mut mm = m.clone();
+            for j in 1..p {
+                mm[(j, j)] += lam;
+            }
+            if let Some(ch) = mm.cholesky() {
+                return ch.solve(&rhs).iter().cloned().collect();
+            }
+            lam = if lam == 0.0 { 1e-12 * self.sw.max(1.0) } else { lam * 1e3 };
+            if attempt == 7 {
+                m.fill_lower_triangle_with_upper_triangle();
+            }
+        }
+        // Degenerate beyond repair: constant model at the weighted mean.
+        let mut w = vec![0.0; p];
+        w[0] = if self.sw > 0.0 { self.r[0] / self.sw } else { 0.0 };
+        w
+    }
+}
+
+impl<'a> Trainer<'a> {
+    #[inline]
+    fn row(&self, n: usize) -> &[f64] {
+        &self.z[n * self.d..(n + 1) * self.d]
+    }
+    #[inline]
+    fn local(w: &[f64], z: &[f64]) -> f64 {
+        let mut y = w[0];
+        for j in 0..z.len() {
+            y += w[j + 1] * z[j];
+        }
+        y
+    }
+    fn gauss(&self, c: &[f64], s: &[f64], out: &mut Vec<f64>) {
+        let inv: Vec<f64> = s.iter().map(|s| 1.0 / (s * s)).collect();
+        out.clear();
+        out.extend((0..self.n).map(|n| {
+            let z = self.row(n);
+            let mut e = 0.0;
+            for j in 0..self.d {
+                let dz = z[j] - c[j];
+                e += dz * dz * inv[j];
+            }
+            (-0.5 * e).exp()
+        }));
+    }
+
+    /// Trial split of `leaf` (validities `mu_p`) along `dim`: the two new leaves and the loss.
+    fn try_split(&self, leaf: &Leaf, mu_p: &[f64], s: &[f64], num: &[f64], err2: &[f64], dim: usize) -> Option<(f64, [Leaf; 2])> {
+        let d = self.d;
+        let mid = 0.5 * (leaf.lo[dim] + leaf.hi[dim]);
+        let mut a = leaf.clone();
+        let mut b = leaf.clone();
+        a.hi[dim] = mid;
+        b.lo[dim] = mid;
+        let (ca, sa) = a.centre_sigma(self.k);
+        let (cb, sb) = b.centre_sigma(self.k);
+        let ia: Vec<f64> = sa.iter().map(|s| 1.0 / (s * s)).collect();
+        let ib: Vec<f64> = sb.iter().map(|s| 1.0 / (s * s)).collect();
+        let inside = |z: &[f64]| (0..d).all(|j| z[j] >= leaf.lo[j] && z[j] <= leaf.hi[j]);
+        let mut active = Vec::with_capacity(self.n);
+        let mut buf = Vec::with_capacity(self.n);
+        let (mut ga, mut gb) = (Gram::new(d), Gram::new(d));
+        for n in 0..self.n {
+            let z = self.row(n);
+            if mu_p[n] < ACTIVE * s[n] && !inside(z) {
+                continue;
+            }
+            let (mut ea, mut eb) = (0.0, 0.0);
+            for j in 0..d {
+                let da = z[j] - ca[j];
+                let db = z[j] - cb[j];
+                ea += da * da * ia[j];
+                eb += db * db * ib[j];
+            }
+            let (ma, mb) = ((-0.5 * ea).exp(), (-0.5 * eb).exp());
+            let sn = s[n] - mu_p[n] + ma + mb;
+            ga.add(z, self.y[n], ma / sn);
+            gb.add(z, self.y[n], mb / sn);
+            active.push(n as u32);
+            buf.push((ma, mb, sn));
+        }
+        let need = (d + 1) as f64;
+        if ga.sw < need || gb.sw < need {
+            return None;
+        }
+        a.w = ga.solve(self.ridge);
+        b.w = gb.solve(self.ridge);
+        // Loss: old squared errors everywhere, replaced on the active points.
+        let mut loss = 0.0;
+        let mut old_active = 0.0;
+        for (&n, &(ma, mb, sn)) in active.iter().zip(&buf) {
+            let n = n as usize;
+            let z = self.row(n);
+            let yp = Self::local(&leaf.w, z);
+            let yhat = (num[n] - mu_p[n] * yp + ma * Self::local(&a.w, z) + mb * Self::local(&b.w, z)) / sn;
+            loss += (self.y[n] - yhat).powi(2);
+            old_active += err2[n];
+        }
+        let total_old: f64 = err2.iter().sum();
+        Some((loss + (total_old - old_active), [a, b]))
+    }
+}
+
+impl ValidLolimotParams {
+    pub fn max_models(&self) -> usize {
+        self.0.max_models
+    }
+    pub fn k_sigma(&self) -> f64 {
+        self.0.k_sigma
+    }
+
+    pub fn fit(&self, data: &Dataset, validation: Option<&Dataset>) -> Result<Fitted, LolimotError> {
+        self.fit_with_progress(data, validation, |_| {})
+    }
+
+    /// `progress(models)` is called after each split.
+    pub fn fit_with_progress(
+        &self,
+        data: &Dataset,
+        validation: Option<&Dataset>,
+        mut progress: impl FnMut(usize),
+    ) -> Result<Fitted, LolimotError> {
+        data.check()?;
+        if let Some(v) = validation {
+            v.check()?;
+            if v.x.len() != data.x.len() {
+                return Err(LolimotError::Length { input: v.x.len(), got: v.x.len(), expected: data.x.len() });
+            }
+        }
+        let p = &self.0;
+        let d = data.x.len();
+        let n = data.y.len();
+        let mut lo = vec![0.0; d];
+        let mut hi = vec![0.0; d];
+        for j in 0..d {
+            let (mn, mx) = data.x[j].iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+            if !(mx > mn) {
+                return Err(LolimotError::ConstantInput { input: j, name: data.name(j) });
+            }
+            lo[j] = mn;
+            hi[j] = mx;
+        }
+        let mut z = vec![0.0; n * d];
+        for k in 0..n {
+            for j in 0..d {
+                z[k * d + j] = (data.x[j][k] - lo[j]) / (hi[j] - lo[j]);
+            }
+        }
+        let tr = Trainer { d, n, z, y: data.y, k: p.k_sigma, ridge: p.ridge };
+        let var = {
+            let mean = data.y.iter().sum::<f64>() / n as f64;
+            data.y.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n as f64
+        };
+
+        // One model over the whole box.
+        let mut root = Leaf { lo: vec![0.0; d], hi: vec![1.0; d], w: vec![0.0; d + 1], splittable: true };
+        let mut g = Gram::new(d);
+        for k in 0..n {
+            g.add(tr.row(k), data.y[k], 1.0);
+        }
+        root.w = g.solve(p.ridge);
+        let mut leaves = vec![root];
+        let mut mus: Vec<Vec<f64>> = vec![Vec::new()];
+        {
+            let (c, s) = leaves[0].centre_sigma(p.k_sigma);
+            tr.gauss(&c, &s, &mut mus[0]);
+        }
+        let mut s = vec![0.0; n];
+        let mut num = vec![0.0; n];
+        let mut err2 = vec![0.0; n];
+        let refresh = |leaves: &[Leaf], mus: &[Vec<f64>], s: &mut [f64], num: &mut [f64], err2: &mut [f64]| {
+            s.par_iter_mut().zip(num.par_iter_mut()).zip(err2.par_iter_mut()).enumerate().with_min_len(4096).for_each(
+                |(k, ((s, num), e2))| {
+                    let z = tr.row(k);
+                    let (mut ss, mut nn) = (0.0, 0.0);
+                    for (leaf, mu) in leaves.iter().zip(mus) {
+                        ss += mu[k];
+                        nn += mu[k] * Trainer::local(&leaf.w, z);
+                    }
+                    *s = ss;
+                    *num = nn;
+                    *e2 = (data.y[k] - nn / ss).powi(2);
+                },
+            );
+        };
+        refresh(&leaves, &mus, &mut s, &mut num, &mut err2);
+
+        let make_model = |leaves: &[Leaf]| -> LoliModel {
+            let locals = leaves
+                .iter()
+                .map(|l| {
+                    let (centre, sigma) = l.centre_sigma(p.k_sigma);
+                    LocalModel { centre, sigma, weights: l.w.clone() }
+                })
+                .collect();
+            LoliModel::new(lo.clone(), hi.clone(), locals).expect("trainer builds consistent models")
+        };
+        let mut history = Vec::new();
+        let mut snapshots: Vec<Vec<Leaf>> = Vec::new();
+        let record = |leaves: &[Leaf], mus: &[Vec<f64>], s: &[f64], err2: &[f64], history: &mut Vec<HistoryEntry>| {
+            let sse: f64 = err2.iter().sum();
+            let nrmse_train = (sse / n as f64 / var).sqrt();
+            let nrmse_validation = validation.map(|v| {
+                let m = make_model(leaves);
+                nrmse(v.y, &predict(&m, &v.x))
+            });
+            let aicc = (p.termination == Termination::Aicc).then(|| {
+                let pe = tr_effective_parameters(&tr, leaves, mus, s, p.ridge);
+                let nf = n as f64;
+                nf * (sse / nf).max(1e-300).ln() + 2.0 * pe + 2.0 * pe * (pe + 1.0) / (nf - pe - 1.0).max(1.0)
+            });
+            history.push(HistoryEntry { models: leaves.len(), nrmse_train, nrmse_validation, aicc });
+        };
+        record(&leaves, &mus, &s, &err2, &mut history);
+        snapshots.push(leaves.clone());
+        progress(1);
+
+        while leaves.len() < p.max_models {
+            // Local losses Σ Φ_i e².
+            let local_loss: Vec<f64> = leaves
+                .par_iter()
+                .zip(mus.par_iter())
+                .map(|(leaf, mu)| if leaf.splittable { (0..n).map(|k| mu[k] / s[k] * err2[k]).sum() } else { -1.0 })
+                .collect();
+            let worst = local_loss
+                .iter()
+                .enumerate()
+                .filter(|(_, l)| **l >= 0.0)
+                .max_by(|a, b| a.1.partial_cmp(b.1).unwrap())
+                .map(|(i, _)| i);
+            let Some(worst) = worst else { break };
+            let best = (0..d)
+                .into_par_iter()
+                .filter_map(|dim| tr.try_split(&leaves[worst], &mus[worst], &s, &num, &err2, dim))
+                .min_by(|a, b| a.0.partial_cmp(&b.0).unwrap());
+            let Some((_, [a, b])) = best else {
+                leaves[worst].splittable = false;
+                continue;
+            };
+            let mut mu_a = Vec::new();
+            let mut mu_b = Vec::new();
+            let (ca, sa) = a.centre_sigma(p.k_sigma);
+            let (cb, sb) = b.centre_sigma(p.k_sigma);
+            rayon::join(|| tr.gauss(&ca, &sa, &mut mu_a), || tr.gauss(&cb, &sb, &mut mu_b));
+            leaves[worst] = a;
+            mus[worst] = mu_a;
+            leaves.push(b);
+            mus.push(mu_b);
+            refresh(&leaves, &mus, &mut s, &mut num, &mut err2);
+            record(&leaves, &mus, &s, &err2, &mut history);
+            snapshots.push(leaves.clone());
+            progress(leaves.len());
+        }
+
+        let pick = match p.termination {
+            Termination::MaxModels => history.len() - 1,
+            Termination::Aicc => argmin(history.iter().map(|h| h.aicc.unwrap_or(f64::INFINITY))),
+            Termination::Validation => match validation {
+                Some(_) => argmin(history.iter().map(|h| h.nrmse_validation.unwrap_or(f64::INFINITY))),
+                None => history.len() - 1,
+            },
+        };
+        Ok(Fitted { model: make_model(&snapshots[pick]), history, k_sigma: p.k_sigma })
+    }
+}
+
+fn argmin(it: impl Iterator<Item = f64>) -> usize {
+    it.enumerate().fold((0, f64::INFINITY), |(bi, bv), (i, v)| if v < bv { (i, v) } else { (bi, bv) }).0
+}
+
+/// Σ_i tr((XᵀQ_iX + R)⁻¹ XᵀQ_i²X): the trace of the global smoother matrix (LMN-Tool's
+/// effective number of parameters).
+fn tr_effective_parameters(tr: &Trainer, leaves: &[Leaf], mus: &[Vec<f64>], s: &[f64], ridge: f64) -> f64 {
+    let d = tr.d;
+    let p = d + 1;
+    leaves
+        .par_iter()
+        .zip(mus.par_iter())
+        .map(|(_, mu)| {
+            let mut g1 = Gram::new(d);
+            let mut g2 = Gram::new(d);
+            for k in 0..tr.n {
+                let phi = mu[k] / s[k];
+                g1.add(tr.row(k), 0.0, phi);
+                g2.add(tr.row(k), 0.0, phi * phi);
+            }
+            let full = |g: &Gram| DMatrix::<f64>::from_fn(p, p, |a, b| if a <= b { g.g[a * p + b] } else { g.g[b * p + a] });
+            let mut a = full(&g1);
+            for j in 1..p {
+                a[(j, j)] += ridge * g1.sw.max(1e-300);
+            }
+            match a.clone().cholesky() {
+                Some(ch) => (ch.solve(&full(&g2))).trace(),
+                None => p as f64,
+            }
+        })
+        .sum()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+
+    #[test]
+    fn rejects_bad_hyperparameters_before_fitting() {
+        assert_eq!(LolimotParams::new().max_models(0).check().unwrap_err(), LolimotError::InvalidMaxModels(0));
+        assert_eq!(LolimotParams::new().k_sigma(-1.0).check().unwrap_err(), LolimotError::InvalidKSigma(-1.0));
+        assert!(matches!(LolimotParams::new().ridge(f64::NAN).check().unwrap_err(), LolimotError::InvalidRidge(_)));
+    }
+
+    #[test]
+    fn one_model_equals_ordinary_least_squares() {
+        // y = 3 + 2 x0 − x1 + noise-free: one local model recovers it exactly in physical units.
+        let n = 500;
+        let x0: Vec<f64> = (0..n).map(|k| (k as f64 * 0.37).sin()).collect();
+        let x1: Vec<f64> = (0..n).map(|k| (k as f64 * 0.11).cos() * 5.0).collect();
+        let y: Vec<f64> = x0.iter().zip(&x1).map(|(a, b)| 3.0 + 2.0 * a - b).collect();
+        let ds = Dataset::new(vec!["x0".into(), "x1".into()], vec![&x0, &x1], &y);
+        let f = LolimotParams::new().max_models(1).ridge(0.0).check().unwrap().fit(&ds, None).unwrap();
+        let mut g = [0.0; 2];
+        let y0 = f.model().eval_grad(&[0.2, 1.0], &mut g);
+        assert_relative_eq!(y0, 3.0 + 0.4 - 1.0, epsilon = 1e-9);
+        assert_relative_eq!(g[0], 2.0, epsilon = 1e-9);
+        assert_relative_eq!(g[1], -1.0, epsilon = 1e-9);
+    }
+
+    #[test]
+    fn weighted_least_squares_matches_a_direct_qr_solve() {
+        let n = 300;
+        let z: Vec<f64> = (0..n).map(|k| k as f64 / n as f64).collect();
+        let y: Vec<f64> = z.iter().map(|z| (6.0 * z).sin() + 0.1 * z * z).collect();
+        let w: Vec<f64> = z.iter().map(|z| (-((z - 0.3) / 0.2f64).powi(2)).exp()).collect();
+        let mut g = Gram::new(1);
+        for k in 0..n {
+            g.add(&[z[k]], y[k], w[k]);
+        }
+        let ours = g.solve(0.0);
+        // √w-weighted rows, solved by QR: minimises Σ w e².
+        let a = DMatrix::from_fn(n, 2, |r, c| w[r].sqrt() * if c == 0 { 1.0 } else { z[r] });
+        let b = DVector::from_fn(n, |r, _| w[r].sqrt() * y[r]);
+        let qr = a.qr();
+        let sol = qr.r().solve_upper_triangular(&(qr.q().transpose() * b)).unwrap();
+        assert_relative_eq!(ours[0], sol[0], epsilon = 1e-9);
+        assert_relative_eq!(ours[1], sol[1], epsilon = 1e-9);
+    }
+
+    #[test]
+    fn finds_the_kink_of_a_piecewise_linear_function() {
+        // y = |x0 − 0.5| depends on x0 only: every split must be along x0, the first at its kink.
+        let n = 4000;
+        let x0: Vec<f64> = (0..n).map(|k| ((k * 7919) % n) as f64 / n as f64).collect();
+        let x1: Vec<f64> = (0..n).map(|k| ((k * 104729) % n) as f64 / n as f64).collect();
+        let y: Vec<f64> = x0.iter().map(|x| (x - 0.5).abs()).collect();
+        let ds = Dataset::new(vec!["x0".into(), "x1".into()], vec![&x0, &x1], &y);
+        let f = LolimotParams::new().max_models(2).check().unwrap().fit(&ds, None).unwrap();
+        let locals = f.model().locals();
+        let mut c0: Vec<f64> = locals.iter().map(|m| m.centre[0]).collect();
+        c0.sort_by(|a, b| a.partial_cmp(b).unwrap());
+        assert_relative_eq!(c0[0], 0.25, epsilon = 0.01);
+        assert_relative_eq!(c0[1], 0.75, epsilon = 0.01);
+        assert!(locals.iter().all(|m| (m.centre[1] - 0.5).abs() < 1e-9), "no split along x1");
+        // Slopes ≈ ∓1 on either side.
+        let mut g = [0.0; 2];
+        f.model().eval_grad(&[0.1, 0.5], &mut g);
+        assert!(g[0] < -0.8 && g[1].abs() < 0.05, "{g:?}");
+        f.model().eval_grad(&[0.9, 0.5], &mut g);
+        assert!(g[0] > 0.8, "{g:?}");
+        // More models: the error falls by an order of magnitude.
+        let f = LolimotParams::new().max_models(8).check().unwrap().fit(&ds, None).unwrap();
+        let h = f.history();
+        assert_eq!(h.len(), 8);
+        assert!(h[7].nrmse_train < 0.1 * h[0].nrmse_train, "{h:?}");
+    }
+
+    #[test]
+    fn recovers_a_piecewise_linear_function_in_two_inputs() {
+        // Continuous, with kinks along x1 at 0.5 and along x0 at 0.25: the tree must find both.
+        let n = 6000;
+        let x0: Vec<f64> = (0..n).map(|k| ((k * 7919) % n) as f64 / n as f64).collect();
+        let x1: Vec<f64> = (0..n).map(|k| ((k * 104729 + 17) % n) as f64 / n as f64).collect();
+        let f = |a: f64, b: f64| a + 2.0 * (b - 0.5).max(0.0) - 3.0 * (0.25 - a).max(0.0);
+        let y: Vec<f64> = x0.iter().zip(&x1).map(|(a, b)| f(*a, *b)).collect();
+        let ds = Dataset::new(vec!["x0".into(), "x1".into()], vec![&x0, &x1], &y);
+        let fit = LolimotParams::new().max_models(12).check().unwrap().fit(&ds, None).unwrap();
+        assert!(fit.history()[11].nrmse_train < 0.05, "{:?}", fit.history().last());
+        // Far from the kinks the model is close to the local planes (range of y ≈ 2).
+        for (a, b) in [(0.1, 0.15), (0.1, 0.85), (0.85, 0.85), (0.85, 0.15)] {
+            assert_relative_eq!(fit.model().eval(&[a, b]), f(a, b), epsilon = 0.05);
+        }
+        let splits_x1 = fit.model().locals().iter().filter(|m| (m.centre[1] - 0.5).abs() > 1e-9).count();
+        let splits_x0 = fit.model().locals().iter().filter(|m| (m.centre[0] - 0.5).abs() > 1e-9).count();
+        assert!(splits_x1 > 0 && splits_x0 > 0);
+    }
+
+    #[test]
+    fn aicc_and_validation_termination_pick_from_history() {
+        let n = 2000;
+        let x: Vec<f64> = (0..n).map(|k| k as f64 / n as f64).collect();
+        let y: Vec<f64> = x.iter().map(|x| (8.0 * x).sin()).collect();
+        let ds = Dataset::new(vec!["x".into()], vec![&x], &y);
+        let f = LolimotParams::new().max_models(15).termination(Termination::Aicc).check().unwrap().fit(&ds, None).unwrap();
+        let best = f.history().iter().map(|h| h.aicc.unwrap()).fold(f64::INFINITY, f64::min);
+        let chosen = f.history().iter().find(|h| h.models == f.model().n_models()).unwrap();
+        assert_eq!(chosen.aicc.unwrap(), best);
+        let f = LolimotParams::new().max_models(15).termination(Termination::Validation).check().unwrap().fit(&ds, Some(&ds)).unwrap();
+        let chosen = f.history().iter().find(|h| h.models == f.model().n_models()).unwrap();
+        let best = f.history().iter().map(|h| h.nrmse_validation.unwrap()).fold(f64::INFINITY, f64::min);
+        assert_eq!(chosen.nrmse_validation.unwrap(), best);
+    }
+
+    #[test]
+    fn data_errors_name_the_input() {
+        let x = vec![1.0; 100];
+        let y: Vec<f64> = (0..100).map(|k| k as f64).collect();
+        let ds = Dataset::new(vec!["v".into()], vec![&x], &y);
+        let e = LolimotParams::new().check().unwrap().fit(&ds, None).unwrap_err();
+        assert_eq!(e.to_string(), "input 0 ('v') is constant over the training data: it cannot be scaled");
+        let mut x2 = y.clone();
+        x2[42] = f64::NAN;
+        let ds = Dataset::new(vec!["a".into()], vec![&x2], &y);
+        let e = LolimotParams::new().check().unwrap().fit(&ds, None).unwrap_err();
+        assert!(e.to_string().contains("sample 42"));
+    }
+}
