@@ -10,4 +10,5 @@ pub mod io;
 pub mod lolimot;
 pub mod model;
 pub mod params;
+pub mod rig;
 pub mod signal;
