@@ -1,0 +1,445 @@
+//! The FMI 2.0 co-simulation instance: the state machine, causality checks, status codes and
+//! logging, common to every model (Reference-FMUs' `fmi2Functions.c`, in safe Rust).
+
+use crate::fmu::{FmuModel, StepError};
+use crate::md::{Causality, Kind, Variable};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+#[repr(u32)]
+pub enum Status {
+    Ok = 0,
+    Warning = 1,
+    Discard = 2,
+    Error = 3,
+    Fatal = 4,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum State {
+    Instantiated,
+    InitializationMode,
+    StepComplete,
+    StepFailed,
+    Terminated,
+    Error,
+    Fatal,
+}
+
+impl State {
+    fn bit(self) -> u32 {
+        1 << (self as u32)
+    }
+}
+
+/// Allowed-state masks, one per group of API functions.
+pub mod mask {
+    use super::State::*;
+    const fn b(s: super::State) -> u32 {
+        1 << (s as u32)
+    }
+    pub const SET_DEBUG_LOGGING: u32 = b(Instantiated) | b(InitializationMode) | b(StepComplete) | b(StepFailed) | b(Terminated) | b(Error);
+    pub const FREE_INSTANCE: u32 = SET_DEBUG_LOGGING;
+    pub const SETUP_EXPERIMENT: u32 = b(Instantiated);
+    pub const ENTER_INITIALIZATION_MODE: u32 = b(Instantiated);
+    pub const EXIT_INITIALIZATION_MODE: u32 = b(InitializationMode);
+    pub const TERMINATE: u32 = b(StepComplete) | b(StepFailed);
+    pub const RESET: u32 = SET_DEBUG_LOGGING;
+    pub const GET: u32 = b(InitializationMode) | b(StepComplete) | b(StepFailed) | b(Terminated) | b(Error);
+    pub const SET: u32 = b(Instantiated) | b(InitializationMode) | b(StepComplete);
+    pub const FMU_STATE: u32 = SET_DEBUG_LOGGING;
+    pub const DIRECTIONAL_DERIVATIVE: u32 = GET;
+    pub const DO_STEP: u32 = b(StepComplete);
+    pub const CANCEL_STEP: u32 = 0;
+    pub const GET_STATUS: u32 = b(StepComplete) | b(StepFailed) | b(Terminated);
+    pub const SET_INPUT_DERIVATIVES: u32 = SET;
+    pub const GET_OUTPUT_DERIVATIVES: u32 = b(StepComplete) | b(StepFailed) | b(Terminated) | b(Error);
+}
+
+/// How the instance reaches the master's logger: (status, category, message).
+pub type LogFn = Box<dyn Fn(Status, &str, &str) + Send>;
+
+pub struct Instance {
+    pub name: String,
+    log: LogFn,
+    logging_on: bool,
+    categories: Vec<String>,
+    pub state: State,
+    model: Box<dyn FmuModel>,
+    initial: Box<dyn FmuModel>,
+    guid: &'static str,
+    vars: &'static [Variable],
+    pub time: f64,
+    start_time: f64,
+    stop_time: Option<f64>,
+    pub last_successful_time: f64,
+    /// Keeps the strings handed out by fmi2GetString alive until the next call.
+    pub string_buf: Vec<std::ffi::CString>,
+}
+
+/// A saved FMU state.
+pub struct Snapshot {
+    model: Box<dyn FmuModel>,
+    state: State,
+    time: f64,
+    start_time: f64,
+    stop_time: Option<f64>,
+    last_successful_time: f64,
+}
+
+impl Instance {
+    pub fn new(name: String, guid: &'static str, vars: &'static [Variable], model: Box<dyn FmuModel>, log: LogFn, logging_on: bool) -> Self {
+        let initial = model.boxed_clone();
+        Instance {
+            name,
+            log,
+            logging_on,
+            categories: Vec::new(),
+            state: State::Instantiated,
+            model,
+            initial,
+            guid,
+            vars,
+            time: 0.0,
+            start_time: 0.0,
+            stop_time: None,
+            last_successful_time: 0.0,
+            string_buf: Vec::new(),
+        }
+    }
+
+    /// Logs; informational messages only with logging on (and their category enabled).
+    pub fn log(&self, status: Status, category: &str, msg: &str) {
+        let shown = match status {
+            Status::Ok => {
+                self.logging_on && (self.categories.is_empty() || self.categories.iter().any(|c| c == category || c == "logAll"))
+            }
+            _ => true,
+        };
+        if shown {
+            (self.log)(status, category, msg);
+        }
+    }
+
+    /// An error: logged, and the instance moves to Error (or Fatal).
+    pub fn fail(&mut self, status: Status, msg: &str) -> Status {
+        self.log(status, if status >= Status::Error { "logStatusError" } else { "logStatusWarning" }, msg);
+        match status {
+            Status::Error => self.state = State::Error,
+            Status::Fatal => self.state = State::Fatal,
+            _ => {}
+        }
+        status
+    }
+
+    /// Checks the call against the allowed-state mask.
+    pub fn allowed(&mut self, function: &str, mask: u32) -> bool {
+        if mask & self.state.bit() != 0 {
+            return true;
+        }
+        let msg = format!("{function}: Illegal call sequence: not allowed in state {:?}", self.state);
+        self.fail(Status::Error, &msg);
+        false
+    }
+
+    fn flush_warnings(&mut self) -> Status {
+        let w = self.model.take_warnings();
+        for m in &w {
+            self.log(Status::Warning, "logStatusWarning", m);
+        }
+        if w.is_empty() {
+            Status::Ok
+        } else {
+            Status::Warning
+        }
+    }
+
+    pub fn set_debug_logging(&mut self, on: bool, categories: Vec<String>) -> Status {
+        for c in &categories {
+            if !["logEvents", "logStatusWarning", "logStatusError", "logAll"].contains(&c.as_str()) {
+                let msg = format!("fmi2SetDebugLogging: unknown log category '{c}'");
+                return self.fail(Status::Error, &msg);
+            }
+        }
+        self.logging_on = on;
+        self.categories = categories;
+        Status::Ok
+    }
+
+    pub fn setup_experiment(&mut self, start: f64, stop: Option<f64>) -> Status {
+        if !start.is_finite() || stop.is_some_and(|s| !(s >= start)) {
+            let msg = format!("fmi2SetupExperiment: start time {start} and stop time {stop:?} are not a valid interval");
+            return self.fail(Status::Error, &msg);
+        }
+        self.start_time = start;
+        self.stop_time = stop;
+        self.time = start;
+        self.last_successful_time = start;
+        self.model.setup(start);
+        Status::Ok
+    }
+
+    pub fn enter_initialization_mode(&mut self) -> Status {
+        self.state = State::InitializationMode;
+        Status::Ok
+    }
+
+    pub fn exit_initialization_mode(&mut self) -> Status {
+        match self.model.exit_initialization() {
+            Ok(notes) => {
+                for n in notes {
+                    self.log(Status::Ok, "logEvents", &n);
+                }
+                self.state = State::StepComplete;
+                self.flush_warnings()
+            }
+            Err(e) => self.fail(Status::Error, &format!("fmi2ExitInitializationMode: {e}")),
+        }
+    }
+
+    pub fn terminate(&mut self) -> Status {
+        self.state = State::Terminated;
+        Status::Ok
+    }
+
+    pub fn reset(&mut self) -> Status {
+        self.model = self.initial.boxed_clone();
+        self.state = State::Instantiated;
+        self.time = 0.0;
+        self.start_time = 0.0;
+        self.stop_time = None;
+        self.last_successful_time = 0.0;
+        Status::Ok
+    }
+
+    fn var(&self, kind: Kind, vr: u32) -> Option<&'static Variable> {
+        crate::md::find(self.vars, kind, vr)
+    }
+
+    /// Checks that `vr` of `kind` may be set now.
+    fn settable(&mut self, function: &str, kind: Kind, vr: u32) -> Result<(), Status> {
+        let Some(v) = self.var(kind, vr) else {
+            let msg = format!("{function}: no {kind:?} variable with value reference {vr}");
+            return Err(self.fail(Status::Error, &msg));
+        };
+        let ok = match v.causality {
+            Causality::Input => true,
+            Causality::Parameter => matches!(self.state, State::Instantiated | State::InitializationMode),
+            _ => false,
+        };
+        if !ok {
+            let msg = format!("{function}: variable {} ({:?}) cannot be set in state {:?}", v.name, v.causality, self.state);
+            return Err(self.fail(Status::Error, &msg));
+        }
+        Ok(())
+    }
+
+    fn check_vr(&mut self, function: &str, kind: Kind, vr: u32) -> Result<&'static Variable, Status> {
+        match self.var(kind, vr) {
+            Some(v) => Ok(v),
+            None => {
+                let msg = format!("{function}: no {kind:?} variable with value reference {vr}");
+                Err(self.fail(Status::Error, &msg))
+            }
+        }
+    }
+
+    pub fn get_real(&mut self, vrs: &[u32], out: &mut [f64]) -> Status {
+        for (vr, o) in vrs.iter().zip(out.iter_mut()) {
+            let v = match self.check_vr("fmi2GetReal", Kind::Real, *vr) {
+                Ok(v) => v,
+                Err(s) => return s,
+            };
+            match self.model.get_real(*vr) {
+                Ok(x) if x.is_finite() => *o = x,
+                Ok(x) => return self.fail(Status::Error, &format!("fmi2GetReal: {} = {x} is not finite", v.name)),
+                Err(e) => return self.fail(Status::Error, &format!("fmi2GetReal: {}: {e}", v.name)),
+            }
+        }
+        self.flush_warnings()
+    }
+
+    pub fn set_real(&mut self, vrs: &[u32], vals: &[f64]) -> Status {
+        for (vr, x) in vrs.iter().zip(vals) {
+            if let Err(s) = self.settable("fmi2SetReal", Kind::Real, *vr) {
+                return s;
+            }
+            if let Err(e) = self.model.set_real(*vr, *x) {
+                return self.fail(Status::Error, &format!("fmi2SetReal: {e}"));
+            }
+        }
+        Status::Ok
+    }
+
+    pub fn get_integer(&mut self, vrs: &[u32], out: &mut [i32]) -> Status {
+        for (vr, o) in vrs.iter().zip(out.iter_mut()) {
+            if let Err(s) = self.check_vr("fmi2GetInteger", Kind::Integer, *vr) {
+                return s;
+            }
+            match self.model.get_integer(*vr) {
+                Ok(x) => *o = x,
+                Err(e) => return self.fail(Status::Error, &format!("fmi2GetInteger: {e}")),
+            }
+        }
+        Status::Ok
+    }
+
+    pub fn set_integer(&mut self, vrs: &[u32], vals: &[i32]) -> Status {
+        for (vr, x) in vrs.iter().zip(vals) {
+            if let Err(s) = self.settable("fmi2SetInteger", Kind::Integer, *vr) {
+                return s;
+            }
+            if let Err(e) = self.model.set_integer(*vr, *x) {
+                return self.fail(Status::Error, &format!("fmi2SetInteger: {e}"));
+            }
+        }
+        Status::Ok
+    }
+
+    pub fn get_boolean(&mut self, vrs: &[u32]) -> Status {
+        match vrs.first() {
+            None => Status::Ok,
+            Some(vr) => self.fail(Status::Error, &format!("fmi2GetBoolean: no Boolean variable with value reference {vr}")),
+        }
+    }
+
+    pub fn get_string(&mut self, vrs: &[u32]) -> Result<Vec<String>, Status> {
+        let mut out = Vec::with_capacity(vrs.len());
+        for vr in vrs {
+            self.check_vr("fmi2GetString", Kind::String, *vr)?;
+            match self.model.get_string(*vr) {
+                Ok(s) => out.push(s),
+                Err(e) => return Err(self.fail(Status::Error, &format!("fmi2GetString: {e}"))),
+            }
+        }
+        Ok(out)
+    }
+
+    pub fn set_string(&mut self, vrs: &[u32], vals: &[String]) -> Status {
+        for (vr, x) in vrs.iter().zip(vals) {
+            if let Err(s) = self.settable("fmi2SetString", Kind::String, *vr) {
+                return s;
+            }
+            if let Err(e) = self.model.set_string(*vr, x) {
+                return self.fail(Status::Error, &format!("fmi2SetString: {e}"));
+            }
+            self.log(Status::Ok, "logEvents", &format!("parameterFile set to '{x}'"));
+        }
+        Status::Ok
+    }
+
+    pub fn do_step(&mut self, t: f64, h: f64) -> Status {
+        let tol = 1e-9 * (1.0 + self.time.abs().max(h.abs()));
+        if !(t.is_finite() && h.is_finite()) {
+            return self.fail(Status::Error, &format!("fmi2DoStep: communication point {t} or step {h} is not finite"));
+        }
+        if (t - self.time).abs() > tol {
+            let msg = format!("fmi2DoStep: currentCommunicationPoint = {t} but the FMU is at t = {}", self.time);
+            return self.fail(Status::Error, &msg);
+        }
+        if h <= 0.0 {
+            return self.fail(Status::Error, &format!("fmi2DoStep: communicationStepSize = {h} must be > 0"));
+        }
+        if let Some(stop) = self.stop_time {
+            if t + h > stop + 1e-9 * (1.0 + stop.abs()) {
+                let msg = format!("fmi2DoStep: the step to {} goes past the stop time {stop}", t + h);
+                return self.fail(Status::Error, &msg);
+            }
+        }
+        match self.model.do_step(t, h) {
+            Ok(()) => {
+                self.time = t + h;
+                self.last_successful_time = self.time;
+                self.flush_warnings()
+            }
+            Err(StepError::Discard(m)) => {
+                self.log(Status::Discard, "logStatusError", &format!("fmi2DoStep: {m}"));
+                self.state = State::StepFailed;
+                Status::Discard
+            }
+            Err(StepError::Error(m)) => self.fail(Status::Error, &format!("fmi2DoStep: {m}")),
+        }
+    }
+
+    pub fn directional_derivative(&mut self, unknowns: &[u32], knowns: &[u32], dv_known: &[f64], out: &mut [f64]) -> Status {
+        for (i, u) in unknowns.iter().enumerate() {
+            let mut s = 0.0;
+            for (k, dk) in knowns.iter().zip(dv_known) {
+                match self.model.partial(*u, *k) {
+                    Ok(p) => s += p * dk,
+                    Err(e) => return self.fail(Status::Error, &format!("fmi2GetDirectionalDerivative: {e}")),
+                }
+            }
+            if !s.is_finite() {
+                return self.fail(Status::Error, "fmi2GetDirectionalDerivative: the derivative is not finite");
+            }
+            out[i] = s;
+        }
+        Status::Ok
+    }
+
+    pub fn snapshot(&self) -> Snapshot {
+        Snapshot {
+            model: self.model.boxed_clone(),
+            state: self.state,
+            time: self.time,
+            start_time: self.start_time,
+            stop_time: self.stop_time,
+            last_successful_time: self.last_successful_time,
+        }
+    }
+
+    pub fn restore(&mut self, s: &Snapshot) -> Status {
+        self.model = s.model.boxed_clone();
+        self.state = s.state;
+        self.time = s.time;
+        self.start_time = s.start_time;
+        self.stop_time = s.stop_time;
+        self.last_successful_time = s.last_successful_time;
+        self.log(Status::Ok, "logEvents", &format!("FMU state restored at t = {}", s.time));
+        Status::Ok
+    }
+
+    pub fn serialize(&self, s: &Snapshot) -> Vec<u8> {
+        serde_json::to_vec(&serde_json::json!({
+            "format": "loli-fmu-state",
+            "guid": self.guid,
+            "state": s.state,
+            "time": s.time,
+            "start_time": s.start_time,
+            "stop_time": s.stop_time,
+            "last_successful_time": s.last_successful_time,
+            "model": s.model.serialize(),
+        }))
+        .expect("serializable")
+    }
+
+    pub fn deserialize(&mut self, bytes: &[u8]) -> Result<Snapshot, Status> {
+        let err = |me: &mut Self, m: String| Err(me.fail(Status::Error, &format!("fmi2DeSerializeFMUstate: {m}")));
+        let v: serde_json::Value = match serde_json::from_slice(bytes) {
+            Ok(v) => v,
+            Err(e) => return err(self, format!("not a serialized state of this FMU: {e}")),
+        };
+        if v["format"] != "loli-fmu-state" || v["guid"] != self.guid {
+            return err(self, "the serialized state belongs to another FMU (format or GUID differ)".into());
+        }
+        let mut model = self.model.boxed_clone();
+        if let Err(e) = model.deserialize(&v["model"]) {
+            return err(self, e);
+        }
+        let parse = || -> Result<(State, f64, f64, Option<f64>, f64), serde_json::Error> {
+            Ok((
+                serde_json::from_value(v["state"].clone())?,
+                serde_json::from_value(v["time"].clone())?,
+                serde_json::from_value(v["start_time"].clone())?,
+                serde_json::from_value(v["stop_time"].clone())?,
+                serde_json::from_value(v["last_successful_time"].clone())?,
+            ))
+        };
+        match parse() {
+            Ok((state, time, start_time, stop_time, last_successful_time)) => {
+                Ok(Snapshot { model, state, time, start_time, stop_time, last_successful_time })
+            }
+            Err(e) => err(self, e.to_string()),
+        }
+    }
+}

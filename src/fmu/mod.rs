@@ -1,0 +1,127 @@
+//! The two FMU models as safe Rust: equations, variables and states, no FMI call.
+//!
+//! [`crate::fmi2`] drives them through [`FmuModel`]; each model only says what its variables
+//! are and how to step. Call-sequence checks, causality checks, logging and status codes are the
+//! FMI layer's business.
+
+pub mod damper;
+pub mod quarter_car;
+
+use crate::params::{Damper, ParamsError};
+use std::path::{Path, PathBuf};
+
+/// What a failed step means for the master.
+#[derive(Debug, Clone, PartialEq)]
+pub enum StepError {
+    /// The step could not be done (e.g. Newton did not converge); the state is unchanged and a
+    /// smaller step may succeed.
+    Discard(String),
+    /// The simulation cannot go on.
+    Error(String),
+}
+
+/// One FMU model behind the FMI layer.
+pub trait FmuModel: Send {
+    fn set_real(&mut self, vr: u32, value: f64) -> Result<(), String>;
+    fn get_real(&mut self, vr: u32) -> Result<f64, String>;
+    fn set_integer(&mut self, vr: u32, _value: i32) -> Result<(), String> {
+        Err(format!("no Integer variable with value reference {vr}"))
+    }
+    fn get_integer(&mut self, vr: u32) -> Result<i32, String> {
+        Err(format!("no Integer variable with value reference {vr}"))
+    }
+    fn set_string(&mut self, vr: u32, value: &str) -> Result<(), String>;
+    fn get_string(&mut self, vr: u32) -> Result<String, String>;
+    /// Start of the experiment.
+    fn setup(&mut self, start_time: f64);
+    /// Freezes the parameters; returns informational notes for the log.
+    fn exit_initialization(&mut self) -> Result<Vec<String>, String>;
+    fn do_step(&mut self, t: f64, h: f64) -> Result<(), StepError>;
+    /// ∂unknown/∂known at the current point.
+    fn partial(&mut self, unknown: u32, known: u32) -> Result<f64, String>;
+    /// Warnings produced since the last call (each reported once per instance).
+    fn take_warnings(&mut self) -> Vec<String>;
+    fn boxed_clone(&self) -> Box<dyn FmuModel>;
+    fn serialize(&self) -> serde_json::Value;
+    fn deserialize(&mut self, v: &serde_json::Value) -> Result<(), String>;
+}
+
+/// The packed default parameter file of both FMUs.
+pub const DEFAULT_PARAMS: &str = "damper.json";
+
+/// Loads the damper named by the `parameterFile` value, or the packed default when empty.
+pub fn load_damper(resources: &Path, parameter_file: &str) -> Result<(Damper, PathBuf), ParamsError> {
+    let path = if parameter_file.trim().is_empty() {
+        resources.join(DEFAULT_PARAMS)
+    } else if parameter_file.starts_with("file:") {
+        uri_to_path(parameter_file).unwrap_or_else(|| PathBuf::from(parameter_file))
+    } else {
+        PathBuf::from(parameter_file)
+    };
+    Damper::load(&path).map(|d| (d, path))
+}
+
+/// `file:///a%20b/c/`, `file:/a/c`, `file://localhost/a` → `/a b/c`, `/a/c`, `/a`.
+pub fn uri_to_path(uri: &str) -> Option<PathBuf> {
+    let rest = uri.strip_prefix("file:")?;
+    let rest = if let Some(r) = rest.strip_prefix("//") {
+        // authority: empty or localhost
+        let slash = r.find('/')?;
+        let (auth, path) = r.split_at(slash);
+        if !(auth.is_empty() || auth.eq_ignore_ascii_case("localhost")) {
+            return None;
+        }
+        path
+    } else {
+        rest
+    };
+    let bytes = rest.as_bytes();
+    let mut out = Vec::with_capacity(bytes.len());
+    let mut i = 0;
+    while i < bytes.len() {
+        if bytes[i] == b'%' {
+            if i + 2 >= bytes.len() {
+                return None;
+            }
+            let hex = std::str::from_utf8(&bytes[i + 1..i + 3]).ok()?;
+            out.push(u8::from_str_radix(hex, 16).ok()?);
+            i += 3;
+        } else {
+            out.push(bytes[i]);
+            i += 1;
+        }
+    }
+    let s = String::from_utf8(out).ok()?;
+    let trimmed = if s.len() > 1 { s.trim_end_matches('/') } else { &s };
+    Some(PathBuf::from(trimmed))
+}
+
+/// Rejects NaN and infinity in an input, naming it.
+pub fn finite(name: &str, v: f64) -> Result<f64, String> {
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(format!("input {name} = {v} is not a finite number"))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn resource_uris_in_every_accepted_form() {
+        for (uri, path) in [
+            ("file:///tmp/fmu/resources", "/tmp/fmu/resources"),
+            ("file:///tmp/fmu/resources/", "/tmp/fmu/resources"),
+            ("file:/tmp/fmu/resources", "/tmp/fmu/resources"),
+            ("file://localhost/tmp/fmu", "/tmp/fmu"),
+            ("file:///tmp/my%20fmu/res%2Bources/", "/tmp/my fmu/res+ources"),
+        ] {
+            assert_eq!(uri_to_path(uri).unwrap(), PathBuf::from(path), "{uri}");
+        }
+        assert!(uri_to_path("http://x/y").is_none());
+        assert!(uri_to_path("file://remote/y").is_none());
+        assert!(uri_to_path("file:///bad%zz").is_none());
+    }
+}

@@ -1,0 +1,324 @@
+//! The quarter-car FMU: road in, body and wheel motion out; the LOLI damper's implicit
+//! acceleration is solved inside.
+
+use super::{finite, load_damper, FmuModel, StepError};
+use crate::md::quarter_car::{integer, real, string};
+use crate::params::{Damper, ParamsFile};
+use crate::quarter_car::{QcOutputs, QcParams, QcState, QuarterCar, RoadKind, EDAMP, WROAD};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+#[derive(Clone, Serialize, Deserialize)]
+struct Inputs {
+    z0: f64,
+    u: f64,
+    temp: f64,
+}
+
+#[derive(Clone)]
+pub struct QuarterCarFmu {
+    resources: PathBuf,
+    parameter_file: String,
+    loaded_from: PathBuf,
+    damper: Damper,
+    p: QcParams,
+    road_code: i32,
+    start_time: f64,
+    inputs: Inputs,
+    qc: Option<QuarterCar>,
+    cache: Option<QcOutputs>,
+    warned_box: bool,
+    warnings: Vec<String>,
+}
+
+impl QuarterCarFmu {
+    pub fn new(resources: &Path) -> Result<Self, String> {
+        let (damper, from) = load_damper(resources, "").map_err(|e| e.to_string())?;
+        Ok(QuarterCarFmu {
+            resources: resources.to_path_buf(),
+            parameter_file: String::new(),
+            loaded_from: from,
+            damper,
+            p: QcParams::default(),
+            road_code: 1,
+            start_time: 0.0,
+            inputs: Inputs { z0: 0.0, u: 0.0, temp: 20.0 },
+            qc: None,
+            cache: None,
+            warned_box: false,
+            warnings: Vec::new(),
+        })
+    }
+
+    /// Builds the quarter car from the parameters (checks them and the well-posedness).
+    fn build(&self) -> Result<QuarterCar, String> {
+        let mut p = self.p.clone();
+        p.road = RoadKind::from_code(self.road_code)
+            .ok_or_else(|| format!("parameter road = {} must be 0 (external), 1 (harmonic), 2 (ISO 8608) or 3 (bump)", self.road_code))?;
+        let mut qc = QuarterCar::new(p, self.damper.clone()).map_err(|e| e.to_string())?;
+        qc.state.t = self.start_time;
+        qc.state.z0_ext = self.inputs.z0;
+        qc.state.ext = [self.inputs.u, self.inputs.temp];
+        Ok(qc)
+    }
+
+    fn qc(&mut self) -> Result<&mut QuarterCar, String> {
+        if self.qc.is_none() {
+            self.qc = Some(self.build()?);
+        }
+        Ok(self.qc.as_mut().unwrap())
+    }
+
+    fn outputs(&mut self) -> Result<QcOutputs, String> {
+        if let Some(o) = self.cache {
+            return Ok(o);
+        }
+        let o = self.qc()?.outputs().map_err(|e| e.to_string())?;
+        let vals = [o.z1, o.z2, o.z1_dot, o.z2_dot, o.z1_ddot, o.z2_ddot, o.l, o.l_dot, o.l_ddot, o.f_d, o.f_tyre];
+        if vals.iter().any(|v| !v.is_finite()) {
+            return Err(format!("outputs are not finite at t = {}", self.qc()?.state.t));
+        }
+        self.cache = Some(o);
+        Ok(o)
+    }
+
+    fn param_mut(&mut self, vr: u32) -> Option<&mut f64> {
+        Some(match vr {
+            real::M1 => &mut self.p.m1,
+            real::M2 => &mut self.p.m2,
+            real::K1 => &mut self.p.k1,
+            real::K2 => &mut self.p.k2,
+            real::ROAD_FREQUENCY => &mut self.p.road_frequency,
+            real::ROAD_AMPLITUDE => &mut self.p.road_amplitude,
+            real::VEHICLE_SPEED => &mut self.p.vehicle_speed,
+            real::BUMP_LENGTH => &mut self.p.bump_length,
+            real::BUMP_START => &mut self.p.bump_start,
+            real::INTERNAL_STEP => &mut self.p.internal_step,
+            real::DAMPER_LENGTH_OFFSET => &mut self.p.damper_length_offset,
+            _ => return None,
+        })
+    }
+
+    fn check_box(&mut self) {
+        if self.warned_box {
+            return;
+        }
+        let Some(qc) = &self.qc else { return };
+        let Some(o) = self.cache else { return };
+        let m = &self.damper.model;
+        for (j, f) in self.damper.features.iter().enumerate() {
+            let x = match f.to_string().as_str() {
+                "v" => o.l_dot,
+                "a" => o.l_ddot,
+                "l" => o.l + qc.p.damper_length_offset,
+                _ => continue,
+            };
+            if x < m.lo()[j] || x > m.hi()[j] {
+                self.warned_box = true;
+                self.warnings.push(format!(
+                    "damper input {f} = {x} at t = {} s is outside the training box [{}, {}]: the model extrapolates linearly (reported once)",
+                    qc.state.t,
+                    m.lo()[j],
+                    m.hi()[j]
+                ));
+                return;
+            }
+        }
+    }
+}
+
+impl FmuModel for QuarterCarFmu {
+    fn set_real(&mut self, vr: u32, value: f64) -> Result<(), String> {
+        match vr {
+            real::Z0 => {
+                self.inputs.z0 = finite("z0", value)?;
+                if let Some(qc) = &mut self.qc {
+                    qc.set_z0(value);
+                }
+            }
+            real::U | real::T => {
+                let name = if vr == real::U { "u" } else { "T" };
+                let v = finite(name, value)?;
+                if vr == real::U { self.inputs.u = v } else { self.inputs.temp = v }
+                if let Some(qc) = &mut self.qc {
+                    qc.state.ext = [self.inputs.u, self.inputs.temp];
+                }
+            }
+            _ => {
+                let slot = self.param_mut(vr).ok_or_else(|| format!("Real value reference {vr} is not settable"))?;
+                if !value.is_finite() {
+                    return Err(format!("parameter with value reference {vr} = {value} is not a finite number"));
+                }
+                *slot = value;
+                self.qc = None;
+            }
+        }
+        self.cache = None;
+        Ok(())
+    }
+
+    fn get_real(&mut self, vr: u32) -> Result<f64, String> {
+        if let Some(v) = self.param_mut(vr) {
+            return Ok(*v);
+        }
+        match vr {
+            real::Z0 => return Ok(self.inputs.z0),
+            real::U => return Ok(self.inputs.u),
+            real::T => return Ok(self.inputs.temp),
+            _ => {}
+        }
+        let o = self.outputs()?;
+        self.check_box();
+        let qc = self.qc()?;
+        let s = &qc.state;
+        Ok(match vr {
+            real::Z1 => o.z1,
+            real::Z2 => o.z2,
+            real::Z1_DOT => o.z1_dot,
+            real::Z2_DOT => o.z2_dot,
+            real::Z1_DDOT => o.z1_ddot,
+            real::Z2_DDOT => o.z2_ddot,
+            real::L => o.l,
+            real::L_DOT => o.l_dot,
+            real::L_DDOT => o.l_ddot,
+            real::F_D => o.f_d,
+            real::F_TYRE => o.f_tyre,
+            real::Z0_ROAD => o.z0,
+            real::WELLPOSEDNESS_MARGIN => s.min_margin.min(o.margin),
+            real::W_ROAD => s.y[WROAD],
+            real::E_DAMPER => s.y[EDAMP],
+            real::E_STORED => qc.stored_energy(),
+            real::NEWTON_ITERATIONS_MEAN => {
+                if s.total_solves == 0 { 0.0 } else { s.total_iterations as f64 / s.total_solves as f64 }
+            }
+            _ => return Err(format!("no Real variable with value reference {vr}")),
+        })
+    }
+
+    fn set_integer(&mut self, vr: u32, value: i32) -> Result<(), String> {
+        match vr {
+            integer::ROAD => self.road_code = value,
+            integer::ROAD_CLASS => self.p.road_class = value,
+            integer::ROAD_SEED => self.p.road_seed = value,
+            _ => return Err(format!("Integer value reference {vr} is not settable")),
+        }
+        self.qc = None;
+        self.cache = None;
+        Ok(())
+    }
+
+    fn get_integer(&mut self, vr: u32) -> Result<i32, String> {
+        match vr {
+            integer::ROAD => Ok(self.road_code),
+            integer::ROAD_CLASS => Ok(self.p.road_class),
+            integer::ROAD_SEED => Ok(self.p.road_seed),
+            integer::NEWTON_ITERATIONS => Ok(self.qc()?.state.last_iterations as i32),
+            _ => Err(format!("no Integer variable with value reference {vr}")),
+        }
+    }
+
+    fn set_string(&mut self, vr: u32, value: &str) -> Result<(), String> {
+        if vr != string::PARAMETER_FILE {
+            return Err(format!("no String variable with value reference {vr}"));
+        }
+        let (damper, from) = load_damper(&self.resources, value).map_err(|e| format!("parameterFile: {e}"))?;
+        self.damper = damper;
+        self.loaded_from = from;
+        self.parameter_file = value.to_string();
+        self.qc = None;
+        self.cache = None;
+        self.warned_box = false;
+        Ok(())
+    }
+
+    fn get_string(&mut self, vr: u32) -> Result<String, String> {
+        if vr == string::PARAMETER_FILE {
+            Ok(self.parameter_file.clone())
+        } else {
+            Err(format!("no String variable with value reference {vr}"))
+        }
+    }
+
+    fn setup(&mut self, start_time: f64) {
+        self.start_time = start_time;
+        self.qc = None;
+        self.cache = None;
+    }
+
+    fn exit_initialization(&mut self) -> Result<Vec<String>, String> {
+        let qc = self.build()?;
+        let margin = qc.check_well_posed().map_err(|e| e.to_string())?;
+        let note = format!(
+            "damper model from {} ({} local models, inputs [{}]); well-posedness margin min(1 + mu*dF/da) = {margin:.4} over the model's box for m1 = {} kg, m2 = {} kg",
+            self.loaded_from.display(),
+            self.damper.model.n_models(),
+            self.damper.features.iter().map(|f| f.to_string()).collect::<Vec<_>>().join(", "),
+            qc.p.m1,
+            qc.p.m2
+        );
+        self.qc = Some(qc);
+        self.cache = None;
+        Ok(vec![note])
+    }
+
+    fn do_step(&mut self, _t: f64, h: f64) -> Result<(), StepError> {
+        let qc = self.qc().map_err(StepError::Error)?;
+        qc.advance(h).map_err(|e| match e {
+            crate::quarter_car::QcError::Newton { .. } => StepError::Discard(e.to_string()),
+            _ => StepError::Error(e.to_string()),
+        })?;
+        self.cache = None;
+        Ok(())
+    }
+
+    fn partial(&mut self, _unknown: u32, _known: u32) -> Result<f64, String> {
+        Err("the quarter car does not provide directional derivatives".into())
+    }
+
+    fn take_warnings(&mut self) -> Vec<String> {
+        std::mem::take(&mut self.warnings)
+    }
+
+    fn boxed_clone(&self) -> Box<dyn FmuModel> {
+        Box::new(self.clone())
+    }
+
+    fn serialize(&self) -> serde_json::Value {
+        serde_json::json!({
+            "parameter_file": self.parameter_file,
+            "loaded_from": self.loaded_from,
+            "params": self.damper.file,
+            "qc_params": self.p,
+            "road_code": self.road_code,
+            "start_time": self.start_time,
+            "inputs": self.inputs,
+            "state": self.qc.as_ref().map(|q| &q.state),
+            "warned_box": self.warned_box,
+        })
+    }
+
+    fn deserialize(&mut self, v: &serde_json::Value) -> Result<(), String> {
+        let bad = |e: serde_json::Error| format!("serialized quarter-car state: {e}");
+        let file: ParamsFile = serde_json::from_value(v["params"].clone()).map_err(bad)?;
+        let from: PathBuf = serde_json::from_value(v["loaded_from"].clone()).map_err(bad)?;
+        self.damper = file.to_damper(&from).map_err(|e| e.to_string())?;
+        self.loaded_from = from;
+        self.parameter_file = serde_json::from_value(v["parameter_file"].clone()).map_err(bad)?;
+        self.p = serde_json::from_value(v["qc_params"].clone()).map_err(bad)?;
+        self.road_code = serde_json::from_value(v["road_code"].clone()).map_err(bad)?;
+        self.start_time = serde_json::from_value(v["start_time"].clone()).map_err(bad)?;
+        self.inputs = serde_json::from_value(v["inputs"].clone()).map_err(bad)?;
+        self.warned_box = serde_json::from_value(v["warned_box"].clone()).map_err(bad)?;
+        let state: Option<QcState> = serde_json::from_value(v["state"].clone()).map_err(bad)?;
+        self.cache = None;
+        self.qc = match state {
+            None => None,
+            Some(st) => {
+                let mut qc = self.build()?;
+                qc.state = st;
+                Some(qc)
+            }
+        };
+        Ok(())
+    }
+}
