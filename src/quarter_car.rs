@@ -172,6 +172,7 @@ pub struct QcState {
     pub y: [f64; 6],
     pub features: FeatureState,
     pub x_prev: f64,
+    /// smallest 1 + μ·∂F/∂a seen (f64::MAX before the first step: JSON has no infinity)
     pub min_margin: f64,
     pub last_iterations: usize,
     pub total_iterations: u64,
@@ -253,7 +254,7 @@ impl QuarterCar {
                 y: [0.0; 6],
                 features,
                 x_prev: 0.0,
-                min_margin: f64::INFINITY,
+                min_margin: f64::MAX,
                 last_iterations: 0,
                 total_iterations: 0,
                 total_solves: 0,

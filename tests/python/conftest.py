@@ -1,0 +1,87 @@
+"""Fixtures: the FMUs under test are packed from this repository's own release build."""
+import json
+import os
+import subprocess
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+LOLI = ROOT / "target" / "release" / "loli"
+DEFAULT_PARAMS = ROOT / "resources" / "damper.json"
+
+
+def pack(params: Path, out: Path) -> dict:
+    """Packs damper.fmu and quarter_car.fmu with `params` as the default parameter file."""
+    if not LOLI.exists():
+        raise RuntimeError(f"{LOLI} is missing: run `cargo build --release` first")
+    subprocess.run([str(LOLI), "pack", "--params", str(params), "--out", str(out)], check=True, capture_output=True)
+    return {"damper": str(out / "damper.fmu"), "quarter_car": str(out / "quarter_car.fmu")}
+
+
+@pytest.fixture(scope="session")
+def fmus(tmp_path_factory):
+    return pack(DEFAULT_PARAMS, tmp_path_factory.mktemp("fmu"))
+
+
+@pytest.fixture(scope="session")
+def default_params():
+    return json.loads(DEFAULT_PARAMS.read_text())
+
+
+@pytest.fixture(scope="session")
+def loli():
+    return str(LOLI)
+
+
+_KEEP = []
+
+
+class LogCapture:
+    """An fmpy logger that keeps every message."""
+
+    def __init__(self):
+        self.messages = []
+
+    def __call__(self, component, instanceName, status, category, message):
+        self.messages.append((status, category.decode(), message.decode()))
+
+    def text(self):
+        return "\n".join(m for _, _, m in self.messages)
+
+
+def slave(fmu_path, capture=None, name="instance"):
+    """An instantiated fmpy FMU2Slave, with an optional capturing logger."""
+    from fmpy import calloc, extract, free, read_model_description
+    from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                           fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+
+    md = read_model_description(fmu_path)
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(fmu_path), modelIdentifier=md.coSimulation.modelIdentifier,
+                    instanceName=name)
+    callbacks = None
+    if capture is not None:
+        callbacks = fmi2CallbackFunctions()
+        callbacks.logger = fmi2CallbackLoggerTYPE(capture)
+        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        try:
+            from fmpy.logging import addLoggerProxy
+            addLoggerProxy(callbacks)
+        except Exception:
+            pass
+        # fmpy's native logger proxy keeps the last registered logger in a global: the
+        # callback must outlive every later FMU call of the process, so it is never freed.
+        _KEEP.append(callbacks)
+    fmu.instantiate(callbacks=callbacks, loggingOn=capture is not None)
+    vrs = {v.name: v.valueReference for v in md.modelVariables}
+    return fmu, vrs
+
+
+def simulate_logged(fmu_path, log, **kwargs):
+    """simulate_fmu with a capturing logger that stays valid (see `slave`)."""
+    from fmpy import simulate_fmu
+
+    fmu, _ = slave(fmu_path, log)
+    _KEEP.append(fmu)
+    return simulate_fmu(fmu_path, fmu_instance=fmu, **kwargs)
