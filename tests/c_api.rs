@@ -1,0 +1,258 @@
+//! The exported C API called in-process, as a master would: call sequences legal and illegal,
+//! NULL pointers, NaN, resource-location forms, states, and many instances in threads.
+
+use fmi_sys::fmi2::*;
+use loli::fmi2::*;
+use std::ffi::{CStr, CString};
+use std::path::{Path, PathBuf};
+use std::sync::{Mutex, OnceLock};
+
+/// Collects what the FMUs log (through fmi-sys' C logger shim and the `log` crate).
+struct Capture(Mutex<Vec<(String, String)>>);
+impl log::Log for Capture {
+    fn enabled(&self, _: &log::Metadata) -> bool {
+        true
+    }
+    fn log(&self, r: &log::Record) {
+        self.0.lock().unwrap().push((r.target().to_string(), r.args().to_string()));
+    }
+    fn flush(&self) {}
+}
+fn capture() -> &'static Capture {
+    static C: OnceLock<&'static Capture> = OnceLock::new();
+    C.get_or_init(|| {
+        let c: &'static Capture = Box::leak(Box::new(Capture(Mutex::new(Vec::new()))));
+        log::set_logger(c).unwrap();
+        log::set_max_level(log::LevelFilter::Trace);
+        c
+    })
+}
+fn messages(instance: &str) -> String {
+    capture().0.lock().unwrap().iter().filter(|(t, _)| t == instance).map(|(_, m)| m.clone()).collect::<Vec<_>>().join("\n")
+}
+
+fn callbacks() -> fmi2CallbackFunctions {
+    capture();
+    fmi2CallbackFunctions {
+        logger: Some(fmi_sys::fmi2::logger::callback_logger_handler),
+        allocateMemory: None,
+        freeMemory: None,
+        stepFinished: None,
+        componentEnvironment: std::ptr::null_mut(),
+    }
+}
+
+fn resources() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("resources")
+}
+
+fn instantiate(name: &str, guid: &str, location: &str) -> fmi2Component {
+    let cb = Box::leak(Box::new(callbacks()));
+    let n = CString::new(name).unwrap();
+    let g = CString::new(guid).unwrap();
+    let l = CString::new(location).unwrap();
+    unsafe { fmi2Instantiate(n.as_ptr(), fmi2Type_fmi2CoSimulation, g.as_ptr(), l.as_ptr(), cb, 0, 1) }
+}
+
+fn uri(p: &Path) -> String {
+    format!("file://{}", p.display())
+}
+
+fn init(c: fmi2Component) {
+    unsafe {
+        assert_eq!(fmi2SetupExperiment(c, 0, 0.0, 0.0, 0, 0.0), fmi2Status_fmi2OK);
+        assert_eq!(fmi2EnterInitializationMode(c), fmi2Status_fmi2OK);
+        assert_eq!(fmi2ExitInitializationMode(c), fmi2Status_fmi2OK);
+    }
+}
+
+const DAMPER: &str = loli::md::damper::GUID;
+const QC: &str = loli::md::quarter_car::GUID;
+
+#[test]
+fn wrong_guid_and_null_arguments_give_null_with_a_message() {
+    let c = instantiate("wrong_guid", "{not-it}", &uri(&resources()));
+    assert!(c.is_null());
+    assert!(messages("wrong_guid").contains("does not match"), "{}", messages("wrong_guid"));
+    let cb = callbacks();
+    let g = CString::new(DAMPER).unwrap();
+    let l = CString::new(uri(&resources())).unwrap();
+    unsafe {
+        assert!(fmi2Instantiate(std::ptr::null(), fmi2Type_fmi2CoSimulation, g.as_ptr(), l.as_ptr(), &cb, 0, 0).is_null());
+        let n = CString::new("x").unwrap();
+        assert!(fmi2Instantiate(n.as_ptr(), fmi2Type_fmi2CoSimulation, g.as_ptr(), l.as_ptr(), std::ptr::null(), 0, 0).is_null());
+        assert!(fmi2Instantiate(n.as_ptr(), fmi2Type_fmi2ModelExchange, g.as_ptr(), l.as_ptr(), &cb, 0, 0).is_null());
+        // Calls on a NULL instance are errors, not crashes.
+        assert_eq!(fmi2DoStep(std::ptr::null_mut(), 0.0, 0.1, 0), fmi2Status_fmi2Error);
+        fmi2FreeInstance(std::ptr::null_mut());
+    }
+}
+
+#[test]
+fn resource_location_forms_are_accepted() {
+    let dir = tempfile::tempdir().unwrap();
+    let res = dir.path().join("my res+dir");
+    std::fs::create_dir(&res).unwrap();
+    std::fs::copy(resources().join("damper.json"), res.join("damper.json")).unwrap();
+    let enc = res.display().to_string().replace(' ', "%20").replace('+', "%2B");
+    for (i, loc) in [format!("file://{enc}"), format!("file://{enc}/"), format!("file:{enc}"), format!("file://localhost{enc}")].iter().enumerate() {
+        let c = instantiate(&format!("loc{i}"), DAMPER, loc);
+        assert!(!c.is_null(), "{loc}: {}", messages(&format!("loc{i}")));
+        unsafe { fmi2FreeInstance(c) };
+    }
+    let c = instantiate("missing_res", DAMPER, &uri(dir.path()));
+    assert!(c.is_null());
+    let m = messages("missing_res");
+    assert!(m.contains("damper.json") && m.contains("cannot read"), "{m}");
+}
+
+#[test]
+fn illegal_sequences_null_pointers_and_nan_are_errors() {
+    let c = instantiate("seq", DAMPER, &uri(&resources()));
+    unsafe {
+        assert_eq!(fmi2DoStep(c, 0.0, 0.1, 0), fmi2Status_fmi2Error);
+        assert!(messages("seq").contains("fmi2DoStep: Illegal call sequence"));
+        assert_eq!(fmi2Reset(c), fmi2Status_fmi2OK);
+        init(c);
+        let vr = [loli::md::damper::real::F];
+        assert_eq!(fmi2GetReal(c, vr.as_ptr(), 1, std::ptr::null_mut()), fmi2Status_fmi2Error);
+        assert!(messages("seq").contains("NULL"));
+        assert_eq!(fmi2Reset(c), fmi2Status_fmi2OK);
+        init(c);
+        // Outputs cannot be set.
+        let x = [1.0];
+        assert_eq!(fmi2SetReal(c, vr.as_ptr(), 1, x.as_ptr()), fmi2Status_fmi2Error);
+        assert!(messages("seq").contains("variable F (Output) cannot be set"));
+        assert_eq!(fmi2Reset(c), fmi2Status_fmi2OK);
+        init(c);
+        let vin = [loli::md::damper::real::V];
+        let nan = [f64::NAN];
+        assert_eq!(fmi2SetReal(c, vin.as_ptr(), 1, nan.as_ptr()), fmi2Status_fmi2Error);
+        assert!(messages("seq").contains("input v = NaN is not a finite number"));
+        // After an error only reset or free are useful; doStep is refused.
+        assert_eq!(fmi2DoStep(c, 0.0, 0.1, 0), fmi2Status_fmi2Error);
+        assert_eq!(fmi2Reset(c), fmi2Status_fmi2OK);
+        init(c);
+        assert_eq!(fmi2DoStep(c, 0.0, -0.1, 0), fmi2Status_fmi2Error);
+        assert!(messages("seq").contains("must be > 0"));
+        fmi2FreeInstance(c);
+    }
+}
+
+#[test]
+fn percent_in_messages_is_escaped_for_printf_style_loggers() {
+    let dir = tempfile::tempdir().unwrap();
+    let c = instantiate("pct", DAMPER, &uri(&resources()));
+    let vr = [loli::md::damper::string::PARAMETER_FILE];
+    let bad = dir.path().join("100%d_%s.json");
+    let s = CString::new(bad.display().to_string()).unwrap();
+    let ptrs = [s.as_ptr()];
+    unsafe {
+        assert_eq!(fmi2SetString(c, vr.as_ptr(), 1, ptrs.as_ptr()), fmi2Status_fmi2Error);
+        fmi2FreeInstance(c);
+    }
+    assert!(messages("pct").contains("100%d_%s.json"), "{}", messages("pct"));
+}
+
+fn run_quarter_car(name: &str, steps: usize) -> Vec<f64> {
+    let c = instantiate(name, QC, &uri(&resources()));
+    assert!(!c.is_null(), "{}", messages(name));
+    init(c);
+    let vr = [loli::md::quarter_car::real::Z2, loli::md::quarter_car::real::F_D];
+    let mut out = Vec::new();
+    let mut v = [0.0; 2];
+    unsafe {
+        for k in 0..steps {
+            assert_eq!(fmi2DoStep(c, k as f64 * 1e-3, 1e-3, 1), fmi2Status_fmi2OK);
+            assert_eq!(fmi2GetReal(c, vr.as_ptr(), 2, v.as_mut_ptr()), fmi2Status_fmi2OK);
+            out.extend_from_slice(&v);
+        }
+        assert_eq!(fmi2Terminate(c), fmi2Status_fmi2OK);
+        fmi2FreeInstance(c);
+    }
+    out
+}
+
+#[test]
+fn many_instances_in_threads_give_identical_results() {
+    let reference = run_quarter_car("qc_ref", 300);
+    let handles: Vec<_> = (0..4).map(|i| std::thread::spawn(move || run_quarter_car(&format!("qc_t{i}"), 300))).collect();
+    for h in handles {
+        assert_eq!(h.join().unwrap(), reference);
+    }
+    assert!(reference.iter().all(|v| v.is_finite()));
+}
+
+#[test]
+fn fmu_state_round_trip_and_foreign_state_is_refused() {
+    let c = instantiate("state", QC, &uri(&resources()));
+    init(c);
+    unsafe {
+        let mut st: fmi2FMUstate = std::ptr::null_mut();
+        // Saving at t = 0, before any step, works too.
+        assert_eq!(fmi2GetFMUstate(c, &mut st), fmi2Status_fmi2OK);
+        let mut size = 0usize;
+        assert_eq!(fmi2SerializedFMUstateSize(c, st, &mut size), fmi2Status_fmi2OK);
+        let mut buf = vec![0 as fmi2Byte; size];
+        assert_eq!(fmi2SerializeFMUstate(c, st, buf.as_mut_ptr(), size), fmi2Status_fmi2OK);
+        let mut st2: fmi2FMUstate = std::ptr::null_mut();
+        assert_eq!(fmi2DeSerializeFMUstate(c, buf.as_ptr(), size, &mut st2), fmi2Status_fmi2OK);
+        assert_eq!(fmi2SetFMUstate(c, st2), fmi2Status_fmi2OK);
+        let junk = b"{\"format\": \"loli-fmu-state\", \"guid\": \"other\"}";
+        let mut st3: fmi2FMUstate = std::ptr::null_mut();
+        assert_eq!(fmi2DeSerializeFMUstate(c, junk.as_ptr() as *const fmi2Byte, junk.len(), &mut st3), fmi2Status_fmi2Error);
+        assert!(messages("state").contains("belongs to another FMU"));
+        fmi2FreeFMUstate(c, &mut st);
+        fmi2FreeFMUstate(c, &mut st2);
+        assert!(st.is_null());
+        fmi2FreeInstance(c);
+    }
+}
+
+#[test]
+fn version_and_platform() {
+    unsafe {
+        assert_eq!(CStr::from_ptr(fmi2GetVersion()).to_str().unwrap(), "2.0");
+        assert_eq!(CStr::from_ptr(fmi2GetTypesPlatform()).to_str().unwrap(), "default");
+    }
+}
+
+/// The XML is the source of truth: every variable it declares is served by the model code.
+#[test]
+fn every_declared_variable_is_served() {
+    use loli::md::{Causality, Kind};
+    for (guid, vars) in [(DAMPER, loli::md::damper::VARIABLES), (QC, loli::md::quarter_car::VARIABLES)] {
+        let name = format!("all_{}", &guid[1..9]);
+        let c = instantiate(&name, guid, &uri(&resources()));
+        init(c);
+        for v in vars {
+            let vr = [v.vr];
+            unsafe {
+                let st = match v.kind {
+                    Kind::Real => {
+                        let mut x = [f64::NAN];
+                        let s = fmi2GetReal(c, vr.as_ptr(), 1, x.as_mut_ptr());
+                        assert!(x[0].is_finite(), "{}", v.name);
+                        if let (Causality::Input, Some(start)) = (v.causality, v.start) {
+                            assert_eq!(x[0], start.parse::<f64>().unwrap(), "{} start", v.name);
+                        }
+                        s
+                    }
+                    Kind::Integer => {
+                        let mut x = [0];
+                        fmi2GetInteger(c, vr.as_ptr(), 1, x.as_mut_ptr())
+                    }
+                    Kind::String => {
+                        let mut p: [fmi2String; 1] = [std::ptr::null()];
+                        let s = fmi2GetString(c, vr.as_ptr(), 1, p.as_mut_ptr());
+                        assert_eq!(CStr::from_ptr(p[0]).to_str().unwrap(), v.start.unwrap());
+                        s
+                    }
+                    Kind::Boolean => fmi2Status_fmi2OK,
+                };
+                assert!(st <= fmi2Status_fmi2Warning, "{}: {}", v.name, messages(&name));
+            }
+        }
+        unsafe { fmi2FreeInstance(c) };
+    }
+}
