@@ -94,9 +94,9 @@ pub struct EndStop {
     pub k: f64,
 }
 impl Default for EndStop {
-    /// Free travel ±25 mm, 500 N at 10 mm into the stop.
+    /// Free travel ±15 mm, 300 N at 10 mm into the stop (a rig run that works the stops).
     fn default() -> Self {
-        EndStop { free: 0.025, k: 5.0e6 }
+        EndStop { free: 0.015, k: 3.0e6 }
     }
 }
 
@@ -175,7 +175,7 @@ impl Default for RigConfig {
     fn default() -> Self {
         RigConfig {
             valve: Valve::default(),
-            k_series: 3.0e5,
+            k_series: 1.0e6,
             fs: 1000.0,
             substeps: 10,
             noise_length: 10e-6,

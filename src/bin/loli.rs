@@ -207,6 +207,9 @@ struct LoopArgs {
     /// smallest relative validation gain that counts as an effect
     #[arg(long, default_value_t = loli::idloop::DEFAULT_MIN_GAIN)]
     min_gain: f64,
+    /// smallest absolute drop of the validation NRMSE that counts as an effect
+    #[arg(long, default_value_t = loli::idloop::DEFAULT_MIN_DROP)]
+    min_drop: f64,
     #[arg(long)]
     json: PathBuf,
     /// folder for the report (Markdown), plots and the final parameter file
@@ -279,7 +282,7 @@ fn run(cli: Cli) -> Result<()> {
         Cmd::Loop(a) => {
             let data = a.data_args.load(&a.data)?;
             let validate = a.validate.as_ref().map(|p| a.data_args.load(p)).transpose()?;
-            let opts = loli::idloop::LoopOptions { models: a.models, min_gain: a.min_gain, ..Default::default() };
+            let opts = loli::idloop::LoopOptions { models: a.models, min_gain: a.min_gain, min_drop: a.min_drop, ..Default::default() };
             let report = loli::idloop::run(&data, validate.as_ref(), &opts, &a.report)?;
             write_json(&a.json, &report.json)?;
             println!("{}", report.summary);
