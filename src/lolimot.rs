@@ -208,8 +208,25 @@ pub fn predict(model: &LoliModel, x: &[&[f64]]) -> Vec<f64> {
         .collect()
 }
 
-/// Validity below this fraction of S is neglected in trial splits.
+/// Validity below this fraction of S is neglected (set to zero) in splits.
 const ACTIVE: f64 = 1e-12;
+
+/// exp(x) for x ≤ 0 by range reduction and a degree-13 Taylor polynomial (relative error
+/// < 2e-16 on |r| ≤ ln2/2); branch-free so the point loops vectorize. Underflows to 0 below −700.
+#[inline(always)]
+fn exp_neg(x: f64) -> f64 {
+    let x = x.max(-700.0);
+    // Round to nearest by the 1.5·2^52 trick: an add and a subtract, no libm call.
+    const MAGIC: f64 = 6_755_399_441_055_744.0;
+    let k = (x * std::f64::consts::LOG2_E + MAGIC) - MAGIC;
+    let r = x - k * std::f64::consts::LN_2;
+    let mut p = 1.0 / 6_227_020_800.0;
+    for c in [1.0 / 479_001_600.0, 1.0 / 39_916_800.0, 1.0 / 3_628_800.0, 1.0 / 362_880.0, 1.0 / 40_320.0, 1.0 / 5_040.0, 1.0 / 720.0, 1.0 / 120.0, 1.0 / 24.0, 1.0 / 6.0, 0.5, 1.0, 1.0] {
+        p = p * r + c;
+    }
+    // 2^k by building the exponent bits (k ≥ −1010 here).
+    p * f64::from_bits(((k as i64 + 1023) as u64) << 52)
+}
 
 #[derive(Debug, Clone)]
 struct Leaf {
@@ -310,65 +327,147 @@ impl<'a> Trainer<'a> {
                 let dz = z[j] - c[j];
                 e += dz * dz * inv[j];
             }
-            (-0.5 * e).exp()
+            exp_neg(-0.5 * e)
         }));
     }
 
-    /// Trial split of `leaf` (validities `mu_p`) along `dim`: the two new leaves and the loss.
-    fn try_split(&self, leaf: &Leaf, mu_p: &[f64], s: &[f64], num: &[f64], err2: &[f64], dim: usize) -> Option<(f64, [Leaf; 2])> {
-        let d = self.d;
+    /// Trial split of `leaf` along `dim`, monomorphized over the input count so the point
+    /// loops unroll (D inputs, P = D + 1 parameters).
+    fn try_split(&self, leaf: &Leaf, mu_p: &[f64], s: &[f64], num: &[f64], err2: &[f64], total_err2: f64, dim: usize) -> Option<Trial> {
+        match self.d {
+            1 => self.try_split_n::<1, 2>(leaf, mu_p, s, num, err2, total_err2, dim),
+            2 => self.try_split_n::<2, 3>(leaf, mu_p, s, num, err2, total_err2, dim),
+            3 => self.try_split_n::<3, 4>(leaf, mu_p, s, num, err2, total_err2, dim),
+            4 => self.try_split_n::<4, 5>(leaf, mu_p, s, num, err2, total_err2, dim),
+            5 => self.try_split_n::<5, 6>(leaf, mu_p, s, num, err2, total_err2, dim),
+            6 => self.try_split_n::<6, 7>(leaf, mu_p, s, num, err2, total_err2, dim),
+            7 => self.try_split_n::<7, 8>(leaf, mu_p, s, num, err2, total_err2, dim),
+            _ => self.try_split_n::<8, 9>(leaf, mu_p, s, num, err2, total_err2, dim),
+        }
+    }
+
+    /// The loss, the two new leaves and their validities (zero where the parent's validity is
+    /// negligible: the children's is smaller still there, since they are narrower and closer).
+    #[allow(clippy::too_many_arguments)]
+    fn try_split_n<const D: usize, const P: usize>(
+        &self,
+        leaf: &Leaf,
+        mu_p: &[f64],
+        s: &[f64],
+        num: &[f64],
+        err2: &[f64],
+        total_err2: f64,
+        dim: usize,
+    ) -> Option<Trial> {
+        debug_assert_eq!(D, self.d);
         let mid = 0.5 * (leaf.lo[dim] + leaf.hi[dim]);
         let mut a = leaf.clone();
         let mut b = leaf.clone();
         a.hi[dim] = mid;
         b.lo[dim] = mid;
+        let arr = |v: Vec<f64>| -> [f64; D] { v.try_into().expect("D inputs") };
         let (ca, sa) = a.centre_sigma(self.k);
         let (cb, sb) = b.centre_sigma(self.k);
-        let ia: Vec<f64> = sa.iter().map(|s| 1.0 / (s * s)).collect();
-        let ib: Vec<f64> = sb.iter().map(|s| 1.0 / (s * s)).collect();
-        let inside = |z: &[f64]| (0..d).all(|j| z[j] >= leaf.lo[j] && z[j] <= leaf.hi[j]);
-        let mut active = Vec::with_capacity(self.n);
-        let mut buf = Vec::with_capacity(self.n);
-        let (mut ga, mut gb) = (Gram::new(d), Gram::new(d));
-        for n in 0..self.n {
-            let z = self.row(n);
-            if mu_p[n] < ACTIVE * s[n] && !inside(z) {
-                continue;
+        let (ca, cb) = (arr(ca), arr(cb));
+        let ia: [f64; D] = arr(sa.iter().map(|s| 0.5 / (s * s)).collect());
+        let ib: [f64; D] = arr(sb.iter().map(|s| 0.5 / (s * s)).collect());
+        let (lo, hi) = (arr(leaf.lo.clone()), arr(leaf.hi.clone()));
+        let n_all = self.n;
+        let mut mu_a = vec![0.0; n_all];
+        let mut mu_b = vec![0.0; n_all];
+        let mut active = Vec::with_capacity(n_all);
+        // Upper triangles of the weighted normal equations and right-hand sides.
+        let mut ga = [[0.0; P]; P];
+        let mut gb = [[0.0; P]; P];
+        let mut ra = [0.0; P];
+        let mut rb = [0.0; P];
+        let (mut swa, mut swb) = (0.0, 0.0);
+        let zs = &self.z;
+        for n in 0..n_all {
+            let z: &[f64; D] = zs[n * D..(n + 1) * D].try_into().unwrap();
+            if mu_p[n] < ACTIVE * s[n] {
+                let mut inside = true;
+                for j in 0..D {
+                    inside &= z[j] >= lo[j] && z[j] <= hi[j];
+                }
+                if !inside {
+                    continue;
+                }
             }
             let (mut ea, mut eb) = (0.0, 0.0);
-            for j in 0..d {
+            for j in 0..D {
                 let da = z[j] - ca[j];
                 let db = z[j] - cb[j];
                 ea += da * da * ia[j];
                 eb += db * db * ib[j];
             }
-            let (ma, mb) = ((-0.5 * ea).exp(), (-0.5 * eb).exp());
-            let sn = s[n] - mu_p[n] + ma + mb;
-            ga.add(z, self.y[n], ma / sn);
-            gb.add(z, self.y[n], mb / sn);
+            let (ma, mb) = (exp_neg(-ea), exp_neg(-eb));
+            mu_a[n] = ma;
+            mu_b[n] = mb;
+            let inv = 1.0 / (s[n] - mu_p[n] + ma + mb);
+            let (wa, wb) = (ma * inv, mb * inv);
+            let y = self.y[n];
+            let mut x = [1.0; P];
+            x[1..].copy_from_slice(z);
+            swa += wa;
+            swb += wb;
+            for r in 0..P {
+                let (xa, xb) = (wa * x[r], wb * x[r]);
+                ra[r] += xa * y;
+                rb[r] += xb * y;
+                for c in r..P {
+                    ga[r][c] += xa * x[c];
+                    gb[r][c] += xb * x[c];
+                }
+            }
             active.push(n as u32);
-            buf.push((ma, mb, sn));
         }
-        let need = (d + 1) as f64;
-        if ga.sw < need || gb.sw < need {
+        let need = P as f64;
+        if swa < need || swb < need {
             return None;
         }
-        a.w = ga.solve(self.ridge);
-        b.w = gb.solve(self.ridge);
+        let gram = |g: &[[f64; P]; P], r: &[f64; P], sw: f64| {
+            let mut out = Gram::new(D);
+            for i in 0..P {
+                out.r[i] = r[i];
+                for j in i..P {
+                    out.g[i * P + j] = g[i][j];
+                }
+            }
+            out.sw = sw;
+            out
+        };
+        a.w = gram(&ga, &ra, swa).solve(self.ridge);
+        b.w = gram(&gb, &rb, swb).solve(self.ridge);
+        let (wa, wb, wp): ([f64; P], [f64; P], [f64; P]) =
+            (a.w.clone().try_into().unwrap(), b.w.clone().try_into().unwrap(), leaf.w.clone().try_into().unwrap());
+        let local = |w: &[f64; P], z: &[f64; D]| {
+            let mut y = w[0];
+            for j in 0..D {
+                y += w[j + 1] * z[j];
+            }
+            y
+        };
         // Loss: old squared errors everywhere, replaced on the active points.
         let mut loss = 0.0;
         let mut old_active = 0.0;
-        for (&n, &(ma, mb, sn)) in active.iter().zip(&buf) {
+        for &n in &active {
             let n = n as usize;
-            let z = self.row(n);
-            let yp = Self::local(&leaf.w, z);
-            let yhat = (num[n] - mu_p[n] * yp + ma * Self::local(&a.w, z) + mb * Self::local(&b.w, z)) / sn;
+            let z: &[f64; D] = zs[n * D..(n + 1) * D].try_into().unwrap();
+            let (ma, mb) = (mu_a[n], mu_b[n]);
+            let sn = s[n] - mu_p[n] + ma + mb;
+            let yhat = (num[n] - mu_p[n] * local(&wp, z) + ma * local(&wa, z) + mb * local(&wb, z)) / sn;
             loss += (self.y[n] - yhat).powi(2);
             old_active += err2[n];
         }
-        let total_old: f64 = err2.iter().sum();
-        Some((loss + (total_old - old_active), [a, b]))
+        Some(Trial { loss: loss + (total_err2 - old_active), leaves: [a, b], mus: [mu_a, mu_b] })
     }
+}
+
+struct Trial {
+    loss: f64,
+    leaves: [Leaf; 2],
+    mus: [Vec<f64>; 2],
 }
 
 impl ValidLolimotParams {
@@ -487,11 +586,13 @@ impl ValidLolimotParams {
 
         while leaves.len() < p.max_models {
             // Local losses Σ Φ_i e².
+            let w: Vec<f64> = (0..n).map(|k| err2[k] / s[k]).collect();
             let local_loss: Vec<f64> = leaves
                 .par_iter()
                 .zip(mus.par_iter())
-                .map(|(leaf, mu)| if leaf.splittable { (0..n).map(|k| mu[k] / s[k] * err2[k]).sum() } else { -1.0 })
+                .map(|(leaf, mu)| if leaf.splittable { mu.iter().zip(&w).map(|(m, w)| m * w).sum() } else { -1.0 })
                 .collect();
+            let total_err2: f64 = err2.iter().sum();
             let worst = local_loss
                 .iter()
                 .enumerate()
@@ -501,22 +602,28 @@ impl ValidLolimotParams {
             let Some(worst) = worst else { break };
             let best = (0..d)
                 .into_par_iter()
-                .filter_map(|dim| tr.try_split(&leaves[worst], &mus[worst], &s, &num, &err2, dim))
-                .min_by(|a, b| a.0.partial_cmp(&b.0).unwrap());
-            let Some((_, [a, b])) = best else {
+                .filter_map(|dim| tr.try_split(&leaves[worst], &mus[worst], &s, &num, &err2, total_err2, dim))
+                .min_by(|a, b| a.loss.partial_cmp(&b.loss).unwrap());
+            let Some(Trial { leaves: [a, b], mus: [mu_a, mu_b], .. }) = best else {
                 leaves[worst].splittable = false;
                 continue;
             };
-            let mut mu_a = Vec::new();
-            let mut mu_b = Vec::new();
-            let (ca, sa) = a.centre_sigma(p.k_sigma);
-            let (cb, sb) = b.centre_sigma(p.k_sigma);
-            rayon::join(|| tr.gauss(&ca, &sa, &mut mu_a), || tr.gauss(&cb, &sb, &mut mu_b));
+            // Only the parent and its two children change: update the per-point sums.
+            {
+                let (parent, mu_p) = (&leaves[worst], &mus[worst]);
+                s.par_iter_mut().zip(num.par_iter_mut()).zip(err2.par_iter_mut()).enumerate().with_min_len(4096).for_each(
+                    |(k, ((s, num), e2))| {
+                        let z = tr.row(k);
+                        *s += mu_a[k] + mu_b[k] - mu_p[k];
+                        *num += mu_a[k] * Trainer::local(&a.w, z) + mu_b[k] * Trainer::local(&b.w, z) - mu_p[k] * Trainer::local(&parent.w, z);
+                        *e2 = (data.y[k] - *num / *s).powi(2);
+                    },
+                );
+            }
             leaves[worst] = a;
             mus[worst] = mu_a;
             leaves.push(b);
             mus.push(mu_b);
-            refresh(&leaves, &mus, &mut s, &mut num, &mut err2);
             record(&leaves, &mus, &s, &err2, &mut history);
             snapshots.push(leaves.clone());
             progress(leaves.len());
@@ -571,6 +678,19 @@ fn tr_effective_parameters(tr: &Trainer, leaves: &[Leaf], mus: &[Vec<f64>], s: &
 mod tests {
     use super::*;
     use approx::assert_relative_eq;
+
+    #[test]
+    fn fast_exp_is_accurate_to_a_few_ulp() {
+        let mut worst: f64 = 0.0;
+        for i in 0..200_000 {
+            let x = -700.0 * i as f64 / 200_000.0;
+            let (a, b) = (exp_neg(x), x.exp());
+            worst = worst.max(((a - b) / b).abs());
+        }
+        assert!(worst < 1e-15, "{worst}");
+        assert_eq!(exp_neg(0.0), 1.0);
+        assert_eq!(exp_neg(-1e6), exp_neg(-700.0));
+    }
 
     #[test]
     fn rejects_bad_hyperparameters_before_fitting() {

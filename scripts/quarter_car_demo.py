@@ -1,0 +1,54 @@
+"""The seed's Fig. 7 and 8: damper force against relative velocity of the quarter car on a
+2 Hz and a 5 Hz, 5 mm harmonic road, simulated by fmpy from quarter_car.fmu."""
+import argparse
+import json
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+from fmpy import simulate_fmu
+from fmpy.validation import validate_fmu
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--fmu", required=True)
+    ap.add_argument("--out", required=True)
+    a = ap.parse_args()
+    out = Path(a.out)
+    problems = validate_fmu(a.fmu)
+    summary = {"validate_problems": problems, "cases": []}
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    for ax, f, fig_no in zip(axes, [2.0, 5.0], [7, 8]):
+        res = simulate_fmu(a.fmu, stop_time=6.0, output_interval=0.0005,
+                           start_values={"road_frequency": f, "road_amplitude": 0.005})
+        late = res["time"] >= 3.0
+        ax.plot(res["l_dot"][late], res["F_d"][late], lw=1.2)
+        ax.set_xlabel("dl/dt [m/s]")
+        ax.set_ylabel("F_d [N]")
+        ax.set_title(f"Fig. {fig_no}: {f:g} Hz, 5 mm road")
+        ax.grid(alpha=0.3)
+        np.savetxt(out / f"quarter_car_{f:g}Hz.csv", np.column_stack([res[n] for n in ["time", "z0_road", "z1", "z2", "l", "l_dot", "l_ddot", "F_d"]]),
+                   delimiter=",", header="time,z0,z1,z2,l,l_dot,l_ddot,F_d", comments="")
+        F0 = res["F_d"][0]
+        W = res["W_road"][-1]
+        bal = W - (res["E_stored"][-1] + res["E_damper"][-1] - F0 * res["l"][-1])
+        summary["cases"].append({
+            "road_frequency": f, "l_dot_amplitude": float(np.ptp(res["l_dot"][late]) / 2),
+            "F_d_range": [float(res["F_d"][late].min()), float(res["F_d"][late].max())],
+            "body_acc_rms": float(np.sqrt(np.mean(res["z2_ddot"][late] ** 2))),
+            "newton_iterations_mean": float(res["newton_iterations_mean"][-1]),
+            "wellposedness_margin": float(res["wellposedness_margin"][-1]),
+            "energy_balance_relative": float(abs(bal) / abs(W)),
+        })
+    fig.tight_layout()
+    fig.savefig(out / "quarter_car_fd_ldot.png", dpi=110)
+    (out / "quarter_car.json").write_text(json.dumps(summary, indent=2))
+    print(json.dumps(summary, indent=2))
+
+
+if __name__ == "__main__":
+    main()
