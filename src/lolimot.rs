@@ -219,7 +219,8 @@ fn exp_neg(x: f64) -> f64 {
     // Round to nearest by the 1.5·2^52 trick: an add and a subtract, no libm call.
     const MAGIC: f64 = 6_755_399_441_055_744.0;
     let k = (x * std::f64::consts::LOG2_E + MAGIC) - MAGIC;
-    let r = x - k * std::f64::consts::LN_2;
+    // Cody–Waite: ln 2 in two parts keeps r exact to the last bit for |k| up to ~1000.
+    let r = (x - k * 6.931_471_803_691_238_164_9e-1) - k * 1.908_214_929_270_587_700_02e-10;
     let mut p = 1.0 / 6_227_020_800.0;
     for c in [1.0 / 479_001_600.0, 1.0 / 39_916_800.0, 1.0 / 3_628_800.0, 1.0 / 362_880.0, 1.0 / 40_320.0, 1.0 / 5_040.0, 1.0 / 720.0, 1.0 / 120.0, 1.0 / 24.0, 1.0 / 6.0, 0.5, 1.0, 1.0] {
         p = p * r + c;
