@@ -43,6 +43,7 @@ fi
 
 echo "== benchmarks"
 $L bench --quick --json "$OUT/bench.json"
+.venv/bin/python scripts/lolimot_numpy.py --n 50000 --json "$OUT/bench_numpy.json"
 
 .venv/bin/python scripts/report.py --out "$OUT"
 echo "report: $OUT/report.md"

@@ -21,10 +21,10 @@ use std::path::Path;
 
 /// Relative validation gain that makes a candidate an effect.
 pub const DEFAULT_MIN_GAIN: f64 = 0.12;
-/// And the validation NRMSE must fall by at least this much (1 % of the force's standard
+/// And the validation NRMSE must fall by at least this much (2 % of the force's standard
 /// deviation): below it, what a kinematic candidate adds is the static F(v, a) structure's own
 /// approximation error of the damper's internal dynamics, not a missing physical effect.
-pub const DEFAULT_MIN_DROP: f64 = 0.01;
+pub const DEFAULT_MIN_DROP: f64 = 0.02;
 
 #[derive(Debug, Clone)]
 pub struct LoopOptions {

@@ -37,7 +37,17 @@ pub fn pick_window(v: &[f64], len: usize, low: bool) -> usize {
         let w = &v[s..s + len];
         let rms = (w.iter().map(|x| x * x).sum::<f64>() / len as f64).sqrt();
         if rms > 0.3 * rms_all {
-            let crossings = w.windows(2).filter(|p| p[0].signum() != p[1].signum()).count() as f64;
+            // Crossings with hysteresis (a Schmitt trigger at ±0.2·RMS) so noise does not count.
+            let band = 0.2 * rms_all;
+            let mut state = 0.0;
+            let mut crossings = 0.0;
+            for &x in w {
+                let s = if x > band { 1.0 } else if x < -band { -1.0 } else { state };
+                if s != state && state != 0.0 {
+                    crossings += 1.0;
+                }
+                state = s;
+            }
             if (low && crossings < best.1) || (!low && crossings > best.1) {
                 best = (s, crossings);
             }

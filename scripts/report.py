@@ -1,0 +1,82 @@
+"""Writes out/report.md from what the main job produced (JSON summaries and plots)."""
+import argparse
+import json
+from pathlib import Path
+
+
+def load(p):
+    p = Path(p)
+    return json.loads(p.read_text()) if p.exists() else None
+
+
+def f4(x):
+    return "-" if x is None else f"{x:.4f}"
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--out", default="out")
+    out = Path(ap.parse_args().out)
+    tr, st, qc = load(out / "train.json"), load(out / "study.json"), load(out / "quarter_car.json")
+    lr, lm, be, nb = load(out / "loop_rig.json"), load(out / "loop_mr.json"), load(out / "bench.json"), load(out / "bench_numpy.json")
+    L = ["# loli report", "",
+         "Damper force model F(v, a) identified by LOLIMOT from rig data (Šika et al., 2008), packed as FMI 2.0 "
+         "co-simulation FMUs and simulated in a quarter car through fmpy.", ""]
+    if tr:
+        L += ["## Identified damper", "",
+              f"Training on the rig's harmonic-block signal (seed Fig. 1), validation on a separate band-limited random run: "
+              f"**F({', '.join(tr['inputs'])})** with {tr['models']} local models, NRMSE train {f4(tr['nrmse_train'])}, "
+              f"validation {f4(tr['nrmse_validation'])} ({tr['seconds']:.2f} s). Parameter file: `{tr['params']}`.", ""]
+    if st:
+        L += ["## Input-variant study (seed Fig. 5)", "", "| model | NRMSE train | NRMSE validation |", "|---|---|---|"]
+        for v in st["variants"]:
+            L.append(f"| {v['variant']} | {f4(v['nrmse_train'])} | {f4(v['nrmse_validation'])} |")
+        L += ["", f"![error against splits]({Path(st['plot']).name})", ""]
+        for t in st["traces"]:
+            L += [f"Process, model and error, {t['segment'].replace('_', ' ')} segment (seed Figs. 2–4):", "",
+                  f"![{t['segment']}]({Path(t['plot']).name})", ""]
+    if qc:
+        L += ["## Quarter car through fmpy (seed Figs. 7 and 8)", "",
+              f"`validate_fmu`: {'no problem' if not qc['validate_problems'] else qc['validate_problems']}.", "",
+              "| road | amplitude of dl/dt [m/s] | F_d range [N] | body acc. RMS [m/s²] | Newton it. mean | well-posedness margin | energy balance (rel.) |",
+              "|---|---|---|---|---|---|---|"]
+        for c in qc["cases"]:
+            L.append(f"| {c['road_frequency']:g} Hz, 5 mm | {c['l_dot_amplitude']:.4f} | {c['F_d_range'][0]:.0f} … {c['F_d_range'][1]:.0f} | "
+                     f"{c['body_acc_rms']:.3f} | {c['newton_iterations_mean']:.2f} | {c['wellposedness_margin']:.3f} | {c['energy_balance_relative']:.1e} |")
+        L += ["", "![F_d against dl/dt](quarter_car_fd_ldot.png)", ""]
+    for title, j, d in [("Identification loop: rig data with an undeclared semi-active control", lr, "loop_rig"),
+                        ("Identification loop: measured MR damper record (Dyke, NEES-2012-1158, DOI 10.4231/D3V11VM6X)", lm, "loop_mr")]:
+        if not j:
+            continue
+        L += [f"## {title}", "", f"Validation: {j['validation']}.", "",
+              "| step | inputs | NRMSE train | NRMSE validation |", "|---|---|---|---|",
+              f"| baseline | {', '.join(j['baseline']['inputs'])} | {f4(j['baseline']['nrmse_train'])} | {f4(j['baseline']['nrmse_validation'])} |"]
+        for e in j["effects"]:
+            L.append(f"| + `{e['signal']}` | {e['description']} | {f4(e['nrmse_train_after'])} | {f4(e['nrmse_validation_after'])} |")
+        L += ["", f"Loop time {j['seconds']:.1f} s. Full report: [{d}/report.md]({d}/report.md).", "",
+              f"![force-velocity before and after]({d}/force_velocity.png)", ""]
+        for p in j["plots"]["residuals"]:
+            L += [f"![residual]({d}/{Path(p).name})", ""]
+    if be:
+        L += ["## Benchmarks", "", f"LOLIMOT training, 2 inputs, 21 local models, {be['threads']} threads:", "",
+              "| N | seconds |", "|---|---|"]
+        for r in be["training"]:
+            L.append(f"| {r['n']} | {r['seconds']:.4f} |")
+        L.append("")
+        L.append(f"Time grows as N^{be['scaling_exponent']:.2f}.")
+        if nb:
+            L.append(f" The straightforward numpy implementation (scripts/lolimot_numpy.py) takes {nb['seconds']:.3f} s for N = {nb['n']}: "
+                     f"**{nb['seconds'] / be['training_seconds_50k']:.1f}×** slower than this trainer.")
+        q = be.get("quarter_car")
+        if q:
+            L += ["", f"Quarter car ({q['local_models']}-model damper): {q['internal_steps_per_second']:.3g} Newton-solved internal steps per second "
+                  f"(4 RK4 stages each), Newton iterations per solve mean {q['newton_mean']:.2f}, max {q['newton_max']}."]
+        L.append("")
+    text = "\n".join(L) + "\n"
+    tmp = out / ".report.md.tmp"
+    tmp.write_text(text)
+    tmp.replace(out / "report.md")
+
+
+if __name__ == "__main__":
+    main()

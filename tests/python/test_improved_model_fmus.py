@@ -1,0 +1,78 @@
+"""The identification loop's improved damper runs in both FMUs: a control-input effect becomes
+an FMU input, a length effect is computed by the quarter car."""
+import json
+import subprocess
+
+import numpy as np
+import pytest
+from fmpy import simulate_fmu
+
+
+@pytest.fixture(scope="module")
+def semiactive_params(loli, tmp_path_factory):
+    d = tmp_path_factory.mktemp("loop")
+    subprocess.run([loli, "rig", "--excitation", "random", "--duration", "40", "--seed", "3", "--effects", "semiactive",
+                    "-o", str(d / "rig.csv")], check=True, capture_output=True)
+    subprocess.run([loli, "loop", "--data", str(d / "rig.csv"), "--json", str(d / "loop.json"), "--report", str(d / "rep")],
+                   check=True, capture_output=True)
+    rep = json.loads((d / "loop.json").read_text())
+    assert rep["effects"][0]["signal"].startswith("u:lowpass(")
+    return rep["params"]
+
+
+def test_control_effect_is_an_input_of_the_damper_fmu(fmus, semiactive_params):
+    p = json.load(open(semiactive_params))
+    u_inputs = [i for i in p["inputs"] if i.get("fmu_input") == "u"]
+    assert len(u_inputs) == 1 and u_inputs[0]["name"].startswith("u:lowpass(")
+    t = np.linspace(0, 1, 1001)
+    res = {}
+    for level in [0.0, 2.0]:
+        sig = np.array([(ti, 0.2 * np.sin(2 * np.pi * 3 * ti), -0.2 * 6 * np.pi * np.cos(2 * np.pi * 3 * ti) * 0 + 0.0, level)
+                        for ti in t], dtype=[("time", float), ("v", float), ("a", float), ("u", float)])
+        res[level] = simulate_fmu(fmus["damper"], input=sig, stop_time=1.0, output_interval=0.001, output=["F"],
+                                  start_values={"parameterFile": semiactive_params})["F"]
+        assert np.all(np.isfinite(res[level]))
+    late = t[:len(res[0.0])] > 0.5
+    # The rig's valve forces scale with 1 + 0.5·u: a 2 V control roughly doubles the force.
+    ratio = np.abs(res[2.0][late]).mean() / np.abs(res[0.0][late]).mean()
+    assert 1.5 < ratio < 2.6, ratio
+
+
+def test_quarter_car_runs_the_improved_damper_with_its_control_input(fmus, semiactive_params):
+    # At full control the rig damper is 2.25x harder, and its identified dF/da reaches about
+    # -55 kg (the Maxwell lag c²/k_s grows with c²): with a 40 kg wheel 1 + mu*dF/da < 0 and the
+    # quarter car rightly refuses. A 120 kg (truck) wheel keeps the implicit equation well-posed.
+    with pytest.raises(Exception):
+        simulate_fmu(fmus["quarter_car"], stop_time=0.1, start_values={"parameterFile": semiactive_params})
+    out = {}
+    for level in [0.0, 2.0]:
+        t = np.linspace(0, 3, 31)
+        sig = np.array([(ti, level) for ti in t], dtype=[("time", float), ("u", float)])
+        r = simulate_fmu(fmus["quarter_car"], input=sig, stop_time=3.0, output_interval=0.001,
+                         start_values={"parameterFile": semiactive_params, "road_frequency": 5.0, "m1": 120.0},
+                         output=["l_dot", "F_d", "wellposedness_margin"])
+        for name in r.dtype.names:
+            assert np.all(np.isfinite(r[name])), name
+        out[level] = r
+    late = out[0.0]["time"] > 1.5
+    # A harder damper (u = 2) moves less: the relative velocity amplitude falls.
+    assert np.ptp(out[2.0]["l_dot"][late]) < 0.9 * np.ptp(out[0.0]["l_dot"][late])
+
+
+def test_length_effect_is_computed_by_the_quarter_car(fmus, loli, tmp_path):
+    subprocess.run([loli, "rig", "--excitation", "random", "--duration", "40", "--seed", "3", "--effects", "gas",
+                    "-o", str(tmp_path / "rig.csv")], check=True, capture_output=True)
+    subprocess.run([loli, "loop", "--data", str(tmp_path / "rig.csv"), "--json", str(tmp_path / "loop.json"),
+                    "--report", str(tmp_path / "rep")], check=True, capture_output=True)
+    rep = json.loads((tmp_path / "loop.json").read_text())
+    assert rep["final"]["inputs"][:3] == ["v", "a", "l"]
+    assert rep["final"]["nrmse_validation"] < 0.5 * rep["baseline"]["nrmse_validation"]
+    res = simulate_fmu(fmus["quarter_car"], stop_time=2.0, output_interval=0.001,
+                       start_values={"parameterFile": rep["params"]},
+                       output=["l", "F_d", "W_road", "E_stored", "E_damper"])
+    # Gas spring F = -(300 N - 4 N/mm·l): the force at rest is the preload, and it enters the
+    # static balance (energy still balances with F_d0·Δl).
+    assert res["F_d"][0] == pytest.approx(-300.0, abs=40.0)
+    W = res["W_road"][-1]
+    bal = W - (res["E_stored"][-1] + res["E_damper"][-1] - res["F_d"][0] * res["l"][-1])
+    assert abs(bal) <= 1e-6 * abs(W)
