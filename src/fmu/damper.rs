@@ -1,11 +1,11 @@
 //! The damper FMU: inputs v, a (and l, u, T where the parameter file uses them) → force F,
 //! with the exact partials dF/dv, dF/da and the dissipated energy.
 
-use super::{finite, load_damper, FmuModel, StepError};
+use super::{finite, DamperSource, FmuModel, StepError};
 use crate::features::{FeatureState, Raw};
 use crate::md::damper::{real, string};
 use crate::model::MAX_INPUTS;
-use crate::params::{Damper, ParamsFile};
+
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -23,9 +23,7 @@ struct Dyn {
 #[derive(Clone)]
 pub struct DamperFmu {
     resources: PathBuf,
-    parameter_file: String,
-    loaded_from: PathBuf,
-    damper: Damper,
+    src: DamperSource,
     iv: Option<usize>,
     ia: Option<usize>,
     d: Dyn,
@@ -34,19 +32,17 @@ pub struct DamperFmu {
 
 impl DamperFmu {
     pub fn new(resources: &Path) -> Result<Self, String> {
-        let (damper, from) = load_damper(resources, "").map_err(|e| e.to_string())?;
-        Ok(Self::with(resources.to_path_buf(), String::new(), from, damper))
+        Ok(Self::with(resources.to_path_buf(), DamperSource::load(resources, "")?))
     }
 
-    fn with(resources: PathBuf, parameter_file: String, loaded_from: PathBuf, damper: Damper) -> Self {
+    fn with(resources: PathBuf, src: DamperSource) -> Self {
+        let damper = &src.damper;
         let features = FeatureState::new(&damper.features, damper.fmu_ext.clone());
         let iv = damper.features.iter().position(|f| f.to_string() == "v");
         let ia = damper.features.iter().position(|f| f.to_string() == "a");
         DamperFmu {
             resources,
-            parameter_file,
-            loaded_from,
-            damper,
+            src,
             iv,
             ia,
             d: Dyn { t: 0.0, inputs: [0.0, 0.0, 0.0, 0.0, 20.0], features, warned_box: false },
@@ -62,17 +58,17 @@ impl DamperFmu {
     /// Model inputs, F and ∂F/∂(model input j).
     fn evaluate(&mut self) -> Result<(f64, [f64; MAX_INPUTS]), String> {
         let (ext, v, a, l, t) = self.raw();
-        let n = self.damper.n_inputs();
+        let n = self.src.damper.n_inputs();
         let mut x = [0.0; MAX_INPUTS];
         self.d.features.values(&Raw { t, v, a, l, ext: &ext }, &mut x[..n]);
         let mut g = [0.0; MAX_INPUTS];
-        let f = self.damper.model.eval_grad(&x[..n], &mut g[..n]);
+        let f = self.src.damper.model.eval_grad(&x[..n], &mut g[..n]);
         if !self.d.warned_box {
-            if let Some(j) = self.damper.model.first_outside(&x[..n]) {
+            if let Some(j) = self.src.damper.model.first_outside(&x[..n]) {
                 self.d.warned_box = true;
                 self.warnings.push(format!(
                     "damper input {} = {} at t = {} s is outside the training box [{}, {}]: the model extrapolates linearly (reported once)",
-                    self.damper.features[j], x[j], t, self.damper.model.lo()[j], self.damper.model.hi()[j]
+                    self.src.damper.features[j], x[j], t, self.src.damper.model.lo()[j], self.src.damper.model.hi()[j]
                 ));
             }
         }
@@ -86,13 +82,13 @@ impl DamperFmu {
     fn d_f_d_input(&mut self, k: usize) -> Result<f64, String> {
         let (_, g) = self.evaluate()?;
         let mut s = 0.0;
-        for (j, f) in self.damper.features.iter().enumerate() {
+        for (j, f) in self.src.damper.features.iter().enumerate() {
             if f.transform != crate::features::Transform::Raw {
                 continue;
             }
             let hit = match (&f.base, k) {
                 (crate::features::Base::V, 0) | (crate::features::Base::A, 1) | (crate::features::Base::L, 2) => true,
-                (crate::features::Base::External(_), 3 | 4) => self.damper.fmu_ext[j] == Some(k - 3),
+                (crate::features::Base::External(_), 3 | 4) => self.src.damper.fmu_ext[j] == Some(k - 3),
                 _ => false,
             };
             if hit {
@@ -132,16 +128,16 @@ impl FmuModel for DamperFmu {
         if vr != string::PARAMETER_FILE {
             return Err(format!("no String variable with value reference {vr}"));
         }
-        let (damper, from) = load_damper(&self.resources, value).map_err(|e| format!("parameterFile: {e}"))?;
+        let src = DamperSource::load(&self.resources, value)?;
         let inputs = self.d.inputs;
-        *self = Self::with(self.resources.clone(), value.to_string(), from, damper);
+        *self = Self::with(self.resources.clone(), src);
         self.d.inputs = inputs;
         Ok(())
     }
 
     fn get_string(&mut self, vr: u32) -> Result<String, String> {
         if vr == string::PARAMETER_FILE {
-            Ok(self.parameter_file.clone())
+            Ok(self.src.parameter_file.clone())
         } else {
             Err(format!("no String variable with value reference {vr}"))
         }
@@ -152,11 +148,11 @@ impl FmuModel for DamperFmu {
     }
 
     fn exit_initialization(&mut self) -> Result<Vec<String>, String> {
-        let m = &self.damper.model;
+        let m = &self.src.damper.model;
         Ok(vec![format!(
             "damper model from {}: inputs [{}], {} local models",
-            self.loaded_from.display(),
-            self.damper.features.iter().map(|f| f.to_string()).collect::<Vec<_>>().join(", "),
+            self.src.loaded_from.display(),
+            self.src.damper.features.iter().map(|f| f.to_string()).collect::<Vec<_>>().join(", "),
             m.n_models()
         )])
     }
@@ -207,22 +203,12 @@ impl FmuModel for DamperFmu {
     }
 
     fn serialize(&self) -> serde_json::Value {
-        serde_json::json!({
-            "parameter_file": self.parameter_file,
-            "loaded_from": self.loaded_from,
-            "params": self.damper.file,
-            "dyn": self.d,
-        })
+        serde_json::json!({"damper": self.src.to_json(), "dyn": self.d})
     }
 
     fn deserialize(&mut self, v: &serde_json::Value) -> Result<(), String> {
-        let bad = |e: serde_json::Error| format!("serialized damper state: {e}");
-        let file: ParamsFile = serde_json::from_value(v["params"].clone()).map_err(bad)?;
-        let from: PathBuf = serde_json::from_value(v["loaded_from"].clone()).map_err(bad)?;
-        let pf: String = serde_json::from_value(v["parameter_file"].clone()).map_err(bad)?;
-        let d: Dyn = serde_json::from_value(v["dyn"].clone()).map_err(bad)?;
-        let damper = file.to_damper(&from).map_err(|e| e.to_string())?;
-        *self = Self::with(self.resources.clone(), pf, from, damper);
+        let d: Dyn = serde_json::from_value(v["dyn"].clone()).map_err(|e| format!("serialized damper state: {e}"))?;
+        *self = Self::with(self.resources.clone(), DamperSource::from_json(&v["damper"])?);
         self.d = d;
         Ok(())
     }

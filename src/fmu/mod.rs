@@ -96,6 +96,41 @@ pub fn uri_to_path(uri: &str) -> Option<PathBuf> {
     Some(PathBuf::from(trimmed))
 }
 
+/// The damper an FMU uses: the `parameterFile` value, where it was read from, the checked model.
+#[derive(Clone)]
+pub struct DamperSource {
+    pub parameter_file: String,
+    pub loaded_from: PathBuf,
+    pub damper: Damper,
+}
+
+impl DamperSource {
+    /// The `parameterFile` value `value` (empty: the packed default in `resources`).
+    pub fn load(resources: &Path, value: &str) -> Result<Self, String> {
+        let (damper, loaded_from) = load_damper(resources, value).map_err(|e| {
+            if value.is_empty() {
+                e.to_string()
+            } else {
+                format!("parameterFile: {e}")
+            }
+        })?;
+        Ok(DamperSource { parameter_file: value.to_string(), loaded_from, damper })
+    }
+
+    pub fn to_json(&self) -> serde_json::Value {
+        serde_json::json!({"parameter_file": self.parameter_file, "loaded_from": self.loaded_from, "params": self.damper.file})
+    }
+
+    pub fn from_json(v: &serde_json::Value) -> Result<Self, String> {
+        let bad = |e: serde_json::Error| format!("serialized damper: {e}");
+        let file: crate::params::ParamsFile = serde_json::from_value(v["params"].clone()).map_err(bad)?;
+        let loaded_from: PathBuf = serde_json::from_value(v["loaded_from"].clone()).map_err(bad)?;
+        let parameter_file: String = serde_json::from_value(v["parameter_file"].clone()).map_err(bad)?;
+        let damper = file.to_damper(&loaded_from).map_err(|e| e.to_string())?;
+        Ok(DamperSource { parameter_file, loaded_from, damper })
+    }
+}
+
 /// Rejects NaN and infinity in an input, naming it.
 pub fn finite(name: &str, v: f64) -> Result<f64, String> {
     if v.is_finite() {

@@ -1,9 +1,8 @@
 //! The quarter-car FMU: road in, body and wheel motion out; the LOLI damper's implicit
 //! acceleration is solved inside.
 
-use super::{finite, load_damper, FmuModel, StepError};
+use super::{finite, DamperSource, FmuModel, StepError};
 use crate::md::quarter_car::{integer, real, string};
-use crate::params::{Damper, ParamsFile};
 use crate::quarter_car::{QcOutputs, QcParams, QcState, QuarterCar, RoadKind, EDAMP, WROAD};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -18,9 +17,7 @@ struct Inputs {
 #[derive(Clone)]
 pub struct QuarterCarFmu {
     resources: PathBuf,
-    parameter_file: String,
-    loaded_from: PathBuf,
-    damper: Damper,
+    src: DamperSource,
     p: QcParams,
     road_code: i32,
     start_time: f64,
@@ -33,12 +30,9 @@ pub struct QuarterCarFmu {
 
 impl QuarterCarFmu {
     pub fn new(resources: &Path) -> Result<Self, String> {
-        let (damper, from) = load_damper(resources, "").map_err(|e| e.to_string())?;
         Ok(QuarterCarFmu {
             resources: resources.to_path_buf(),
-            parameter_file: String::new(),
-            loaded_from: from,
-            damper,
+            src: DamperSource::load(resources, "")?,
             p: QcParams::default(),
             road_code: 1,
             start_time: 0.0,
@@ -55,7 +49,7 @@ impl QuarterCarFmu {
         let mut p = self.p.clone();
         p.road = RoadKind::from_code(self.road_code)
             .ok_or_else(|| format!("parameter road = {} must be 0 (external), 1 (harmonic), 2 (ISO 8608) or 3 (bump)", self.road_code))?;
-        let mut qc = QuarterCar::new(p, self.damper.clone()).map_err(|e| e.to_string())?;
+        let mut qc = QuarterCar::new(p, self.src.damper.clone()).map_err(|e| e.to_string())?;
         qc.state.t = self.start_time;
         qc.state.z0_ext = self.inputs.z0;
         qc.state.ext = [self.inputs.u, self.inputs.temp];
@@ -105,8 +99,8 @@ impl QuarterCarFmu {
         }
         let Some(qc) = &self.qc else { return };
         let Some(o) = self.cache else { return };
-        let m = &self.damper.model;
-        for (j, f) in self.damper.features.iter().enumerate() {
+        let m = &self.src.damper.model;
+        for (j, f) in self.src.damper.features.iter().enumerate() {
             let x = match f.to_string().as_str() {
                 "v" => o.l_dot,
                 "a" => o.l_ddot,
@@ -221,10 +215,7 @@ impl FmuModel for QuarterCarFmu {
         if vr != string::PARAMETER_FILE {
             return Err(format!("no String variable with value reference {vr}"));
         }
-        let (damper, from) = load_damper(&self.resources, value).map_err(|e| format!("parameterFile: {e}"))?;
-        self.damper = damper;
-        self.loaded_from = from;
-        self.parameter_file = value.to_string();
+        self.src = DamperSource::load(&self.resources, value)?;
         self.qc = None;
         self.cache = None;
         self.warned_box = false;
@@ -233,7 +224,7 @@ impl FmuModel for QuarterCarFmu {
 
     fn get_string(&mut self, vr: u32) -> Result<String, String> {
         if vr == string::PARAMETER_FILE {
-            Ok(self.parameter_file.clone())
+            Ok(self.src.parameter_file.clone())
         } else {
             Err(format!("no String variable with value reference {vr}"))
         }
@@ -250,9 +241,9 @@ impl FmuModel for QuarterCarFmu {
         let margin = qc.check_well_posed().map_err(|e| e.to_string())?;
         let note = format!(
             "damper model from {} ({} local models, inputs [{}]); well-posedness margin min(1 + mu*dF/da) = {margin:.4} over the model's box for m1 = {} kg, m2 = {} kg",
-            self.loaded_from.display(),
-            self.damper.model.n_models(),
-            self.damper.features.iter().map(|f| f.to_string()).collect::<Vec<_>>().join(", "),
+            self.src.loaded_from.display(),
+            self.src.damper.model.n_models(),
+            self.src.damper.features.iter().map(|f| f.to_string()).collect::<Vec<_>>().join(", "),
             qc.p.m1,
             qc.p.m2
         );
@@ -285,9 +276,7 @@ impl FmuModel for QuarterCarFmu {
 
     fn serialize(&self) -> serde_json::Value {
         serde_json::json!({
-            "parameter_file": self.parameter_file,
-            "loaded_from": self.loaded_from,
-            "params": self.damper.file,
+            "damper": self.src.to_json(),
             "qc_params": self.p,
             "road_code": self.road_code,
             "start_time": self.start_time,
@@ -299,11 +288,7 @@ impl FmuModel for QuarterCarFmu {
 
     fn deserialize(&mut self, v: &serde_json::Value) -> Result<(), String> {
         let bad = |e: serde_json::Error| format!("serialized quarter-car state: {e}");
-        let file: ParamsFile = serde_json::from_value(v["params"].clone()).map_err(bad)?;
-        let from: PathBuf = serde_json::from_value(v["loaded_from"].clone()).map_err(bad)?;
-        self.damper = file.to_damper(&from).map_err(|e| e.to_string())?;
-        self.loaded_from = from;
-        self.parameter_file = serde_json::from_value(v["parameter_file"].clone()).map_err(bad)?;
+        self.src = DamperSource::from_json(&v["damper"])?;
         self.p = serde_json::from_value(v["qc_params"].clone()).map_err(bad)?;
         self.road_code = serde_json::from_value(v["road_code"].clone()).map_err(bad)?;
         self.start_time = serde_json::from_value(v["start_time"].clone()).map_err(bad)?;
