@@ -16,8 +16,8 @@
 //! A split is refused when a new model would have fewer effective points (Σ Φ) than parameters.
 //!
 //! Speed: the validity sum S and the weighted output Σ μ ŷ of all models are cached per point, so
-//! a trial split only computes the two new Gaussians; points where the parent's validity is below
-//! 1e-12 are skipped in a trial (the children's validity there is smaller still, see `ACTIVE`).
+//! a trial split only computes the two new Gaussians, in branch-free passes over the points that
+//! the compiler vectorizes; the chosen split's validities are kept, not recomputed.
 
 use crate::model::{LocalModel, LoliModel, MAX_INPUTS};
 use nalgebra::{DMatrix, DVector};
@@ -208,14 +208,25 @@ pub fn predict(model: &LoliModel, x: &[&[f64]]) -> Vec<f64> {
         .collect()
 }
 
-/// Validity below this fraction of S is neglected (set to zero) in splits.
-const ACTIVE: f64 = 1e-12;
+/// Σ a·b with four partial sums, so it vectorizes.
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let mut acc = [0.0; 4];
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for i in 0..4 {
+            acc[i] += x[i] * y[i];
+        }
+    }
+    let tail: f64 = ra.iter().zip(rb).map(|(x, y)| x * y).sum();
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+}
 
 /// exp(x) for x ≤ 0 by range reduction and a degree-13 Taylor polynomial (relative error
 /// < 2e-16 on |r| ≤ ln2/2); branch-free so the point loops vectorize. Underflows to 0 below −700.
 #[inline(always)]
 fn exp_neg(x: f64) -> f64 {
-    let x = x.max(-700.0);
+    let x = if x < -700.0 { -700.0 } else { x };
     // Round to nearest by the 1.5·2^52 trick: an add and a subtract, no libm call.
     const MAGIC: f64 = 6_755_399_441_055_744.0;
     let k = (x * std::f64::consts::LOG2_E + MAGIC) - MAGIC;
@@ -225,8 +236,9 @@ fn exp_neg(x: f64) -> f64 {
     for c in [1.0 / 479_001_600.0, 1.0 / 39_916_800.0, 1.0 / 3_628_800.0, 1.0 / 362_880.0, 1.0 / 40_320.0, 1.0 / 5_040.0, 1.0 / 720.0, 1.0 / 120.0, 1.0 / 24.0, 1.0 / 6.0, 0.5, 1.0, 1.0] {
         p = p * r + c;
     }
-    // 2^k by building the exponent bits (k ≥ −1010 here).
-    p * f64::from_bits(((k as i64 + 1023) as u64) << 52)
+    // 2^k from the exponent bits; k sits in the low mantissa bits of k + MAGIC (k ≥ −1010).
+    let bits = (k + MAGIC).to_bits().wrapping_sub(MAGIC.to_bits()).wrapping_add(1023);
+    p * f64::from_bits(bits << 52)
 }
 
 #[derive(Debug, Clone)]
@@ -347,8 +359,9 @@ impl<'a> Trainer<'a> {
         }
     }
 
-    /// The loss, the two new leaves and their validities (zero where the parent's validity is
-    /// negligible: the children's is smaller still there, since they are narrower and closer).
+    /// The loss, the two new leaves and their validities. Three branch-free passes over the
+    /// points (validities and weights; one normal-equation accumulation per child, small
+    /// enough to stay in registers; the loss), so the compiler can vectorize them.
     #[allow(clippy::too_many_arguments)]
     fn try_split_n<const D: usize, const P: usize>(
         &self,
@@ -356,8 +369,8 @@ impl<'a> Trainer<'a> {
         mu_p: &[f64],
         s: &[f64],
         num: &[f64],
-        err2: &[f64],
-        total_err2: f64,
+        _err2: &[f64],
+        _total_err2: f64,
         dim: usize,
     ) -> Option<Trial> {
         debug_assert_eq!(D, self.d);
@@ -372,29 +385,16 @@ impl<'a> Trainer<'a> {
         let (ca, cb) = (arr(ca), arr(cb));
         let ia: [f64; D] = arr(sa.iter().map(|s| 0.5 / (s * s)).collect());
         let ib: [f64; D] = arr(sb.iter().map(|s| 0.5 / (s * s)).collect());
-        let (lo, hi) = (arr(leaf.lo.clone()), arr(leaf.hi.clone()));
         let n_all = self.n;
+        let zs = &self.z[..n_all * D];
+        let y = &self.y[..n_all];
+        let (mu_p, s, num) = (&mu_p[..n_all], &s[..n_all], &num[..n_all]);
         let mut mu_a = vec![0.0; n_all];
         let mut mu_b = vec![0.0; n_all];
-        let mut active = Vec::with_capacity(n_all);
-        // Upper triangles of the weighted normal equations and right-hand sides.
-        let mut ga = [[0.0; P]; P];
-        let mut gb = [[0.0; P]; P];
-        let mut ra = [0.0; P];
-        let mut rb = [0.0; P];
-        let (mut swa, mut swb) = (0.0, 0.0);
-        let zs = &self.z;
+        let mut wa = vec![0.0; n_all];
+        let mut wb = vec![0.0; n_all];
         for n in 0..n_all {
-            let z: &[f64; D] = zs[n * D..(n + 1) * D].try_into().unwrap();
-            if mu_p[n] < ACTIVE * s[n] {
-                let mut inside = true;
-                for j in 0..D {
-                    inside &= z[j] >= lo[j] && z[j] <= hi[j];
-                }
-                if !inside {
-                    continue;
-                }
-            }
+            let z = &zs[n * D..n * D + D];
             let (mut ea, mut eb) = (0.0, 0.0);
             for j in 0..D {
                 let da = z[j] - ca[j];
@@ -403,31 +403,30 @@ impl<'a> Trainer<'a> {
                 eb += db * db * ib[j];
             }
             let (ma, mb) = (exp_neg(-ea), exp_neg(-eb));
+            let inv = 1.0 / (s[n] - mu_p[n] + ma + mb);
             mu_a[n] = ma;
             mu_b[n] = mb;
-            let inv = 1.0 / (s[n] - mu_p[n] + ma + mb);
-            let (wa, wb) = (ma * inv, mb * inv);
-            let y = self.y[n];
-            let mut x = [1.0; P];
-            x[1..].copy_from_slice(z);
-            swa += wa;
-            swb += wb;
-            for r in 0..P {
-                let (xa, xb) = (wa * x[r], wb * x[r]);
-                ra[r] += xa * y;
-                rb[r] += xb * y;
-                for c in r..P {
-                    ga[r][c] += xa * x[c];
-                    gb[r][c] += xb * x[c];
+            wa[n] = ma * inv;
+            wb[n] = mb * inv;
+        }
+        let accumulate = |w: &[f64]| -> Gram {
+            let mut g = [[0.0; P]; P];
+            let mut r = [0.0; P];
+            let mut sw = 0.0;
+            for n in 0..n_all {
+                let z = &zs[n * D..n * D + D];
+                let wn = w[n];
+                let mut x = [1.0; P];
+                x[1..].copy_from_slice(z);
+                sw += wn;
+                for i in 0..P {
+                    let xi = wn * x[i];
+                    r[i] += xi * y[n];
+                    for j in i..P {
+                        g[i][j] += xi * x[j];
+                    }
                 }
             }
-            active.push(n as u32);
-        }
-        let need = P as f64;
-        if swa < need || swb < need {
-            return None;
-        }
-        let gram = |g: &[[f64; P]; P], r: &[f64; P], sw: f64| {
             let mut out = Gram::new(D);
             for i in 0..P {
                 out.r[i] = r[i];
@@ -438,30 +437,30 @@ impl<'a> Trainer<'a> {
             out.sw = sw;
             out
         };
-        a.w = gram(&ga, &ra, swa).solve(self.ridge);
-        b.w = gram(&gb, &rb, swb).solve(self.ridge);
-        let (wa, wb, wp): ([f64; P], [f64; P], [f64; P]) =
-            (a.w.clone().try_into().unwrap(), b.w.clone().try_into().unwrap(), leaf.w.clone().try_into().unwrap());
-        let local = |w: &[f64; P], z: &[f64; D]| {
-            let mut y = w[0];
-            for j in 0..D {
-                y += w[j + 1] * z[j];
-            }
-            y
-        };
-        // Loss: old squared errors everywhere, replaced on the active points.
-        let mut loss = 0.0;
-        let mut old_active = 0.0;
-        for &n in &active {
-            let n = n as usize;
-            let z: &[f64; D] = zs[n * D..(n + 1) * D].try_into().unwrap();
-            let (ma, mb) = (mu_a[n], mu_b[n]);
-            let sn = s[n] - mu_p[n] + ma + mb;
-            let yhat = (num[n] - mu_p[n] * local(&wp, z) + ma * local(&wa, z) + mb * local(&wb, z)) / sn;
-            loss += (self.y[n] - yhat).powi(2);
-            old_active += err2[n];
+        let (ga, gb) = (accumulate(&wa), accumulate(&wb));
+        let need = P as f64;
+        if ga.sw < need || gb.sw < need {
+            return None;
         }
-        Some(Trial { loss: loss + (total_err2 - old_active), leaves: [a, b], mus: [mu_a, mu_b] })
+        a.w = ga.solve(self.ridge);
+        b.w = gb.solve(self.ridge);
+        let (va, vb, vp): ([f64; P], [f64; P], [f64; P]) =
+            (a.w.clone().try_into().unwrap(), b.w.clone().try_into().unwrap(), leaf.w.clone().try_into().unwrap());
+        let mut loss = 0.0;
+        for n in 0..n_all {
+            let z = &zs[n * D..n * D + D];
+            let (mut ya, mut yb, mut yp) = (va[0], vb[0], vp[0]);
+            for j in 0..D {
+                ya += va[j + 1] * z[j];
+                yb += vb[j + 1] * z[j];
+                yp += vp[j + 1] * z[j];
+            }
+            let (ma, mb) = (mu_a[n], mu_b[n]);
+            let yhat = (num[n] - mu_p[n] * yp + ma * ya + mb * yb) / (s[n] - mu_p[n] + ma + mb);
+            let e = y[n] - yhat;
+            loss += e * e;
+        }
+        Some(Trial { loss, leaves: [a, b], mus: [mu_a, mu_b] })
     }
 }
 
@@ -591,7 +590,7 @@ impl ValidLolimotParams {
             let local_loss: Vec<f64> = leaves
                 .par_iter()
                 .zip(mus.par_iter())
-                .map(|(leaf, mu)| if leaf.splittable { mu.iter().zip(&w).map(|(m, w)| m * w).sum() } else { -1.0 })
+                .map(|(leaf, mu)| if leaf.splittable { dot(mu, &w) } else { -1.0 })
                 .collect();
             let total_err2: f64 = err2.iter().sum();
             let worst = local_loss
