@@ -57,7 +57,8 @@ def lolimot(X, y, max_models=21, k=1 / 3):
     MU = np.array(mus)
     PHI = MU / MU.sum(0)
     yhat = (PHI * (np.array(W) @ A.T)).sum(0)
-    return np.sqrt(np.mean((y - yhat) ** 2) / np.var(y))
+    centres = np.array([0.5 * (b[0] + b[1]) for b in boxes])
+    return np.sqrt(np.mean((y - yhat) ** 2) / np.var(y)), centres
 
 
 def main():
@@ -74,7 +75,7 @@ def main():
     times = []
     for _ in range(3):
         t0 = time.perf_counter()
-        e = lolimot(X, F)
+        e, _ = lolimot(X, F)
         times.append(time.perf_counter() - t0)
     out = {"n": a.n, "seconds": sorted(times)[1], "nrmse": float(e)}
     print(json.dumps(out))
