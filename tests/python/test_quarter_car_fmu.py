@@ -232,3 +232,23 @@ def test_libcosim_runs_the_quarter_car(fmus):
     z1, z2 = obs.last_real_values(idx, [100, 101])
     assert z2 == pytest.approx(ref["z2"][-1], rel=1e-9, abs=1e-12)
     assert z1 == pytest.approx(ref["z1"][-1], rel=1e-9, abs=1e-12)
+
+
+def test_built_in_roads_bump_and_iso8608(fmus):
+    bump = simulate_fmu(fmus["quarter_car"], stop_time=1.5, output_interval=0.001,
+                        start_values={"road": 3, "road_amplitude": 0.02, "vehicle_speed": 10.0, "bump_length": 1.0,
+                                      "bump_start": 0.5}, output=["z0_road", "z2", "F_d"])
+    t, z0 = bump["time"], bump["z0_road"]
+    assert np.all(z0[t < 0.5] == 0) and np.all(z0[t > 0.6 + 1e-9] == 0)
+    assert z0.max() == pytest.approx(0.02, rel=1e-3)
+    assert t[np.argmax(z0)] == pytest.approx(0.55, abs=1e-3)  # crest at half the bump duration
+    assert np.abs(bump["z2"]).max() > 0.005, "the body feels the bump"
+    rms = {}
+    for cls in [3, 4]:
+        iso = simulate_fmu(fmus["quarter_car"], stop_time=8.0, output_interval=0.002,
+                           start_values={"road": 2, "road_class": cls, "vehicle_speed": 20.0}, output=["z0_road", "z2"])
+        assert np.all(np.isfinite(iso["z2"]))
+        rms[cls] = np.std(iso["z0_road"])
+    # ISO 8608: each class step multiplies the displacement PSD by 4, the RMS by 2.
+    assert rms[4] / rms[3] == pytest.approx(2.0, rel=1e-6)
+    assert 0.002 < rms[3] < 0.05
