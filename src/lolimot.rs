@@ -209,6 +209,7 @@ pub fn predict(model: &LoliModel, x: &[&[f64]]) -> Vec<f64> {
 }
 
 /// Σ a·b with four partial sums, so it vectorizes.
+#[multiversion::multiversion(targets("x86_64+avx2+fma"))]
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     let mut acc = [0.0; 4];
     let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
@@ -393,40 +394,9 @@ impl<'a> Trainer<'a> {
         let mut mu_b = vec![0.0; n_all];
         let mut wa = vec![0.0; n_all];
         let mut wb = vec![0.0; n_all];
-        for n in 0..n_all {
-            let z = &zs[n * D..n * D + D];
-            let (mut ea, mut eb) = (0.0, 0.0);
-            for j in 0..D {
-                let da = z[j] - ca[j];
-                let db = z[j] - cb[j];
-                ea += da * da * ia[j];
-                eb += db * db * ib[j];
-            }
-            let (ma, mb) = (exp_neg(-ea), exp_neg(-eb));
-            let inv = 1.0 / (s[n] - mu_p[n] + ma + mb);
-            mu_a[n] = ma;
-            mu_b[n] = mb;
-            wa[n] = ma * inv;
-            wb[n] = mb * inv;
-        }
+        child_validities::<D>(zs, mu_p, s, &ca, &cb, &ia, &ib, &mut mu_a, &mut mu_b, &mut wa, &mut wb);
         let accumulate = |w: &[f64]| -> Gram {
-            let mut g = [[0.0; P]; P];
-            let mut r = [0.0; P];
-            let mut sw = 0.0;
-            for n in 0..n_all {
-                let z = &zs[n * D..n * D + D];
-                let wn = w[n];
-                let mut x = [1.0; P];
-                x[1..].copy_from_slice(z);
-                sw += wn;
-                for i in 0..P {
-                    let xi = wn * x[i];
-                    r[i] += xi * y[n];
-                    for j in i..P {
-                        g[i][j] += xi * x[j];
-                    }
-                }
-            }
+            let (g, r, sw) = normal_equations::<D, P>(zs, y, w);
             let mut out = Gram::new(D);
             for i in 0..P {
                 out.r[i] = r[i];
@@ -446,21 +416,154 @@ impl<'a> Trainer<'a> {
         b.w = gb.solve(self.ridge);
         let (va, vb, vp): ([f64; P], [f64; P], [f64; P]) =
             (a.w.clone().try_into().unwrap(), b.w.clone().try_into().unwrap(), leaf.w.clone().try_into().unwrap());
-        let mut loss = 0.0;
-        for n in 0..n_all {
-            let z = &zs[n * D..n * D + D];
-            let (mut ya, mut yb, mut yp) = (va[0], vb[0], vp[0]);
-            for j in 0..D {
-                ya += va[j + 1] * z[j];
-                yb += vb[j + 1] * z[j];
-                yp += vp[j + 1] * z[j];
-            }
-            let (ma, mb) = (mu_a[n], mu_b[n]);
-            let yhat = (num[n] - mu_p[n] * yp + ma * ya + mb * yb) / (s[n] - mu_p[n] + ma + mb);
-            let e = y[n] - yhat;
-            loss += e * e;
-        }
+        let loss = trial_loss::<D, P>(zs, y, mu_p, s, num, &mu_a, &mu_b, &va, &vb, &vp);
         Some(Trial { loss, leaves: [a, b], mus: [mu_a, mu_b] })
+    }
+}
+
+// The point loops of a trial split, compiled for AVX2+FMA too and picked at run time
+// (multiversion): the same arithmetic, wider vectors where the CPU has them.
+
+#[allow(clippy::too_many_arguments)]
+#[multiversion::multiversion(targets("x86_64+avx2+fma"))]
+fn child_validities<const D: usize>(
+    zs: &[f64],
+    mu_p: &[f64],
+    s: &[f64],
+    ca: &[f64; D],
+    cb: &[f64; D],
+    ia: &[f64; D],
+    ib: &[f64; D],
+    mu_a: &mut [f64],
+    mu_b: &mut [f64],
+    wa: &mut [f64],
+    wb: &mut [f64],
+) {
+    let n_all = s.len();
+    for n in 0..n_all {
+        let z = &zs[n * D..n * D + D];
+        let (mut ea, mut eb) = (0.0, 0.0);
+        for j in 0..D {
+            let da = z[j] - ca[j];
+            let db = z[j] - cb[j];
+            ea += da * da * ia[j];
+            eb += db * db * ib[j];
+        }
+        let (ma, mb) = (exp_neg(-ea), exp_neg(-eb));
+        let inv = 1.0 / (s[n] - mu_p[n] + ma + mb);
+        mu_a[n] = ma;
+        mu_b[n] = mb;
+        wa[n] = ma * inv;
+        wb[n] = mb * inv;
+    }
+}
+
+#[multiversion::multiversion(targets("x86_64+avx2+fma"))]
+fn normal_equations<const D: usize, const P: usize>(zs: &[f64], y: &[f64], w: &[f64]) -> ([[f64; P]; P], [f64; P], f64) {
+    // Four interleaved partial sums per entry, so the reduction vectorizes across points.
+    const L: usize = 4;
+    let mut g = [[[0.0; L]; P]; P];
+    let mut r = [[0.0; L]; P];
+    let mut sw = [0.0; L];
+    let n = y.len();
+    let full = n / L * L;
+    for base in (0..full).step_by(L) {
+        for l in 0..L {
+            let k = base + l;
+            let z = &zs[k * D..k * D + D];
+            let wk = w[k];
+            let mut x = [1.0; P];
+            x[1..].copy_from_slice(z);
+            sw[l] += wk;
+            for i in 0..P {
+                let xi = wk * x[i];
+                r[i][l] += xi * y[k];
+                for j in i..P {
+                    g[i][j][l] += xi * x[j];
+                }
+            }
+        }
+    }
+    let mut go = [[0.0; P]; P];
+    let mut ro = [0.0; P];
+    let mut swo = sw.iter().sum::<f64>();
+    for i in 0..P {
+        ro[i] = r[i].iter().sum();
+        for j in i..P {
+            go[i][j] = g[i][j].iter().sum();
+        }
+    }
+    for k in full..n {
+        let z = &zs[k * D..k * D + D];
+        let wk = w[k];
+        let mut x = [1.0; P];
+        x[1..].copy_from_slice(z);
+        swo += wk;
+        for i in 0..P {
+            let xi = wk * x[i];
+            ro[i] += xi * y[k];
+            for j in i..P {
+                go[i][j] += xi * x[j];
+            }
+        }
+    }
+    (go, ro, swo)
+}
+
+#[allow(clippy::too_many_arguments)]
+#[multiversion::multiversion(targets("x86_64+avx2+fma"))]
+fn trial_loss<const D: usize, const P: usize>(
+    zs: &[f64],
+    y: &[f64],
+    mu_p: &[f64],
+    s: &[f64],
+    num: &[f64],
+    mu_a: &[f64],
+    mu_b: &[f64],
+    va: &[f64; P],
+    vb: &[f64; P],
+    vp: &[f64; P],
+) -> f64 {
+    let err = |n: usize| {
+        let z = &zs[n * D..n * D + D];
+        let (mut ya, mut yb, mut yp) = (va[0], vb[0], vp[0]);
+        for j in 0..D {
+            ya += va[j + 1] * z[j];
+            yb += vb[j + 1] * z[j];
+            yp += vp[j + 1] * z[j];
+        }
+        let (ma, mb) = (mu_a[n], mu_b[n]);
+        let yhat = (num[n] - mu_p[n] * yp + ma * ya + mb * yb) / (s[n] - mu_p[n] + ma + mb);
+        let e = y[n] - yhat;
+        e * e
+    };
+    let mut acc = [0.0; 4];
+    let full = y.len() / 4 * 4;
+    for base in (0..full).step_by(4) {
+        for l in 0..4 {
+            acc[l] += err(base + l);
+        }
+    }
+    let tail: f64 = (full..y.len()).map(err).sum();
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+}
+
+/// After a split: S += μ_a + μ_b − μ_p, Σμŷ likewise, and the new squared errors.
+#[allow(clippy::too_many_arguments)]
+#[multiversion::multiversion(targets("x86_64+avx2+fma"))]
+fn update_sums(zs: &[f64], d: usize, y: &[f64], mu: [&[f64]; 3], w: [&[f64]; 3], s: &mut [f64], num: &mut [f64], e2: &mut [f64]) {
+    let local = |w: &[f64], z: &[f64]| {
+        let mut v = w[0];
+        for j in 0..z.len() {
+            v += w[j + 1] * z[j];
+        }
+        v
+    };
+    for k in 0..y.len() {
+        let z = &zs[k * d..k * d + d];
+        s[k] += mu[0][k] + mu[1][k] - mu[2][k];
+        num[k] += mu[0][k] * local(w[0], z) + mu[1][k] * local(w[1], z) - mu[2][k] * local(w[2], z);
+        e2[k] = (y[k] - num[k] / s[k]).powi(2);
     }
 }
 
@@ -611,12 +714,20 @@ impl ValidLolimotParams {
             // Only the parent and its two children change: update the per-point sums.
             {
                 let (parent, mu_p) = (&leaves[worst], &mus[worst]);
-                s.par_iter_mut().zip(num.par_iter_mut()).zip(err2.par_iter_mut()).enumerate().with_min_len(4096).for_each(
-                    |(k, ((s, num), e2))| {
-                        let z = tr.row(k);
-                        *s += mu_a[k] + mu_b[k] - mu_p[k];
-                        *num += mu_a[k] * Trainer::local(&a.w, z) + mu_b[k] * Trainer::local(&b.w, z) - mu_p[k] * Trainer::local(&parent.w, z);
-                        *e2 = (data.y[k] - *num / *s).powi(2);
+                const CH: usize = 8192;
+                s.par_chunks_mut(CH).zip(num.par_chunks_mut(CH)).zip(err2.par_chunks_mut(CH)).enumerate().for_each(
+                    |(c, ((s, num), e2))| {
+                        let r = c * CH..c * CH + s.len();
+                        update_sums(
+                            &tr.z[r.start * d..r.end * d],
+                            d,
+                            &data.y[r.clone()],
+                            [&mu_a[r.clone()], &mu_b[r.clone()], &mu_p[r.clone()]],
+                            [&a.w, &b.w, &parent.w],
+                            s,
+                            num,
+                            e2,
+                        );
                     },
                 );
             }
