@@ -284,7 +284,7 @@ pub fn run(data: &Prepared, validate: Option<&Prepared>, opts: &LoopOptions, dir
     let fit = |features: &[Feature]| train(&d.split(features), features, &params, |_| {});
     let baseline = fit(&features)?;
     let base_val = baseline.nrmse_validation.unwrap_or(f64::NAN);
-    let mut current = baseline;
+    let mut current = baseline.clone();
     let mut history = vec![(features.clone(), current.nrmse_train, base_val)];
     let mut effects = Vec::new();
     let mut first_round: Vec<Candidate> = Vec::new();
@@ -362,7 +362,7 @@ pub fn run(data: &Prepared, validate: Option<&Prepared>, opts: &LoopOptions, dir
     current.params_file(prov).save(&params_path)?;
     let baseline_features = vec![Feature::raw(Base::V), Feature::raw(Base::A)];
     let loops_plot = dir.join("force_velocity.png");
-    plot_loops(&d, &baseline_features, &history[0], &features, &current, &loops_plot)?;
+    plot_loops(&d, &baseline_features, &baseline, &features, &current, &loops_plot)?;
     let seconds = start.elapsed().as_secs_f64();
     let json = serde_json::json!({
         "data": data.source,
@@ -469,14 +469,11 @@ fn plot_residual(
 fn plot_loops(
     d: &Data,
     bf: &[Feature],
-    _b: &(Vec<Feature>, f64, f64),
+    base: &crate::pipeline::Trained,
     af: &[Feature],
     after: &crate::pipeline::Trained,
     path: &Path,
 ) -> Result<()> {
-    // Refit of the baseline is the first history entry's model: recompute it cheaply here.
-    let params = LolimotParams::new().max_models(21).check()?;
-    let base = train(&d.split(bf), bf, &params, |_| {})?;
     let sb = d.split(bf);
     let sa = d.split(af);
     let (vcol, y, xb, xa) = if sb.has_validation() { (&sb.val_x[0], &sb.val_y, &sb.val_x, &sa.val_x) } else { (&sb.train_x[0], &sb.train_y, &sb.train_x, &sa.train_x) };

@@ -295,10 +295,11 @@ impl Gram {
     }
     fn solve(&self, ridge: f64) -> Vec<f64> {
         let p = self.p;
-        let mut m = DMatrix::<f64>::from_fn(p, p, |a, b| if a <= b { self.g[a * p + b] } else { self.g[b * p + a] });
+        let m = DMatrix::<f64>::from_fn(p, p, |a, b| if a <= b { self.g[a * p + b] } else { self.g[b * p + a] });
         let rhs = DVector::from_column_slice(&self.r[..p]);
+        // A singular system (e.g. a dead input in a small region) gets a growing ridge.
         let mut lam = ridge * self.sw.max(1e-300);
-        for attempt in 0..8 {
+        for _ in 0..8 {
             let mut mm = m.clone();
             for j in 1..p {
                 mm[(j, j)] += lam;
@@ -307,9 +308,6 @@ impl Gram {
                 return ch.solve(&rhs).iter().cloned().collect();
             }
             lam = if lam == 0.0 { 1e-12 * self.sw.max(1.0) } else { lam * 1e3 };
-            if attempt == 7 {
-                m.fill_lower_triangle_with_upper_triangle();
-            }
         }
         // Degenerate beyond repair: constant model at the weighted mean.
         let mut w = vec![0.0; p];
@@ -347,16 +345,16 @@ impl<'a> Trainer<'a> {
 
     /// Trial split of `leaf` along `dim`, monomorphized over the input count so the point
     /// loops unroll (D inputs, P = D + 1 parameters).
-    fn try_split(&self, leaf: &Leaf, mu_p: &[f64], s: &[f64], num: &[f64], err2: &[f64], total_err2: f64, dim: usize) -> Option<Trial> {
+    fn try_split(&self, leaf: &Leaf, mu_p: &[f64], s: &[f64], num: &[f64], dim: usize) -> Option<Trial> {
         match self.d {
-            1 => self.try_split_n::<1, 2>(leaf, mu_p, s, num, err2, total_err2, dim),
-            2 => self.try_split_n::<2, 3>(leaf, mu_p, s, num, err2, total_err2, dim),
-            3 => self.try_split_n::<3, 4>(leaf, mu_p, s, num, err2, total_err2, dim),
-            4 => self.try_split_n::<4, 5>(leaf, mu_p, s, num, err2, total_err2, dim),
-            5 => self.try_split_n::<5, 6>(leaf, mu_p, s, num, err2, total_err2, dim),
-            6 => self.try_split_n::<6, 7>(leaf, mu_p, s, num, err2, total_err2, dim),
-            7 => self.try_split_n::<7, 8>(leaf, mu_p, s, num, err2, total_err2, dim),
-            _ => self.try_split_n::<8, 9>(leaf, mu_p, s, num, err2, total_err2, dim),
+            1 => self.try_split_n::<1, 2>(leaf, mu_p, s, num, dim),
+            2 => self.try_split_n::<2, 3>(leaf, mu_p, s, num, dim),
+            3 => self.try_split_n::<3, 4>(leaf, mu_p, s, num, dim),
+            4 => self.try_split_n::<4, 5>(leaf, mu_p, s, num, dim),
+            5 => self.try_split_n::<5, 6>(leaf, mu_p, s, num, dim),
+            6 => self.try_split_n::<6, 7>(leaf, mu_p, s, num, dim),
+            7 => self.try_split_n::<7, 8>(leaf, mu_p, s, num, dim),
+            _ => self.try_split_n::<8, 9>(leaf, mu_p, s, num, dim),
         }
     }
 
@@ -370,8 +368,6 @@ impl<'a> Trainer<'a> {
         mu_p: &[f64],
         s: &[f64],
         num: &[f64],
-        _err2: &[f64],
-        _total_err2: f64,
         dim: usize,
     ) -> Option<Trial> {
         debug_assert_eq!(D, self.d);
@@ -695,7 +691,6 @@ impl ValidLolimotParams {
                 .zip(mus.par_iter())
                 .map(|(leaf, mu)| if leaf.splittable { dot(mu, &w) } else { -1.0 })
                 .collect();
-            let total_err2: f64 = err2.iter().sum();
             let worst = local_loss
                 .iter()
                 .enumerate()
@@ -705,7 +700,7 @@ impl ValidLolimotParams {
             let Some(worst) = worst else { break };
             let best = (0..d)
                 .into_par_iter()
-                .filter_map(|dim| tr.try_split(&leaves[worst], &mus[worst], &s, &num, &err2, total_err2, dim))
+                .filter_map(|dim| tr.try_split(&leaves[worst], &mus[worst], &s, &num, dim))
                 .min_by(|a, b| a.loss.partial_cmp(&b.loss).unwrap());
             let Some(Trial { leaves: [a, b], mus: [mu_a, mu_b], .. }) = best else {
                 leaves[worst].splittable = false;

@@ -98,6 +98,7 @@ impl Split {
     }
 }
 
+#[derive(Clone)]
 pub struct Trained {
     pub fitted: Fitted,
     pub nrmse_train: f64,
