@@ -256,3 +256,36 @@ fn every_declared_variable_is_served() {
         unsafe { fmi2FreeInstance(c) };
     }
 }
+
+/// A corrupted (hand-edited) serialized state makes the model index past its feature states:
+/// the panic is caught at the C boundary and becomes fmi2Fatal with a logged message, and the
+/// host process lives on.
+#[test]
+fn a_panic_inside_becomes_fmi2_fatal_with_a_message() {
+    let c = instantiate("panic", DAMPER, &uri(&resources()));
+    init(c);
+    unsafe {
+        let mut st: fmi2FMUstate = std::ptr::null_mut();
+        assert_eq!(fmi2GetFMUstate(c, &mut st), fmi2Status_fmi2OK);
+        let mut size = 0usize;
+        fmi2SerializedFMUstateSize(c, st, &mut size);
+        let mut buf = vec![0 as fmi2Byte; size];
+        fmi2SerializeFMUstate(c, st, buf.as_mut_ptr(), size);
+        let bytes: Vec<u8> = buf.iter().map(|b| *b as u8).collect();
+        let mut v: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
+        v["model"]["dyn"]["features"]["tstates"] = serde_json::json!([]);
+        let bad = serde_json::to_vec(&v).unwrap();
+        let mut st2: fmi2FMUstate = std::ptr::null_mut();
+        assert_eq!(fmi2DeSerializeFMUstate(c, bad.as_ptr() as *const fmi2Byte, bad.len(), &mut st2), fmi2Status_fmi2OK);
+        assert_eq!(fmi2SetFMUstate(c, st2), fmi2Status_fmi2OK);
+        let vr = [loli::md::damper::real::F];
+        let mut x = [0.0];
+        assert_eq!(fmi2GetReal(c, vr.as_ptr(), 1, x.as_mut_ptr()), fmi2Status_fmi2Fatal);
+        assert!(messages("panic").contains("fmi2GetReal: internal error (panic)"), "{}", messages("panic"));
+        // Fatal: nothing but free is accepted any more.
+        assert_eq!(fmi2DoStep(c, 0.0, 0.1, 0), fmi2Status_fmi2Error);
+        fmi2FreeFMUstate(c, &mut st);
+        fmi2FreeFMUstate(c, &mut st2);
+        fmi2FreeInstance(c);
+    }
+}
