@@ -27,6 +27,9 @@ pub struct DamperFmu {
     iv: Option<usize>,
     ia: Option<usize>,
     d: Dyn,
+    /// F and its gradient at the current inputs and state (a master reads F, dF_dv, dF_da
+    /// together: one evaluation serves all three).
+    cache: Option<(f64, [f64; MAX_INPUTS])>,
     warnings: Vec<String>,
 }
 
@@ -46,6 +49,7 @@ impl DamperFmu {
             iv,
             ia,
             d: Dyn { t: 0.0, inputs: [0.0, 0.0, 0.0, 0.0, 20.0], features, warned_box: false },
+            cache: None,
             warnings: Vec::new(),
         }
     }
@@ -57,6 +61,9 @@ impl DamperFmu {
 
     /// Model inputs, F and ∂F/∂(model input j).
     fn evaluate(&mut self) -> Result<(f64, [f64; MAX_INPUTS]), String> {
+        if let Some(c) = self.cache {
+            return Ok(c);
+        }
         let (ext, v, a, l, t) = self.raw();
         let n = self.src.damper.n_inputs();
         let mut x = [0.0; MAX_INPUTS];
@@ -75,6 +82,7 @@ impl DamperFmu {
         if !f.is_finite() || g[..n].iter().any(|v| !v.is_finite()) {
             return Err(format!("the damper force is not finite at model inputs {:?}", &x[..n]));
         }
+        self.cache = Some((f, g));
         Ok((f, g))
     }
 
@@ -110,6 +118,7 @@ impl FmuModel for DamperFmu {
             _ => return Err(format!("Real value reference {vr} is not an input")),
         };
         self.d.inputs[k] = finite(INPUT_NAMES[k], value)?;
+        self.cache = None;
         Ok(())
     }
 
@@ -145,6 +154,7 @@ impl FmuModel for DamperFmu {
 
     fn setup(&mut self, start_time: f64) {
         self.d.t = start_time;
+        self.cache = None;
     }
 
     fn exit_initialization(&mut self) -> Result<Vec<String>, String> {
@@ -162,6 +172,7 @@ impl FmuModel for DamperFmu {
         let (ext, v, a, l, _) = self.raw();
         self.d.features.advance(&Raw { t, v, a, l, ext: &ext }, f, h);
         self.d.t = t + h;
+        self.cache = None;
         Ok(())
     }
 
@@ -183,11 +194,13 @@ impl FmuModel for DamperFmu {
                 let Some(j) = j else { return Ok(0.0) };
                 let x0 = self.d.inputs[k];
                 let h = 1e-6 * (1.0 + x0.abs());
-                self.d.inputs[k] = x0 + h;
-                let gp = self.evaluate().map(|e| e.1[j]);
-                self.d.inputs[k] = x0 - h;
-                let gm = self.evaluate().map(|e| e.1[j]);
-                self.d.inputs[k] = x0;
+                let mut at = |x: f64| {
+                    self.d.inputs[k] = x;
+                    self.cache = None;
+                    self.evaluate().map(|e| e.1[j])
+                };
+                let (gp, gm) = (at(x0 + h), at(x0 - h));
+                at(x0)?;
                 Ok((gp? - gm?) / (2.0 * h))
             }
             _ => Err(format!("directional derivative: value reference {unknown} is not an output")),
