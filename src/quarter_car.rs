@@ -363,7 +363,8 @@ impl QuarterCar {
         Ok((sol.x, f, sol.derivative, sol.iterations))
     }
 
-    fn rhs(&self, t: f64, y: &[f64; 6], st: &QcState, x0: f64) -> Result<([f64; 6], f64, f64, usize), QcError> {
+    /// Derivatives, and (l̈, F_d, R', Newton iterations) at (t, y).
+    fn rhs(&self, t: f64, y: &[f64; 6], st: &QcState, x0: f64) -> Result<([f64; 6], (f64, f64, f64, usize)), QcError> {
         let (x, f, margin, it) = self.solve_acc(t, y, st, x0)?;
         let (z0, dz0) = self.road_at(t);
         let m = self.p.m1 + self.p.m2;
@@ -372,7 +373,7 @@ impl QuarterCar {
         let z2_dd = zs_dd + self.p.m1 / m * x;
         let z1_dd = zs_dd - self.p.m2 / m * x;
         let l_dot = y[V2] - y[V1];
-        Ok(([y[V1], z1_dd, y[V2], z2_dd, tyre_force * dz0, f * l_dot], x, margin, it))
+        Ok(([y[V1], z1_dd, y[V2], z2_dd, tyre_force * dz0, f * l_dot], (x, f, margin, it)))
     }
 
     /// One internal RK4 step of length h.
@@ -387,10 +388,10 @@ impl QuarterCar {
             }
             o
         };
-        let (k1, x1, m1, i1) = self.rhs(t, &y, &st, st.x_prev)?;
-        let (k2, x2, m2, i2) = self.rhs(t + 0.5 * h, &stage(&y, &k1, 0.5 * h), &st, x1)?;
-        let (k3, x3, m3, i3) = self.rhs(t + 0.5 * h, &stage(&y, &k2, 0.5 * h), &st, x2)?;
-        let (k4, x4, m4, i4) = self.rhs(t + h, &stage(&y, &k3, h), &st, x3)?;
+        let (k1, (x1, f1, m1, i1)) = self.rhs(t, &y, &st, st.x_prev)?;
+        let (k2, (x2, _, m2, i2)) = self.rhs(t + 0.5 * h, &stage(&y, &k1, 0.5 * h), &st, x1)?;
+        let (k3, (x3, _, m3, i3)) = self.rhs(t + 0.5 * h, &stage(&y, &k2, 0.5 * h), &st, x2)?;
+        let (k4, (x4, _, m4, i4)) = self.rhs(t + h, &stage(&y, &k3, h), &st, x3)?;
         let mut yn = y;
         for i in 0..6 {
             yn[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
@@ -398,12 +399,11 @@ impl QuarterCar {
         if yn.iter().any(|v| !v.is_finite()) {
             return Err(QcError::NonFinite { t: t + h });
         }
-        // Feature states (lags, travel, …) advance with the start-of-step values held.
+        // Feature states (lags, travel, …) advance with the start-of-step values held; stage 1
+        // already has the damper force there.
         let mut features = st.features.clone();
         features.set_energy(y[EDAMP]);
-        let l = y[Z2] - y[Z1] + self.p.damper_length_offset;
-        let raw = Raw { t, v: y[V2] - y[V1], a: x1, l, ext: &st.ext };
-        let (f1, _) = self.damper_force(t, l - self.p.damper_length_offset, y[V2] - y[V1], x1, &st);
+        let raw = Raw { t, v: y[V2] - y[V1], a: x1, l: y[Z2] - y[Z1] + self.p.damper_length_offset, ext: &st.ext };
         features.advance(&raw, f1, h);
         features.set_energy(yn[EDAMP]);
         let s = &mut self.state;

@@ -11,6 +11,18 @@ use std::path::{Path, PathBuf};
 
 const INPUT_NAMES: [&str; 5] = ["v", "a", "l", "u", "T"];
 
+/// Position of an input's value reference in `Dyn::inputs`.
+fn input_index(vr: u32) -> Option<usize> {
+    match vr {
+        real::V => Some(0),
+        real::A => Some(1),
+        real::L => Some(2),
+        real::U => Some(3),
+        real::T => Some(4),
+        _ => None,
+    }
+}
+
 #[derive(Clone, Serialize, Deserialize)]
 struct Dyn {
     t: f64,
@@ -109,22 +121,17 @@ impl DamperFmu {
 
 impl FmuModel for DamperFmu {
     fn set_real(&mut self, vr: u32, value: f64) -> Result<(), String> {
-        let k = match vr {
-            real::V => 0,
-            real::A => 1,
-            real::L => 2,
-            real::U => 3,
-            real::T => 4,
-            _ => return Err(format!("Real value reference {vr} is not an input")),
-        };
+        let k = input_index(vr).ok_or_else(|| format!("Real value reference {vr} is not an input"))?;
         self.d.inputs[k] = finite(INPUT_NAMES[k], value)?;
         self.cache = None;
         Ok(())
     }
 
     fn get_real(&mut self, vr: u32) -> Result<f64, String> {
+        if let Some(k) = input_index(vr) {
+            return Ok(self.d.inputs[k]);
+        }
         match vr {
-            real::V | real::A | real::L | real::U | real::T => Ok(self.d.inputs[vr as usize]),
             real::F => Ok(self.evaluate()?.0),
             real::DF_DV => self.iv.map_or(Ok(0.0), |i| Ok(self.evaluate()?.1[i])),
             real::DF_DA => self.ia.map_or(Ok(0.0), |i| Ok(self.evaluate()?.1[i])),
@@ -145,11 +152,7 @@ impl FmuModel for DamperFmu {
     }
 
     fn get_string(&mut self, vr: u32) -> Result<String, String> {
-        if vr == string::PARAMETER_FILE {
-            Ok(self.src.parameter_file.clone())
-        } else {
-            Err(format!("no String variable with value reference {vr}"))
-        }
+        self.src.get_string(vr, string::PARAMETER_FILE)
     }
 
     fn setup(&mut self, start_time: f64) {
@@ -177,14 +180,7 @@ impl FmuModel for DamperFmu {
     }
 
     fn partial(&mut self, unknown: u32, known: u32) -> Result<f64, String> {
-        let k = match known {
-            real::V => 0,
-            real::A => 1,
-            real::L => 2,
-            real::U => 3,
-            real::T => 4,
-            _ => return Err(format!("directional derivative: value reference {known} is not an input")),
-        };
+        let k = input_index(known).ok_or_else(|| format!("directional derivative: value reference {known} is not an input"))?;
         match unknown {
             real::F => self.d_f_d_input(k),
             real::ENERGY => Ok(0.0),

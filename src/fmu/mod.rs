@@ -117,6 +117,15 @@ impl DamperSource {
         Ok(DamperSource { parameter_file: value.to_string(), loaded_from, damper })
     }
 
+    /// The `parameterFile` String variable (value reference `own_vr`), the only String of both FMUs.
+    pub fn get_string(&self, vr: u32, own_vr: u32) -> Result<String, String> {
+        if vr == own_vr {
+            Ok(self.parameter_file.clone())
+        } else {
+            Err(format!("no String variable with value reference {vr}"))
+        }
+    }
+
     pub fn to_json(&self) -> serde_json::Value {
         serde_json::json!({"parameter_file": self.parameter_file, "loaded_from": self.loaded_from, "params": self.damper.file})
     }

@@ -223,11 +223,7 @@ impl FmuModel for QuarterCarFmu {
     }
 
     fn get_string(&mut self, vr: u32) -> Result<String, String> {
-        if vr == string::PARAMETER_FILE {
-            Ok(self.src.parameter_file.clone())
-        } else {
-            Err(format!("no String variable with value reference {vr}"))
-        }
+        self.src.get_string(vr, string::PARAMETER_FILE)
     }
 
     fn setup(&mut self, start_time: f64) {
