@@ -16,10 +16,16 @@
 //! A split is refused when a new model would have fewer effective points (Σ Φ) than parameters.
 //!
 //! Speed: the validity sum S and the weighted output Σ μ ŷ of all models are cached per point, so
-//! a trial split only computes the two new Gaussians, in branch-free passes over the points that
-//! the compiler vectorizes; the chosen split's validities are kept, not recomputed.
+//! a trial split only computes the two new Gaussians; the chosen split's validities are kept,
+//! not recomputed. The points are cut into fixed chunks that the threads share; per chunk, one
+//! pass builds the children's Gaussians and normal equations for every input, a second the trial
+//! losses, and after the split one pass updates the sums together with every local loss. The
+//! point loops are in [`kernels`], in SIMD vectors of the width the CPU has.
+
+mod kernels;
 
 use crate::model::{LocalModel, LoliModel, MAX_INPUTS};
+use kernels::{Gauss, Sums};
 use nalgebra::{DMatrix, DVector};
 use rayon::prelude::*;
 use thiserror::Error;
@@ -208,39 +214,9 @@ pub fn predict(model: &LoliModel, x: &[&[f64]]) -> Vec<f64> {
         .collect()
 }
 
-/// Σ a·b with four partial sums, so it vectorizes.
-#[multiversion::multiversion(targets("x86_64+avx2+fma"))]
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    let mut acc = [0.0; 4];
-    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
-    let (ra, rb) = (ca.remainder(), cb.remainder());
-    for (x, y) in ca.zip(cb) {
-        for i in 0..4 {
-            acc[i] += x[i] * y[i];
-        }
-    }
-    let tail: f64 = ra.iter().zip(rb).map(|(x, y)| x * y).sum();
-    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
-}
-
-/// exp(x) for x ≤ 0 by range reduction and a degree-13 Taylor polynomial (relative error
-/// < 2e-16 on |r| ≤ ln2/2); branch-free so the point loops vectorize. Underflows to 0 below −700.
-#[inline(always)]
-fn exp_neg(x: f64) -> f64 {
-    let x = if x < -700.0 { -700.0 } else { x };
-    // Round to nearest by the 1.5·2^52 trick: an add and a subtract, no libm call.
-    const MAGIC: f64 = 6_755_399_441_055_744.0;
-    let k = (x * std::f64::consts::LOG2_E + MAGIC) - MAGIC;
-    // Cody–Waite: ln 2 in two parts keeps r exact to the last bit for |k| up to ~1000.
-    let r = (x - k * 6.931_471_803_691_238_164_9e-1) - k * 1.908_214_929_270_587_700_02e-10;
-    let mut p = 1.0 / 6_227_020_800.0;
-    for c in [1.0 / 479_001_600.0, 1.0 / 39_916_800.0, 1.0 / 3_628_800.0, 1.0 / 362_880.0, 1.0 / 40_320.0, 1.0 / 5_040.0, 1.0 / 720.0, 1.0 / 120.0, 1.0 / 24.0, 1.0 / 6.0, 0.5, 1.0, 1.0] {
-        p = p * r + c;
-    }
-    // 2^k from the exponent bits; k sits in the low mantissa bits of k + MAGIC (k ≥ −1010).
-    let bits = (k + MAGIC).to_bits().wrapping_sub(MAGIC.to_bits()).wrapping_add(1023);
-    p * f64::from_bits(bits << 52)
-}
+/// Points per parallel task: one chunk's arrays stay in a core's L2 cache through the passes of
+/// a trial split. A fixed partition makes the result independent of the number of threads.
+const CHUNK: usize = 2048;
 
 #[derive(Debug, Clone)]
 struct Leaf {
@@ -256,15 +232,33 @@ impl Leaf {
         let s = self.lo.iter().zip(&self.hi).map(|(l, h)| k_sigma * (h - l)).collect();
         (c, s)
     }
+    fn gauss<const D: usize>(&self, k_sigma: f64) -> Gauss<D> {
+        Gauss {
+            c: std::array::from_fn(|j| 0.5 * (self.lo[j] + self.hi[j])),
+            h: std::array::from_fn(|j| {
+                let s = k_sigma * (self.hi[j] - self.lo[j]);
+                0.5 / (s * s)
+            }),
+        }
+    }
+    fn halves(&self, dim: usize) -> [Leaf; 2] {
+        let mid = 0.5 * (self.lo[dim] + self.hi[dim]);
+        let (mut a, mut b) = (self.clone(), self.clone());
+        a.hi[dim] = mid;
+        b.lo[dim] = mid;
+        [a, b]
+    }
 }
 
 struct Trainer<'a> {
     d: usize,
     n: usize,
-    z: Vec<f64>,
+    /// Inputs scaled to [0, 1], one column per input.
+    z: Vec<Vec<f64>>,
     y: &'a [f64],
     k: f64,
     ridge: f64,
+    ranges: Vec<std::ops::Range<usize>>,
 }
 
 /// Weighted normal equations of an affine model in z.
@@ -278,6 +272,17 @@ struct Gram {
 impl Gram {
     fn new(d: usize) -> Self {
         Gram { p: d + 1, g: [0.0; (MAX_INPUTS + 1) * (MAX_INPUTS + 1)], r: [0.0; MAX_INPUTS + 1], sw: 0.0 }
+    }
+    fn from_sums<const P: usize>(s: &Sums<P>) -> Self {
+        let mut out = Gram::new(P - 1);
+        for i in 0..P {
+            out.r[i] = s.r[i];
+            for j in i..P {
+                out.g[i * P + j] = s.g[i][j];
+            }
+        }
+        out.sw = s.g[0][0];
+        out
     }
     #[inline]
     fn add(&mut self, z: &[f64], y: f64, w: f64) {
@@ -316,257 +321,178 @@ impl Gram {
     }
 }
 
-impl<'a> Trainer<'a> {
-    #[inline]
-    fn row(&self, n: usize) -> &[f64] {
-        &self.z[n * self.d..(n + 1) * self.d]
-    }
-    #[inline]
-    fn local(w: &[f64], z: &[f64]) -> f64 {
-        let mut y = w[0];
-        for j in 0..z.len() {
-            y += w[j + 1] * z[j];
-        }
-        y
-    }
-    fn gauss(&self, c: &[f64], s: &[f64], out: &mut Vec<f64>) {
-        let inv: Vec<f64> = s.iter().map(|s| 1.0 / (s * s)).collect();
-        out.clear();
-        out.extend((0..self.n).map(|n| {
-            let z = self.row(n);
-            let mut e = 0.0;
-            for j in 0..self.d {
-                let dz = z[j] - c[j];
-                e += dz * dz * inv[j];
-            }
-            exp_neg(-0.5 * e)
-        }));
-    }
+/// Per-point sums over all local models, kept current split by split.
+struct State {
+    /// S = Σ μ_i.
+    s: Vec<f64>,
+    /// Σ μ_i ŷ_i.
+    num: Vec<f64>,
+    /// e² / S, so that the local loss of model i is Σ μ_i w.
+    w: Vec<f64>,
+    sse: f64,
+    /// Σ Φ_i e² per model; −1 for a model that cannot be split.
+    local: Vec<f64>,
+}
 
-    /// Trial split of `leaf` along `dim`, monomorphized over the input count so the point
-    /// loops unroll (D inputs, P = D + 1 parameters).
-    fn try_split(&self, leaf: &Leaf, mu_p: &[f64], s: &[f64], num: &[f64], dim: usize) -> Option<Trial> {
-        match self.d {
-            1 => self.try_split_n::<1, 2>(leaf, mu_p, s, num, dim),
-            2 => self.try_split_n::<2, 3>(leaf, mu_p, s, num, dim),
-            3 => self.try_split_n::<3, 4>(leaf, mu_p, s, num, dim),
-            4 => self.try_split_n::<4, 5>(leaf, mu_p, s, num, dim),
-            5 => self.try_split_n::<5, 6>(leaf, mu_p, s, num, dim),
-            6 => self.try_split_n::<6, 7>(leaf, mu_p, s, num, dim),
-            7 => self.try_split_n::<7, 8>(leaf, mu_p, s, num, dim),
-            _ => self.try_split_n::<8, 9>(leaf, mu_p, s, num, dim),
-        }
-    }
+/// Point buffers recycled between splits, so that trial validities are written, never zeroed.
+struct Pool {
+    n: usize,
+    free: Vec<Vec<f64>>,
+}
 
-    /// The loss, the two new leaves and their validities. Three branch-free passes over the
-    /// points (validities and weights; one normal-equation accumulation per child, small
-    /// enough to stay in registers; the loss), so the compiler can vectorize them.
-    #[allow(clippy::too_many_arguments)]
-    fn try_split_n<const D: usize, const P: usize>(
-        &self,
-        leaf: &Leaf,
-        mu_p: &[f64],
-        s: &[f64],
-        num: &[f64],
-        dim: usize,
-    ) -> Option<Trial> {
-        debug_assert_eq!(D, self.d);
-        let mid = 0.5 * (leaf.lo[dim] + leaf.hi[dim]);
-        let mut a = leaf.clone();
-        let mut b = leaf.clone();
-        a.hi[dim] = mid;
-        b.lo[dim] = mid;
-        let arr = |v: Vec<f64>| -> [f64; D] { v.try_into().expect("D inputs") };
-        let (ca, sa) = a.centre_sigma(self.k);
-        let (cb, sb) = b.centre_sigma(self.k);
-        let (ca, cb) = (arr(ca), arr(cb));
-        let ia: [f64; D] = arr(sa.iter().map(|s| 0.5 / (s * s)).collect());
-        let ib: [f64; D] = arr(sb.iter().map(|s| 0.5 / (s * s)).collect());
-        let n_all = self.n;
-        let zs = &self.z[..n_all * D];
-        let y = &self.y[..n_all];
-        let (mu_p, s, num) = (&mu_p[..n_all], &s[..n_all], &num[..n_all]);
-        let mut mu_a = vec![0.0; n_all];
-        let mut mu_b = vec![0.0; n_all];
-        let mut wa = vec![0.0; n_all];
-        let mut wb = vec![0.0; n_all];
-        child_validities::<D>(zs, mu_p, s, &ca, &cb, &ia, &ib, &mut mu_a, &mut mu_b, &mut wa, &mut wb);
-        let accumulate = |w: &[f64]| -> Gram {
-            let (g, r, sw) = normal_equations::<D, P>(zs, y, w);
-            let mut out = Gram::new(D);
-            for i in 0..P {
-                out.r[i] = r[i];
-                for j in i..P {
-                    out.g[i * P + j] = g[i][j];
-                }
-            }
-            out.sw = sw;
-            out
-        };
-        let (ga, gb) = (accumulate(&wa), accumulate(&wb));
-        let need = P as f64;
-        if ga.sw < need || gb.sw < need {
-            return None;
-        }
-        a.w = ga.solve(self.ridge);
-        b.w = gb.solve(self.ridge);
-        let (va, vb, vp): ([f64; P], [f64; P], [f64; P]) =
-            (a.w.clone().try_into().unwrap(), b.w.clone().try_into().unwrap(), leaf.w.clone().try_into().unwrap());
-        let loss = trial_loss::<D, P>(zs, y, mu_p, s, num, &mu_a, &mu_b, &va, &vb, &vp);
-        Some(Trial { loss, leaves: [a, b], mus: [mu_a, mu_b] })
+impl Pool {
+    fn take(&mut self) -> Vec<f64> {
+        self.free.pop().unwrap_or_else(|| vec![0.0; self.n])
+    }
+    fn give(&mut self, v: Vec<f64>) {
+        self.free.push(v);
     }
 }
 
-// The point loops of a trial split, compiled for AVX2+FMA too and picked at run time
-// (multiversion): the same arithmetic, wider vectors where the CPU has them.
-
-#[allow(clippy::too_many_arguments)]
-#[multiversion::multiversion(targets("x86_64+avx2+fma"))]
-fn child_validities<const D: usize>(
-    zs: &[f64],
-    mu_p: &[f64],
-    s: &[f64],
-    ca: &[f64; D],
-    cb: &[f64; D],
-    ia: &[f64; D],
-    ib: &[f64; D],
-    mu_a: &mut [f64],
-    mu_b: &mut [f64],
-    wa: &mut [f64],
-    wb: &mut [f64],
-) {
-    let n_all = s.len();
-    for n in 0..n_all {
-        let z = &zs[n * D..n * D + D];
-        let (mut ea, mut eb) = (0.0, 0.0);
-        for j in 0..D {
-            let da = z[j] - ca[j];
-            let db = z[j] - cb[j];
-            ea += da * da * ia[j];
-            eb += db * db * ib[j];
-        }
-        let (ma, mb) = (exp_neg(-ea), exp_neg(-eb));
-        let inv = 1.0 / (s[n] - mu_p[n] + ma + mb);
-        mu_a[n] = ma;
-        mu_b[n] = mb;
-        wa[n] = ma * inv;
-        wb[n] = mb * inv;
-    }
-}
-
-#[multiversion::multiversion(targets("x86_64+avx2+fma"))]
-fn normal_equations<const D: usize, const P: usize>(zs: &[f64], y: &[f64], w: &[f64]) -> ([[f64; P]; P], [f64; P], f64) {
-    // Four interleaved partial sums per entry, so the reduction vectorizes across points.
-    const L: usize = 4;
-    let mut g = [[[0.0; L]; P]; P];
-    let mut r = [[0.0; L]; P];
-    let mut sw = [0.0; L];
-    let n = y.len();
-    let full = n / L * L;
-    for base in (0..full).step_by(L) {
-        for l in 0..L {
-            let k = base + l;
-            let z = &zs[k * D..k * D + D];
-            let wk = w[k];
-            let mut x = [1.0; P];
-            x[1..].copy_from_slice(z);
-            sw[l] += wk;
-            for i in 0..P {
-                let xi = wk * x[i];
-                r[i][l] += xi * y[k];
-                for j in i..P {
-                    g[i][j][l] += xi * x[j];
-                }
-            }
-        }
-    }
-    let mut go = [[0.0; P]; P];
-    let mut ro = [0.0; P];
-    let mut swo = sw.iter().sum::<f64>();
-    for i in 0..P {
-        ro[i] = r[i].iter().sum();
-        for j in i..P {
-            go[i][j] = g[i][j].iter().sum();
-        }
-    }
-    for k in full..n {
-        let z = &zs[k * D..k * D + D];
-        let wk = w[k];
-        let mut x = [1.0; P];
-        x[1..].copy_from_slice(z);
-        swo += wk;
-        for i in 0..P {
-            let xi = wk * x[i];
-            ro[i] += xi * y[k];
-            for j in i..P {
-                go[i][j] += xi * x[j];
-            }
-        }
-    }
-    (go, ro, swo)
-}
-
-#[allow(clippy::too_many_arguments)]
-#[multiversion::multiversion(targets("x86_64+avx2+fma"))]
-fn trial_loss<const D: usize, const P: usize>(
-    zs: &[f64],
-    y: &[f64],
-    mu_p: &[f64],
-    s: &[f64],
-    num: &[f64],
-    mu_a: &[f64],
-    mu_b: &[f64],
-    va: &[f64; P],
-    vb: &[f64; P],
-    vp: &[f64; P],
-) -> f64 {
-    let err = |n: usize| {
-        let z = &zs[n * D..n * D + D];
-        let (mut ya, mut yb, mut yp) = (va[0], vb[0], vp[0]);
-        for j in 0..D {
-            ya += va[j + 1] * z[j];
-            yb += vb[j + 1] * z[j];
-            yp += vp[j + 1] * z[j];
-        }
-        let (ma, mb) = (mu_a[n], mu_b[n]);
-        let yhat = (num[n] - mu_p[n] * yp + ma * ya + mb * yb) / (s[n] - mu_p[n] + ma + mb);
-        let e = y[n] - yhat;
-        e * e
-    };
-    let mut acc = [0.0; 4];
-    let full = y.len() / 4 * 4;
-    for base in (0..full).step_by(4) {
-        for l in 0..4 {
-            acc[l] += err(base + l);
-        }
-    }
-    let tail: f64 = (full..y.len()).map(err).sum();
-    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
-}
-
-/// After a split: S += μ_a + μ_b − μ_p, Σμŷ likewise, and the new squared errors.
-#[allow(clippy::too_many_arguments)]
-#[multiversion::multiversion(targets("x86_64+avx2+fma"))]
-fn update_sums(zs: &[f64], d: usize, y: &[f64], mu: [&[f64]; 3], w: [&[f64]; 3], s: &mut [f64], num: &mut [f64], e2: &mut [f64]) {
-    let local = |w: &[f64], z: &[f64]| {
-        let mut v = w[0];
-        for j in 0..z.len() {
-            v += w[j + 1] * z[j];
-        }
-        v
-    };
-    for k in 0..y.len() {
-        let z = &zs[k * d..k * d + d];
-        s[k] += mu[0][k] + mu[1][k] - mu[2][k];
-        num[k] += mu[0][k] * local(w[0], z) + mu[1][k] * local(w[1], z) - mu[2][k] * local(w[2], z);
-        e2[k] = (y[k] - num[k] / s[k]).powi(2);
-    }
-}
-
-struct Trial {
-    loss: f64,
+struct Split {
     leaves: [Leaf; 2],
     mus: [Vec<f64>; 2],
+}
+
+/// Calls `f::<D, D + 1>` for the trainer's input count, so the point loops unroll over inputs.
+macro_rules! by_inputs {
+    ($d:expr, $f:ident ( $($a:expr),* )) => {
+        match $d {
+            1 => $f::<1, 2>($($a),*),
+            2 => $f::<2, 3>($($a),*),
+            3 => $f::<3, 4>($($a),*),
+            4 => $f::<4, 5>($($a),*),
+            5 => $f::<5, 6>($($a),*),
+            6 => $f::<6, 7>($($a),*),
+            7 => $f::<7, 8>($($a),*),
+            _ => $f::<8, 9>($($a),*),
+        }
+    };
+}
+
+impl<'a> Trainer<'a> {
+    fn row(&self, k: usize) -> [f64; MAX_INPUTS] {
+        let mut r = [0.0; MAX_INPUTS];
+        for j in 0..self.d {
+            r[j] = self.z[j][k];
+        }
+        r
+    }
+    fn cols<const D: usize>(&self, r: &std::ops::Range<usize>) -> [&[f64]; D] {
+        std::array::from_fn(|j| &self.z[j][r.clone()])
+    }
+}
+
+fn weights<const P: usize>(w: &[f64]) -> [f64; P] {
+    w.try_into().expect("P weights")
+}
+
+/// The Gaussian of one local model at every point.
+fn gaussian_n<const D: usize, const P: usize>(tr: &Trainer, leaf: &Leaf, out: &mut [f64]) {
+    kernels::gaussian::<D>(tr.cols::<D>(&(0..tr.n)), &leaf.gauss::<D>(tr.k), out);
+}
+
+/// Tries halving `leaf` along every input and returns the split with the lowest global loss.
+/// Two passes per chunk of points: the children's Gaussians and normal equations for every
+/// input at once, then, with their weights solved, each trial's loss.
+fn best_split_n<const D: usize, const P: usize>(tr: &Trainer, leaf: &Leaf, mu_p: &[f64], st: &State, pool: &mut Pool) -> Option<Split> {
+    let mut kids: Vec<[Leaf; 2]> = (0..D).map(|dim| leaf.halves(dim)).collect();
+    let gs: Vec<[Gauss<D>; 2]> = kids.iter().map(|[a, b]| [a.gauss::<D>(tr.k), b.gauss::<D>(tr.k)]).collect();
+    let mut bufs: Vec<[Vec<f64>; 2]> = (0..D).map(|_| [pool.take(), pool.take()]).collect();
+    let sums: Vec<Vec<[Sums<P>; 2]>> = {
+        let mut outs: Vec<Vec<(&mut [f64], &mut [f64])>> = tr.ranges.iter().map(|_| Vec::with_capacity(D)).collect();
+        for [a, b] in bufs.iter_mut() {
+            for (o, pair) in outs.iter_mut().zip(a.chunks_mut(CHUNK).zip(b.chunks_mut(CHUNK))) {
+                o.push(pair);
+            }
+        }
+        outs.into_par_iter()
+            .zip(tr.ranges.par_iter())
+            .map(|(o, r)| {
+                let z = tr.cols::<D>(r);
+                o.into_iter()
+                    .zip(&gs)
+                    .map(|((ma, mb), g)| kernels::children::<D, P>(z, [&tr.y[r.clone()], &mu_p[r.clone()], &st.s[r.clone()]], g, ma, mb))
+                    .collect()
+            })
+            .collect()
+    };
+    let need = P as f64;
+    let solved: Vec<Option<[[f64; P]; 2]>> = (0..D)
+        .map(|dim| {
+            let mut tot = [Sums::<P>::zero(); 2];
+            for c in &sums {
+                tot[0].add(&c[dim][0]);
+                tot[1].add(&c[dim][1]);
+            }
+            (tot[0].g[0][0] >= need && tot[1].g[0][0] >= need).then(|| {
+                let solve = |s: &Sums<P>| weights::<P>(&Gram::from_sums(s).solve(tr.ridge));
+                [solve(&tot[0]), solve(&tot[1])]
+            })
+        })
+        .collect();
+    let vp = weights::<P>(&leaf.w);
+    let losses: Vec<Vec<f64>> = tr
+        .ranges
+        .par_iter()
+        .map(|r| {
+            let z = tr.cols::<D>(r);
+            let (y, mp, s, num) = (&tr.y[r.clone()], &mu_p[r.clone()], &st.s[r.clone()], &st.num[r.clone()]);
+            (0..D)
+                .map(|dim| match &solved[dim] {
+                    Some([va, vb]) => kernels::trial_loss::<D, P>(z, [y, mp, s, num, &bufs[dim][0][r.clone()], &bufs[dim][1][r.clone()]], &[*va, *vb, vp]),
+                    None => 0.0,
+                })
+                .collect()
+        })
+        .collect();
+    let mut best: Option<(usize, f64)> = None;
+    for dim in 0..D {
+        if solved[dim].is_some() {
+            let loss: f64 = losses.iter().map(|c| c[dim]).sum();
+            if best.is_none_or(|(_, b)| loss < b) {
+                best = Some((dim, loss));
+            }
+        }
+    }
+    let mut won = None;
+    for (dim, [a, b]) in bufs.into_iter().enumerate() {
+        if best.is_some_and(|(bd, _)| bd == dim) {
+            won = Some([a, b]);
+        } else {
+            pool.give(a);
+            pool.give(b);
+        }
+    }
+    let (dim, _) = best?;
+    let [va, vb] = solved[dim].expect("the best split was solved");
+    let [mut a, mut b] = kids.swap_remove(dim);
+    a.w = va.to_vec();
+    b.w = vb.to_vec();
+    Some(Split { leaves: [a, b], mus: won.expect("buffers of the best split") })
+}
+
+/// Replaces the validities `mu[2]` (weights `v[2]`) by `mu[0]` and `mu[1]` in the per-point
+/// sums, and computes every model's local loss in the same pass.
+fn apply_n<const D: usize, const P: usize>(tr: &Trainer, leaves: &[Leaf], mus: &[Vec<f64>], mu: [&[f64]; 3], v: [&[f64]; 3], st: &mut State) {
+    let v = [weights::<P>(v[0]), weights::<P>(v[1]), weights::<P>(v[2])];
+    let per_chunk: Vec<(f64, Vec<f64>)> = st
+        .s
+        .par_chunks_mut(CHUNK)
+        .zip(st.num.par_chunks_mut(CHUNK))
+        .zip(st.w.par_chunks_mut(CHUNK))
+        .zip(tr.ranges.par_iter())
+        .map(|(((s, num), w), r)| {
+            let z = tr.cols::<D>(r);
+            let sse = kernels::update::<D, P>(z, [&tr.y[r.clone()], &mu[0][r.clone()], &mu[1][r.clone()], &mu[2][r.clone()]], &v, s, num, w);
+            let local = leaves.iter().zip(mus).map(|(l, m)| if l.splittable { kernels::dot(&m[r.clone()], w) } else { 0.0 }).collect();
+            (sse, local)
+        })
+        .collect();
+    st.sse = per_chunk.iter().map(|c| c.0).sum();
+    st.local = (0..leaves.len())
+        .map(|i| if leaves[i].splittable { per_chunk.iter().map(|c| c.1[i]).sum() } else { -1.0 })
+        .collect();
 }
 
 impl ValidLolimotParams {
@@ -608,13 +534,9 @@ impl ValidLolimotParams {
             lo[j] = mn;
             hi[j] = mx;
         }
-        let mut z = vec![0.0; n * d];
-        for k in 0..n {
-            for j in 0..d {
-                z[k * d + j] = (data.x[j][k] - lo[j]) / (hi[j] - lo[j]);
-            }
-        }
-        let tr = Trainer { d, n, z, y: data.y, k: p.k_sigma, ridge: p.ridge };
+        let z = (0..d).map(|j| data.x[j].iter().map(|x| (x - lo[j]) / (hi[j] - lo[j])).collect()).collect();
+        let ranges = (0..n.div_ceil(CHUNK)).map(|c| c * CHUNK..((c + 1) * CHUNK).min(n)).collect();
+        let tr = Trainer { d, n, z, y: data.y, k: p.k_sigma, ridge: p.ridge, ranges };
         let var = {
             let mean = data.y.iter().sum::<f64>() / n as f64;
             data.y.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n as f64
@@ -624,34 +546,21 @@ impl ValidLolimotParams {
         let mut root = Leaf { lo: vec![0.0; d], hi: vec![1.0; d], w: vec![0.0; d + 1], splittable: true };
         let mut g = Gram::new(d);
         for k in 0..n {
-            g.add(tr.row(k), data.y[k], 1.0);
+            g.add(&tr.row(k)[..d], data.y[k], 1.0);
         }
         root.w = g.solve(p.ridge);
+        let mut mu0 = vec![0.0; n];
+        by_inputs!(d, gaussian_n(&tr, &root, &mut mu0));
         let mut leaves = vec![root];
-        let mut mus: Vec<Vec<f64>> = vec![Vec::new()];
+        let mut mus = vec![mu0];
+        let mut pool = Pool { n, free: Vec::new() };
+        let mut st = State { s: vec![0.0; n], num: vec![0.0; n], w: vec![0.0; n], sse: 0.0, local: Vec::new() };
         {
-            let (c, s) = leaves[0].centre_sigma(p.k_sigma);
-            tr.gauss(&c, &s, &mut mus[0]);
+            // The sums start at zero: "replace" a zero-validity model by the root.
+            let zeros = vec![0.0; n];
+            let wz = vec![0.0; d + 1];
+            by_inputs!(d, apply_n(&tr, &leaves, &mus, [&mus[0], &zeros, &zeros], [&leaves[0].w, &wz, &wz], &mut st));
         }
-        let mut s = vec![0.0; n];
-        let mut num = vec![0.0; n];
-        let mut err2 = vec![0.0; n];
-        let refresh = |leaves: &[Leaf], mus: &[Vec<f64>], s: &mut [f64], num: &mut [f64], err2: &mut [f64]| {
-            s.par_iter_mut().zip(num.par_iter_mut()).zip(err2.par_iter_mut()).enumerate().with_min_len(4096).for_each(
-                |(k, ((s, num), e2))| {
-                    let z = tr.row(k);
-                    let (mut ss, mut nn) = (0.0, 0.0);
-                    for (leaf, mu) in leaves.iter().zip(mus) {
-                        ss += mu[k];
-                        nn += mu[k] * Trainer::local(&leaf.w, z);
-                    }
-                    *s = ss;
-                    *num = nn;
-                    *e2 = (data.y[k] - nn / ss).powi(2);
-                },
-            );
-        };
-        refresh(&leaves, &mus, &mut s, &mut num, &mut err2);
 
         let make_model = |leaves: &[Leaf]| -> LoliModel {
             let locals = leaves
@@ -665,72 +574,51 @@ impl ValidLolimotParams {
         };
         let mut history = Vec::new();
         let mut snapshots: Vec<Vec<Leaf>> = Vec::new();
-        let record = |leaves: &[Leaf], mus: &[Vec<f64>], s: &[f64], err2: &[f64], history: &mut Vec<HistoryEntry>| {
-            let sse: f64 = err2.iter().sum();
-            let nrmse_train = (sse / n as f64 / var).sqrt();
+        let record = |leaves: &[Leaf], mus: &[Vec<f64>], st: &State, history: &mut Vec<HistoryEntry>| {
+            let nrmse_train = (st.sse / n as f64 / var).sqrt();
             let nrmse_validation = validation.map(|v| {
                 let m = make_model(leaves);
                 nrmse(v.y, &predict(&m, &v.x))
             });
             let aicc = (p.termination == Termination::Aicc).then(|| {
-                let pe = tr_effective_parameters(&tr, leaves, mus, s, p.ridge);
+                let pe = tr_effective_parameters(&tr, mus, &st.s, p.ridge);
                 let nf = n as f64;
-                nf * (sse / nf).max(1e-300).ln() + 2.0 * pe + 2.0 * pe * (pe + 1.0) / (nf - pe - 1.0).max(1.0)
+                nf * (st.sse / nf).max(1e-300).ln() + 2.0 * pe + 2.0 * pe * (pe + 1.0) / (nf - pe - 1.0).max(1.0)
             });
             history.push(HistoryEntry { models: leaves.len(), nrmse_train, nrmse_validation, aicc });
         };
-        record(&leaves, &mus, &s, &err2, &mut history);
+        record(&leaves, &mus, &st, &mut history);
         snapshots.push(leaves.clone());
         progress(1);
 
         while leaves.len() < p.max_models {
-            // Local losses Σ Φ_i e².
-            let w: Vec<f64> = (0..n).map(|k| err2[k] / s[k]).collect();
-            let local_loss: Vec<f64> = leaves
-                .par_iter()
-                .zip(mus.par_iter())
-                .map(|(leaf, mu)| if leaf.splittable { dot(mu, &w) } else { -1.0 })
-                .collect();
-            let worst = local_loss
+            let worst = st
+                .local
                 .iter()
                 .enumerate()
                 .filter(|(_, l)| **l >= 0.0)
                 .max_by(|a, b| a.1.partial_cmp(b.1).unwrap())
                 .map(|(i, _)| i);
             let Some(worst) = worst else { break };
-            let best = (0..d)
-                .into_par_iter()
-                .filter_map(|dim| tr.try_split(&leaves[worst], &mus[worst], &s, &num, dim))
-                .min_by(|a, b| a.loss.partial_cmp(&b.loss).unwrap());
-            let Some(Trial { leaves: [a, b], mus: [mu_a, mu_b], .. }) = best else {
+            let Some(Split { leaves: [a, b], mus: [mu_a, mu_b] }) =
+                by_inputs!(d, best_split_n(&tr, &leaves[worst], &mus[worst], &st, &mut pool))
+            else {
                 leaves[worst].splittable = false;
+                st.local[worst] = -1.0;
                 continue;
             };
-            // Only the parent and its two children change: update the per-point sums.
-            {
-                let (parent, mu_p) = (&leaves[worst], &mus[worst]);
-                const CH: usize = 8192;
-                s.par_chunks_mut(CH).zip(num.par_chunks_mut(CH)).zip(err2.par_chunks_mut(CH)).enumerate().for_each(
-                    |(c, ((s, num), e2))| {
-                        let r = c * CH..c * CH + s.len();
-                        update_sums(
-                            &tr.z[r.start * d..r.end * d],
-                            d,
-                            &data.y[r.clone()],
-                            [&mu_a[r.clone()], &mu_b[r.clone()], &mu_p[r.clone()]],
-                            [&a.w, &b.w, &parent.w],
-                            s,
-                            num,
-                            e2,
-                        );
-                    },
-                );
-            }
-            leaves[worst] = a;
-            mus[worst] = mu_a;
+            let parent = std::mem::replace(&mut leaves[worst], a);
+            let mu_parent = std::mem::replace(&mut mus[worst], mu_a);
             leaves.push(b);
             mus.push(mu_b);
-            record(&leaves, &mus, &s, &err2, &mut history);
+            let last = leaves.len() - 1;
+            // Only the parent and its two children change the per-point sums.
+            by_inputs!(
+                d,
+                apply_n(&tr, &leaves, &mus, [&mus[worst], &mus[last], &mu_parent], [&leaves[worst].w, &leaves[last].w, &parent.w], &mut st)
+            );
+            pool.give(mu_parent);
+            record(&leaves, &mus, &st, &mut history);
             snapshots.push(leaves.clone());
             progress(leaves.len());
         }
@@ -753,19 +641,18 @@ fn argmin(it: impl Iterator<Item = f64>) -> usize {
 
 /// Σ_i tr((XᵀQ_iX + R)⁻¹ XᵀQ_i²X): the trace of the global smoother matrix (LMN-Tool's
 /// effective number of parameters).
-fn tr_effective_parameters(tr: &Trainer, leaves: &[Leaf], mus: &[Vec<f64>], s: &[f64], ridge: f64) -> f64 {
+fn tr_effective_parameters(tr: &Trainer, mus: &[Vec<f64>], s: &[f64], ridge: f64) -> f64 {
     let d = tr.d;
     let p = d + 1;
-    leaves
-        .par_iter()
-        .zip(mus.par_iter())
-        .map(|(_, mu)| {
+    mus.par_iter()
+        .map(|mu| {
             let mut g1 = Gram::new(d);
             let mut g2 = Gram::new(d);
             for k in 0..tr.n {
                 let phi = mu[k] / s[k];
-                g1.add(tr.row(k), 0.0, phi);
-                g2.add(tr.row(k), 0.0, phi * phi);
+                let row = tr.row(k);
+                g1.add(&row[..d], 0.0, phi);
+                g2.add(&row[..d], 0.0, phi * phi);
             }
             let full = |g: &Gram| DMatrix::<f64>::from_fn(p, p, |a, b| if a <= b { g.g[a * p + b] } else { g.g[b * p + a] });
             let mut a = full(&g1);
@@ -784,19 +671,6 @@ fn tr_effective_parameters(tr: &Trainer, leaves: &[Leaf], mus: &[Vec<f64>], s: &
 mod tests {
     use super::*;
     use approx::assert_relative_eq;
-
-    #[test]
-    fn fast_exp_is_accurate_to_a_few_ulp() {
-        let mut worst: f64 = 0.0;
-        for i in 0..200_000 {
-            let x = -700.0 * i as f64 / 200_000.0;
-            let (a, b) = (exp_neg(x), x.exp());
-            worst = worst.max(((a - b) / b).abs());
-        }
-        assert!(worst < 1e-15, "{worst}");
-        assert_eq!(exp_neg(0.0), 1.0);
-        assert_eq!(exp_neg(-1e6), exp_neg(-700.0));
-    }
 
     #[test]
     fn rejects_bad_hyperparameters_before_fitting() {
@@ -919,3 +793,4 @@ mod tests {
         assert!(e.to_string().contains("sample 42"));
     }
 }
+
