@@ -119,7 +119,7 @@ pub fn train(
     split: &Split,
     features: &[Feature],
     params: &ValidLolimotParams,
-    progress: impl FnMut(usize),
+    progress: impl FnMut(usize) + Send,
 ) -> Result<Trained, LolimotError> {
     let names: Vec<String> = features.iter().map(|f| f.to_string()).collect();
     let ds = Dataset::new(names.clone(), split.train_x.iter().map(|c| c.as_slice()).collect(), &split.train_y);

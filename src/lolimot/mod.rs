@@ -512,6 +512,17 @@ impl ValidLolimotParams {
         &self,
         data: &Dataset,
         validation: Option<&Dataset>,
+        progress: impl FnMut(usize) + Send,
+    ) -> Result<Fitted, LolimotError> {
+        // The loop runs on a pool thread, so that each of its many short parallel passes starts
+        // without handing work to the pool from outside and sleeping until it is done.
+        rayon::scope(|_| self.fit_in_pool(data, validation, progress))
+    }
+
+    fn fit_in_pool(
+        &self,
+        data: &Dataset,
+        validation: Option<&Dataset>,
         mut progress: impl FnMut(usize),
     ) -> Result<Fitted, LolimotError> {
         data.check()?;
@@ -794,3 +805,28 @@ mod tests {
     }
 }
 
+
+#[doc(hidden)]
+pub fn calib(n: usize, reps: usize) -> (f64, f64) {
+    let z0: Vec<f64> = (0..n).map(|k| (k as f64 * 0.37).sin() * 0.5 + 0.5).collect();
+    let z1: Vec<f64> = (0..n).map(|k| (k as f64 * 0.11).cos() * 0.5 + 0.5).collect();
+    let y: Vec<f64> = (0..n).map(|k| (k as f64 * 0.05).sin()).collect();
+    let mu_p = vec![0.5; n];
+    let s = vec![1.0; n];
+    let kids = [Gauss { c: [0.25, 0.5], h: [18.0, 4.5] }, Gauss { c: [0.75, 0.5], h: [18.0, 4.5] }];
+    let (mut ma, mut mb) = (vec![0.0; n], vec![0.0; n]);
+    let t = std::time::Instant::now();
+    let mut acc = 0.0;
+    for _ in 0..reps {
+        let r = kernels::children::<2, 3>([&z0, &z1], [&y, &mu_p, &s], &kids, &mut ma, &mut mb);
+        acc += r[0].g[0][0];
+    }
+    let t1 = t.elapsed().as_secs_f64() / (reps * n) as f64;
+    let t = std::time::Instant::now();
+    for _ in 0..reps {
+        acc += kernels::trial_loss::<2, 3>([&z0, &z1], [&y, &mu_p, &s, &s, &ma, &mb], &[[1.0, 2.0, 3.0]; 3]);
+    }
+    let t2 = t.elapsed().as_secs_f64() / (reps * n) as f64;
+    std::hint::black_box(acc);
+    (t1 * 1e9, t2 * 1e9)
+}
