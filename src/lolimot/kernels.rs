@@ -294,6 +294,55 @@ fn update_body<S: Simd, const D: usize, const P: usize>(
     sd.reduce_sum_f64s(acc)
 }
 
+struct NormalOp<'a, const D: usize, const P: usize> {
+    z: [&'a [f64]; D],
+    y: &'a [f64],
+}
+
+impl<const D: usize, const P: usize> WithSimd for NormalOp<'_, D, P> {
+    type Output = Sums<P>;
+    #[inline(always)]
+    fn with_simd<S: Simd>(self, sd: S) -> Sums<P> {
+        let op = self;
+        let head = op.y.len() / lanes::<S>() * lanes::<S>();
+        let (zv, zt) = split::<S, D>(op.z, head);
+        let ([yv], [yt]) = split::<S, 1>([op.y], head);
+        let mut out = normal_body::<S, D, P>(sd, zv, yv);
+        out.add(&normal_body::<Scalar, D, P>(Scalar::new(), zt, yt));
+        out
+    }
+}
+
+/// Unweighted normal equations of the affine model [1, z] (the root model's).
+pub(super) fn normal_equations<const D: usize, const P: usize>(z: [&[f64]; D], y: &[f64]) -> Sums<P> {
+    Arch::new().dispatch(NormalOp::<D, P> { z, y })
+}
+
+#[inline(always)]
+fn normal_body<S: Simd, const D: usize, const P: usize>(sd: S, z: [&[S::f64s]; D], y: &[S::f64s]) -> Sums<P> {
+    let zero = sd.splat_f64s(0.0);
+    let one = sd.splat_f64s(1.0);
+    let mut acc_g = [[zero; P]; P];
+    let mut acc_r = [zero; P];
+    for i in 0..y.len() {
+        let x: [S::f64s; P] = std::array::from_fn(|k| if k == 0 { one } else { z[k - 1][i] });
+        for a in 0..P {
+            acc_r[a] = sd.mul_add_e_f64s(x[a], y[i], acc_r[a]);
+            for b in a..P {
+                acc_g[a][b] = sd.mul_add_e_f64s(x[a], x[b], acc_g[a][b]);
+            }
+        }
+    }
+    let mut o = Sums::zero();
+    for a in 0..P {
+        o.r[a] = sd.reduce_sum_f64s(acc_r[a]);
+        for b in a..P {
+            o.g[a][b] = sd.reduce_sum_f64s(acc_g[a][b]);
+        }
+    }
+    o
+}
+
 struct DotOp<'a>(&'a [f64], &'a [f64]);
 
 impl WithSimd for DotOp<'_> {
@@ -381,10 +430,32 @@ mod tests {
         assert_eq!(exp_neg(-1e6), exp_neg(-700.0));
     }
 
-    /// Every lane width and the scalar tail give the same sums as a plain loop (to rounding).
-    #[test]
-    fn blocked_loops_agree_with_plain_loops() {
-        let n = 1003; // not a multiple of any lane count
+    const BACKENDS: [&str; 3] = ["scalar", "avx2", "avx512"];
+
+    /// Runs `op` on the named backend, if this CPU has it.
+    fn run<Op: WithSimd>(backend: &str, op: Op) -> Option<Op::Output> {
+        match backend {
+            "avx2" => pulp::x86::V3::try_new().map(|b| Simd::vectorize(b, op)),
+            "avx512" => pulp::x86::V4::try_new().map(|b| Simd::vectorize(b, op)),
+            _ => Some(Simd::vectorize(Scalar::new(), op)),
+        }
+    }
+
+    fn close(a: f64, b: f64, scale: f64) -> bool {
+        (a - b).abs() <= 1e-12 * scale
+    }
+
+    struct Data {
+        z0: Vec<f64>,
+        z1: Vec<f64>,
+        y: Vec<f64>,
+        mu_p: Vec<f64>,
+        s: Vec<f64>,
+        kids: [Gauss<2>; 2],
+    }
+
+    fn data() -> Data {
+        let n = 1003; // not a multiple of any lane count: the scalar tail runs too
         let z0: Vec<f64> = (0..n).map(|k| (k as f64 * 0.37).sin() * 0.5 + 0.5).collect();
         let z1: Vec<f64> = (0..n).map(|k| (k as f64 * 0.11).cos() * 0.5 + 0.5).collect();
         let y: Vec<f64> = (0..n).map(|k| (k as f64 * 0.05).sin()).collect();
@@ -392,33 +463,113 @@ mod tests {
         let kids = [Gauss { c: [0.25, 0.5], h: [18.0, 4.5] }, Gauss { c: [0.75, 0.5], h: [18.0, 4.5] }];
         let mu_p: Vec<f64> = (0..n).map(|k| gaussian_at(&parent, z0[k], z1[k])).collect();
         let s: Vec<f64> = mu_p.iter().map(|m| m + 0.3).collect();
-        let (mut ma, mut mb) = (vec![0.0; n], vec![0.0; n]);
-        let got = children::<2, 3>([&z0, &z1], [&y, &mu_p, &s], &kids, &mut ma, &mut mb);
+        Data { z0, z1, y, mu_p, s, kids }
+    }
+
+    /// Every backend and the scalar tail give a plain loop's normal equations (to rounding).
+    #[test]
+    fn children_agree_with_a_plain_loop_on_every_backend() {
+        let d = data();
+        let n = d.y.len();
         let mut want = [Sums::<3>::zero(); 2];
+        let mut want_mu = [vec![0.0; n], vec![0.0; n]];
         for k in 0..n {
-            let m = [gaussian_at(&kids[0], z0[k], z1[k]), gaussian_at(&kids[1], z0[k], z1[k])];
-            // Fused and unfused rounding of the exponent differ by a few ulp of its size.
-            assert!((ma[k] - m[0]).abs() <= 1e-13 * m[0] && (mb[k] - m[1]).abs() <= 1e-13 * m[1]);
-            let x = [1.0, z0[k], z1[k]];
+            let m = [gaussian_at(&d.kids[0], d.z0[k], d.z1[k]), gaussian_at(&d.kids[1], d.z0[k], d.z1[k])];
+            let x = [1.0, d.z0[k], d.z1[k]];
             for c in 0..2 {
-                let w = m[c] / (s[k] - mu_p[k] + m[0] + m[1]);
+                want_mu[c][k] = m[c];
+                let w = m[c] / (d.s[k] - d.mu_p[k] + m[0] + m[1]);
                 for i in 0..3 {
-                    want[c].r[i] += w * x[i] * y[k];
+                    want[c].r[i] += w * x[i] * d.y[k];
                     for j in i..3 {
                         want[c].g[i][j] += w * x[i] * x[j];
                     }
                 }
             }
         }
-        for c in 0..2 {
-            for i in 0..3 {
-                assert!((got[c].r[i] - want[c].r[i]).abs() < 1e-12 * want[c].g[0][0]);
-                for j in i..3 {
-                    assert!((got[c].g[i][j] - want[c].g[i][j]).abs() < 1e-12 * want[c].g[0][0]);
+        let mut ran = 0;
+        for name in BACKENDS {
+            let (mut ma, mut mb) = (vec![0.0; n], vec![0.0; n]);
+            let op = ChildrenOp::<2, 3> { z: [&d.z0, &d.z1], cols: [&d.y, &d.mu_p, &d.s], g: &d.kids, mu_a: &mut ma, mu_b: &mut mb };
+            let Some(got) = run(name, op) else { continue };
+            ran += 1;
+            for c in 0..2 {
+                for i in 0..3 {
+                    assert!(close(got[c].r[i], want[c].r[i], want[c].g[0][0]), "{name}");
+                    for j in i..3 {
+                        assert!(close(got[c].g[i][j], want[c].g[i][j], want[c].g[0][0]), "{name}");
+                    }
                 }
             }
         }
-        let d: f64 = z0.iter().zip(&z1).map(|(a, b)| a * b).sum();
-        assert!((dot(&z0, &z1) - d).abs() < 1e-12 * d);
+        assert!(ran >= 1);
+        // The written Gaussians, through the dispatching entry point.
+        let (mut ma, mut mb) = (vec![0.0; n], vec![0.0; n]);
+        children::<2, 3>([&d.z0, &d.z1], [&d.y, &d.mu_p, &d.s], &d.kids, &mut ma, &mut mb);
+        for k in 0..n {
+            // Fused and unfused rounding of the exponent differ by a few ulp of its size.
+            assert!((ma[k] - want_mu[0][k]).abs() <= 1e-13 * want_mu[0][k]);
+            assert!((mb[k] - want_mu[1][k]).abs() <= 1e-13 * want_mu[1][k]);
+        }
+    }
+
+    #[test]
+    fn loss_update_dot_and_root_fit_agree_with_plain_loops_on_every_backend() {
+        let d = data();
+        let n = d.y.len();
+        let ma: Vec<f64> = (0..n).map(|k| gaussian_at(&d.kids[0], d.z0[k], d.z1[k])).collect();
+        let mb: Vec<f64> = (0..n).map(|k| gaussian_at(&d.kids[1], d.z0[k], d.z1[k])).collect();
+        let num: Vec<f64> = d.s.iter().zip(&d.y).map(|(s, y)| 0.9 * s * y).collect();
+        let v = [[0.1, 0.5, -0.2], [-0.3, 0.2, 0.4], [0.05, 0.3, 0.1]];
+        let aff = |w: &[f64; 3], k: usize| w[0] + w[1] * d.z0[k] + w[2] * d.z1[k];
+        // Trial loss and the update's new sums, directly.
+        let (mut loss, mut sse) = (0.0, 0.0);
+        let (mut s2, mut num2, mut w2) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+        for k in 0..n {
+            let top = num[k] - d.mu_p[k] * aff(&v[2], k) + ma[k] * aff(&v[0], k) + mb[k] * aff(&v[1], k);
+            let den = d.s[k] - d.mu_p[k] + ma[k] + mb[k];
+            let e = d.y[k] - top / den;
+            loss += e * e;
+            sse += e * e;
+            (s2[k], num2[k], w2[k]) = (den, top, e * e / den);
+        }
+        for name in BACKENDS {
+            let Some(got) = run(name, LossOp::<2, 3> { z: [&d.z0, &d.z1], cols: [&d.y, &d.mu_p, &d.s, &num, &ma, &mb], v: &v }) else { continue };
+            assert!(close(got, loss, loss), "{name}: {got} vs {loss}");
+        }
+        for backend in BACKENDS {
+            let (mut s, mut nm, mut w) = (d.s.clone(), num.clone(), vec![0.0; n]);
+            let op = UpdateOp::<2, 3> { z: [&d.z0, &d.z1], cols: [&d.y, &ma, &mb, &d.mu_p], v: &v, s: &mut s, num: &mut nm, w: &mut w };
+            let Some(got) = run(backend, op) else { continue };
+            assert!(close(got, sse, sse), "{backend}");
+            for k in 0..n {
+                assert!(close(s[k], s2[k], s2[k]) && close(nm[k], num2[k], num2[k].abs().max(1.0)), "{backend} at {k}");
+                assert!((w[k] - w2[k]).abs() <= 1e-9 * w2[k].max(1e-12), "{backend} at {k}");
+            }
+        }
+        let want_dot: f64 = d.z0.iter().zip(&d.z1).map(|(a, b)| a * b).sum();
+        for name in BACKENDS {
+            let Some(got) = run(name, DotOp(&d.z0, &d.z1)) else { continue };
+            assert!(close(got, want_dot, want_dot), "{name}");
+        }
+        let mut want = Sums::<3>::zero();
+        for k in 0..n {
+            let x = [1.0, d.z0[k], d.z1[k]];
+            for i in 0..3 {
+                want.r[i] += x[i] * d.y[k];
+                for j in i..3 {
+                    want.g[i][j] += x[i] * x[j];
+                }
+            }
+        }
+        for name in BACKENDS {
+            let Some(got) = run(name, NormalOp::<2, 3> { z: [&d.z0, &d.z1], y: &d.y }) else { continue };
+            for i in 0..3 {
+                assert!(close(got.r[i], want.r[i], n as f64), "{name}");
+                for j in i..3 {
+                    assert!(close(got.g[i][j], want.g[i][j], n as f64), "{name}");
+                }
+            }
+        }
     }
 }

@@ -387,6 +387,16 @@ fn weights<const P: usize>(w: &[f64]) -> [f64; P] {
     w.try_into().expect("P weights")
 }
 
+/// Least squares over all points, chunk by chunk on the threads.
+fn root_weights<const D: usize, const P: usize>(tr: &Trainer) -> Vec<f64> {
+    let parts: Vec<Sums<P>> = tr.ranges.par_iter().map(|r| kernels::normal_equations::<D, P>(tr.cols::<D>(r), &tr.y[r.clone()])).collect();
+    let mut tot = Sums::<P>::zero();
+    for s in &parts {
+        tot.add(s);
+    }
+    Gram::from_sums(&tot).solve(tr.ridge)
+}
+
 /// The Gaussian of one local model at every point.
 fn gaussian_n<const D: usize, const P: usize>(tr: &Trainer, leaf: &Leaf, out: &mut [f64]) {
     kernels::gaussian::<D>(tr.cols::<D>(&(0..tr.n)), &leaf.gauss::<D>(tr.k), out);
@@ -555,11 +565,7 @@ impl ValidLolimotParams {
 
         // One model over the whole box.
         let mut root = Leaf { lo: vec![0.0; d], hi: vec![1.0; d], w: vec![0.0; d + 1], splittable: true };
-        let mut g = Gram::new(d);
-        for k in 0..n {
-            g.add(&tr.row(k)[..d], data.y[k], 1.0);
-        }
-        root.w = g.solve(p.ridge);
+        root.w = by_inputs!(d, root_weights(&tr));
         let mut mu0 = vec![0.0; n];
         by_inputs!(d, gaussian_n(&tr, &root, &mut mu0));
         let mut leaves = vec![root];
@@ -803,30 +809,4 @@ mod tests {
         let e = LolimotParams::new().check().unwrap().fit(&ds, None).unwrap_err();
         assert!(e.to_string().contains("sample 42"));
     }
-}
-
-
-#[doc(hidden)]
-pub fn calib(n: usize, reps: usize) -> (f64, f64) {
-    let z0: Vec<f64> = (0..n).map(|k| (k as f64 * 0.37).sin() * 0.5 + 0.5).collect();
-    let z1: Vec<f64> = (0..n).map(|k| (k as f64 * 0.11).cos() * 0.5 + 0.5).collect();
-    let y: Vec<f64> = (0..n).map(|k| (k as f64 * 0.05).sin()).collect();
-    let mu_p = vec![0.5; n];
-    let s = vec![1.0; n];
-    let kids = [Gauss { c: [0.25, 0.5], h: [18.0, 4.5] }, Gauss { c: [0.75, 0.5], h: [18.0, 4.5] }];
-    let (mut ma, mut mb) = (vec![0.0; n], vec![0.0; n]);
-    let t = std::time::Instant::now();
-    let mut acc = 0.0;
-    for _ in 0..reps {
-        let r = kernels::children::<2, 3>([&z0, &z1], [&y, &mu_p, &s], &kids, &mut ma, &mut mb);
-        acc += r[0].g[0][0];
-    }
-    let t1 = t.elapsed().as_secs_f64() / (reps * n) as f64;
-    let t = std::time::Instant::now();
-    for _ in 0..reps {
-        acc += kernels::trial_loss::<2, 3>([&z0, &z1], [&y, &mu_p, &s, &s, &ma, &mb], &[[1.0, 2.0, 3.0]; 3]);
-    }
-    let t2 = t.elapsed().as_secs_f64() / (reps * n) as f64;
-    std::hint::black_box(acc);
-    (t1 * 1e9, t2 * 1e9)
 }
