@@ -73,11 +73,11 @@ def main():
     F = np.where(v > 0, 5000, 2000) * 0.08 * np.sign(v) * np.log1p(np.abs(v) / 0.08) - 3 * acc
     X = np.column_stack([v, acc])
     times = []
-    for _ in range(3):
+    for _ in range(5):
         t0 = time.perf_counter()
         e, _ = lolimot(X, F)
         times.append(time.perf_counter() - t0)
-    out = {"n": a.n, "seconds": sorted(times)[1], "nrmse": float(e)}
+    out = {"n": a.n, "seconds": sorted(times)[2], "nrmse": float(e)}
     print(json.dumps(out))
     if a.json:
         open(a.json, "w").write(json.dumps(out))

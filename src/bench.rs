@@ -27,8 +27,8 @@ pub fn damper_data(n: usize, seed: u64) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
     (v[..n].to_vec(), a[..n].to_vec(), f)
 }
 
-/// Median of `reps` timings of training 21 models on (v, a) → F.
-pub fn time_training(v: &[f64], a: &[f64], f: &[f64], reps: usize) -> f64 {
+/// (median, minimum) of `reps` timings of training 21 models on (v, a) → F.
+pub fn time_training(v: &[f64], a: &[f64], f: &[f64], reps: usize) -> (f64, f64) {
     let params = LolimotParams::new().max_models(21).check().unwrap();
     let ds = Dataset::new(vec!["v".into(), "a".into()], vec![v, a], f);
     let mut times: Vec<f64> = (0..reps)
@@ -39,8 +39,28 @@ pub fn time_training(v: &[f64], a: &[f64], f: &[f64], reps: usize) -> f64 {
             t.elapsed().as_secs_f64()
         })
         .collect();
-    times.sort_by(|a, b| a.partial_cmp(b).unwrap());
-    times[times.len() / 2]
+    times.sort_by(|a, b| a.total_cmp(b));
+    (times[times.len() / 2], times[0])
+}
+
+/// Repetitions per size: many where a run is short and the machine's noise large, few where a
+/// run takes seconds.
+fn reps_for(n: usize) -> usize {
+    match n {
+        0..=100_000 => 11,
+        100_001..=200_000 => 5,
+        _ => 3,
+    }
+}
+
+/// Least-squares slope of log t against log N: the exponent of t ∝ N^b.
+pub fn scaling_exponent(points: &[(f64, f64)]) -> f64 {
+    let m = points.len() as f64;
+    let (lx, ly): (Vec<f64>, Vec<f64>) = points.iter().map(|(n, t)| (n.ln(), t.ln())).unzip();
+    let (mx, my) = (lx.iter().sum::<f64>() / m, ly.iter().sum::<f64>() / m);
+    let sxy: f64 = lx.iter().zip(&ly).map(|(x, y)| (x - mx) * (y - my)).sum();
+    let sxx: f64 = lx.iter().map(|x| (x - mx).powi(2)).sum();
+    sxy / sxx
 }
 
 /// Quarter car through the FMI instance: (internal steps per second, mean and max Newton
@@ -88,17 +108,18 @@ pub fn run(quick: bool, json: Option<&Path>) -> Result<()> {
     let nmax = *sizes.last().unwrap();
     let (v, a, f) = damper_data(nmax, 7);
     let mut rows = Vec::new();
-    println!("LOLIMOT, 2 inputs, 21 local models (median of 3; threads: {})", rayon::current_num_threads());
+    println!("LOLIMOT, 2 inputs, 21 local models (threads: {})", rayon::current_num_threads());
+    let mut points = Vec::new();
     for &n in &sizes {
-        let s = time_training(&v[..n], &a[..n], &f[..n], 3);
-        println!("  N = {n:>8}: {:.4} s  ({:.2} µs per sample)", s, s / n as f64 * 1e6);
-        rows.push(serde_json::json!({"n": n, "seconds": s}));
+        let reps = reps_for(n);
+        let (s, min) = time_training(&v[..n], &a[..n], &f[..n], reps);
+        println!("  N = {n:>8}: median {s:.4} s, min {min:.4} s of {reps}  ({:.2} µs per sample)", s / n as f64 * 1e6);
+        rows.push(serde_json::json!({"n": n, "seconds": s, "min_seconds": min, "repetitions": reps}));
+        points.push((n as f64, s));
     }
     let t50 = rows.iter().find(|r| r["n"] == 50_000).and_then(|r| r["seconds"].as_f64()).unwrap_or(f64::NAN);
-    let first = &rows[0];
-    let last = rows.last().unwrap();
-    let scaling = (last["seconds"].as_f64().unwrap() / first["seconds"].as_f64().unwrap()).ln() / ((nmax as f64) / 10_000.0).ln();
-    println!("  time ∝ N^{scaling:.2} from 10k to {nmax}");
+    let scaling = scaling_exponent(&points);
+    println!("  time ∝ N^{scaling:.2} (least squares over 10k to {nmax})");
     let res = Path::new(env!("CARGO_MANIFEST_DIR")).join("resources");
     let qc = time_quarter_car(&res, if quick { 5.0 } else { 20.0 });
     let qc_json = match &qc {
@@ -119,4 +140,20 @@ pub fn run(quick: bool, json: Option<&Path>) -> Result<()> {
         crate::io::write_atomic(p, serde_json::to_string_pretty(&j)?.as_bytes())?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn scaling_exponent_recovers_a_power_law() {
+        let pts: Vec<(f64, f64)> = [1e4, 3e4, 1e5, 1e6].iter().map(|&n: &f64| (n, 2e-7 * n.powf(1.12))).collect();
+        assert!((scaling_exponent(&pts) - 1.12).abs() < 1e-12);
+        // Noise at one end moves the fit less than it moves a two-point estimate.
+        let mut noisy = pts.clone();
+        noisy[0].1 *= 1.3;
+        let two_point = (noisy[3].1 / noisy[0].1).ln() / (noisy[3].0 / noisy[0].0).ln();
+        assert!((scaling_exponent(&noisy) - 1.12).abs() < (two_point - 1.12).abs());
+    }
 }
