@@ -77,7 +77,7 @@ def main():
         t0 = time.perf_counter()
         e, _ = lolimot(X, F)
         times.append(time.perf_counter() - t0)
-    out = {"n": a.n, "seconds": sorted(times)[2], "nrmse": float(e)}
+    out = {"n": a.n, "seconds": sorted(times)[2], "min_seconds": min(times), "nrmse": float(e)}
     print(json.dumps(out))
     if a.json:
         open(a.json, "w").write(json.dumps(out))

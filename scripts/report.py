@@ -59,14 +59,15 @@ def main():
             L += [f"![residual]({d}/{Path(p).name})", ""]
     if be:
         L += ["## Benchmarks", "", f"LOLIMOT training, 2 inputs, 21 local models, {be['threads']} threads:", "",
-              "| N | seconds |", "|---|---|"]
+              "| N | median s | fastest s | runs | µs per sample |", "|---|---|---|---|---|"]
         for r in be["training"]:
-            L.append(f"| {r['n']} | {r['seconds']:.4f} |")
+            L.append(f"| {r['n']} | {r['seconds']:.4f} | {r.get('min_seconds', float('nan')):.4f} | {r.get('repetitions', '')} | {r['seconds'] / r['n'] * 1e6:.3f} |")
         L.append("")
-        L.append(f"Time grows as N^{be['scaling_exponent']:.2f}.")
+        L.append(f"Time grows as N^{be['scaling_exponent']:.2f} (least-squares slope of log t against log N).")
         if nb:
-            L.append(f" The straightforward numpy implementation (scripts/lolimot_numpy.py) takes {nb['seconds']:.3f} s for N = {nb['n']}: "
-                     f"**{nb['seconds'] / be['training_seconds_50k']:.1f}×** slower than this trainer.")
+            L.append(f" The straightforward numpy implementation (scripts/lolimot_numpy.py) takes {nb['seconds']:.3f} s for N = {nb['n']} "
+                     f"(median of 5; fastest {nb['min_seconds']:.3f} s): **{nb['seconds'] / be['training_seconds_50k']:.1f}×** slower than this trainer "
+                     f"by the medians, {nb['min_seconds'] / be['training_min_seconds_50k']:.1f}× by the fastest runs (which the machine's other load disturbs least).")
         q = be.get("quarter_car")
         if q:
             L += ["", f"Quarter car ({q['local_models']}-model damper): {q['internal_steps_per_second']:.3g} Newton-solved internal steps per second "

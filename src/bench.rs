@@ -27,20 +27,32 @@ pub fn damper_data(n: usize, seed: u64) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
     (v[..n].to_vec(), a[..n].to_vec(), f)
 }
 
-/// (median, minimum) of `reps` timings of training 21 models on (v, a) → F.
-pub fn time_training(v: &[f64], a: &[f64], f: &[f64], reps: usize) -> (f64, f64) {
+/// Timings of training 21 models on (v, a) → F for every prefix length in `sizes`, `reps(n)`
+/// each. The sizes take turns, so a burst of load on the machine spreads over all of them
+/// instead of spoiling one.
+pub fn training_times(v: &[f64], a: &[f64], f: &[f64], sizes: &[usize], reps: impl Fn(usize) -> usize) -> Vec<Vec<f64>> {
     let params = LolimotParams::new().max_models(21).check().unwrap();
-    let ds = Dataset::new(vec!["v".into(), "a".into()], vec![v, a], f);
-    let mut times: Vec<f64> = (0..reps)
-        .map(|_| {
-            let t = Instant::now();
-            let fit = params.fit(&ds, None).unwrap();
-            std::hint::black_box(fit.model().n_models());
-            t.elapsed().as_secs_f64()
-        })
-        .collect();
-    times.sort_by(|a, b| a.total_cmp(b));
-    (times[times.len() / 2], times[0])
+    let sets: Vec<Dataset> = sizes.iter().map(|&n| Dataset::new(vec!["v".into(), "a".into()], vec![&v[..n], &a[..n]], &f[..n])).collect();
+    let mut times = vec![Vec::new(); sizes.len()];
+    let most = sizes.iter().map(|&n| reps(n)).max().unwrap_or(0);
+    for round in 0..most {
+        for (i, ds) in sets.iter().enumerate() {
+            if round < reps(sizes[i]) {
+                let t = Instant::now();
+                let fit = params.fit(ds, None).unwrap();
+                std::hint::black_box(fit.model().n_models());
+                times[i].push(t.elapsed().as_secs_f64());
+            }
+        }
+    }
+    times
+}
+
+/// (median, minimum).
+fn median_min(t: &[f64]) -> (f64, f64) {
+    let mut t = t.to_vec();
+    t.sort_by(|a, b| a.total_cmp(b));
+    (t[t.len() / 2], t[0])
 }
 
 /// Repetitions per size: many where a run is short and the machine's noise large, few where a
@@ -110,14 +122,15 @@ pub fn run(quick: bool, json: Option<&Path>) -> Result<()> {
     let mut rows = Vec::new();
     println!("LOLIMOT, 2 inputs, 21 local models (threads: {})", rayon::current_num_threads());
     let mut points = Vec::new();
-    for &n in &sizes {
-        let reps = reps_for(n);
-        let (s, min) = time_training(&v[..n], &a[..n], &f[..n], reps);
+    for (&n, t) in sizes.iter().zip(training_times(&v, &a, &f, &sizes, reps_for)) {
+        let (s, min) = median_min(&t);
+        let reps = t.len();
         println!("  N = {n:>8}: median {s:.4} s, min {min:.4} s of {reps}  ({:.2} µs per sample)", s / n as f64 * 1e6);
         rows.push(serde_json::json!({"n": n, "seconds": s, "min_seconds": min, "repetitions": reps}));
         points.push((n as f64, s));
     }
-    let t50 = rows.iter().find(|r| r["n"] == 50_000).and_then(|r| r["seconds"].as_f64()).unwrap_or(f64::NAN);
+    let at50 = |key: &str| rows.iter().find(|r| r["n"] == 50_000).and_then(|r| r[key].as_f64()).unwrap_or(f64::NAN);
+    let (t50, t50_min) = (at50("seconds"), at50("min_seconds"));
     let scaling = scaling_exponent(&points);
     println!("  time ∝ N^{scaling:.2} (least squares over 10k to {nmax})");
     let res = Path::new(env!("CARGO_MANIFEST_DIR")).join("resources");
@@ -134,7 +147,7 @@ pub fn run(quick: bool, json: Option<&Path>) -> Result<()> {
     };
     if let Some(p) = json {
         let j = serde_json::json!({
-            "training": rows, "training_seconds_50k": t50, "scaling_exponent": scaling,
+            "training": rows, "training_seconds_50k": t50, "training_min_seconds_50k": t50_min, "scaling_exponent": scaling,
             "threads": rayon::current_num_threads(), "quarter_car": qc_json,
         });
         crate::io::write_atomic(p, serde_json::to_string_pretty(&j)?.as_bytes())?;
