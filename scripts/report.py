@@ -61,7 +61,7 @@ def main():
         L += ["## Benchmarks", "", f"LOLIMOT training, 2 inputs, 21 local models, {be['threads']} threads:", "",
               "| N | median s | fastest s | runs | µs per sample |", "|---|---|---|---|---|"]
         for r in be["training"]:
-            L.append(f"| {r['n']} | {r['seconds']:.4f} | {r.get('min_seconds', float('nan')):.4f} | {r.get('repetitions', '')} | {r['seconds'] / r['n'] * 1e6:.3f} |")
+            L.append(f"| {r['n']} | {r['seconds']:.4f} | {r['min_seconds']:.4f} | {r['repetitions']} | {r['seconds'] / r['n'] * 1e6:.3f} |")
         L.append("")
         L.append(f"Time grows as N^{be['scaling_exponent']:.2f} (least-squares slope of log t against log N).")
         if nb:

@@ -30,6 +30,49 @@ impl<const P: usize> Sums<P> {
     }
 }
 
+/// [`Sums`] in SIMD lanes: the accumulation loop shared by the children's weighted normal
+/// equations and the root's unweighted ones.
+struct LaneSums<S: Simd, const P: usize> {
+    g: [[S::f64s; P]; P],
+    r: [S::f64s; P],
+}
+
+impl<S: Simd, const P: usize> LaneSums<S, P> {
+    #[inline(always)]
+    fn new(sd: S) -> Self {
+        let zero = sd.splat_f64s(0.0);
+        LaneSums { g: [[zero; P]; P], r: [zero; P] }
+    }
+    /// Adds w·x·xᵀ and w·x·y, for regressors x = [1, z…].
+    #[inline(always)]
+    fn add(&mut self, sd: S, w: S::f64s, x: &[S::f64s; P], y: S::f64s) {
+        for a in 0..P {
+            let wx = if a == 0 { w } else { sd.mul_f64s(w, x[a]) };
+            self.r[a] = sd.mul_add_e_f64s(wx, y, self.r[a]);
+            for b in a..P {
+                self.g[a][b] = if b == 0 { sd.add_f64s(wx, self.g[a][b]) } else { sd.mul_add_e_f64s(wx, x[b], self.g[a][b]) };
+            }
+        }
+    }
+    #[inline(always)]
+    fn reduce(&self, sd: S) -> Sums<P> {
+        let mut o = Sums::zero();
+        for a in 0..P {
+            o.r[a] = sd.reduce_sum_f64s(self.r[a]);
+            for b in a..P {
+                o.g[a][b] = sd.reduce_sum_f64s(self.g[a][b]);
+            }
+        }
+        o
+    }
+}
+
+/// Regressors [1, z] of point `i`.
+#[inline(always)]
+fn regressors<S: Simd, const D: usize, const P: usize>(one: S::f64s, z: &[&[S::f64s]; D], i: usize) -> [S::f64s; P] {
+    std::array::from_fn(|k| if k == 0 { one } else { z[k - 1][i] })
+}
+
 /// A Gaussian as centre and 1/(2σ²) per input.
 #[derive(Debug, Clone, Copy)]
 pub(super) struct Gauss<const D: usize> {
@@ -146,8 +189,7 @@ fn children_body<S: Simd, const D: usize, const P: usize>(
 ) -> [Sums<P>; 2] {
     let zero = sd.splat_f64s(0.0);
     let one = sd.splat_f64s(1.0);
-    let mut acc_g = [[[zero; P]; P]; 2];
-    let mut acc_r = [[zero; P]; 2];
+    let mut acc: [LaneSums<S, P>; 2] = std::array::from_fn(|_| LaneSums::new(sd));
     // Two loops per block of SUB vectors, each light enough to keep its constants and
     // accumulators in registers: the Gaussians and weights, then the normal equations.
     const SUB: usize = 32;
@@ -166,31 +208,14 @@ fn children_body<S: Simd, const D: usize, const P: usize>(
             wbuf[1][i - start] = sd.mul_f64s(mb, q);
         }
         for i in start..end {
-            // Regressors [1, z].
-            let x: [S::f64s; P] = std::array::from_fn(|k| if k == 0 { one } else { z[k - 1][i] });
+            let x = regressors::<S, D, P>(one, &z, i);
             for c in 0..2 {
-                let w = wbuf[c][i - start];
-                for a in 0..P {
-                    let wx = if a == 0 { w } else { sd.mul_f64s(w, x[a]) };
-                    acc_r[c][a] = sd.mul_add_e_f64s(wx, y[i], acc_r[c][a]);
-                    for b in a..P {
-                        acc_g[c][a][b] = if b == 0 { sd.add_f64s(wx, acc_g[c][a][b]) } else { sd.mul_add_e_f64s(wx, x[b], acc_g[c][a][b]) };
-                    }
-                }
+                acc[c].add(sd, wbuf[c][i - start], &x, y[i]);
             }
         }
         start = end;
     }
-    std::array::from_fn(|c| {
-        let mut o = Sums::zero();
-        for a in 0..P {
-            o.r[a] = sd.reduce_sum_f64s(acc_r[c][a]);
-            for b in a..P {
-                o.g[a][b] = sd.reduce_sum_f64s(acc_g[c][a][b]);
-            }
-        }
-        o
-    })
+    [acc[0].reduce(sd), acc[1].reduce(sd)]
 }
 
 struct LossOp<'a, const D: usize, const P: usize> {
@@ -320,27 +345,12 @@ pub(super) fn normal_equations<const D: usize, const P: usize>(z: [&[f64]; D], y
 
 #[inline(always)]
 fn normal_body<S: Simd, const D: usize, const P: usize>(sd: S, z: [&[S::f64s]; D], y: &[S::f64s]) -> Sums<P> {
-    let zero = sd.splat_f64s(0.0);
     let one = sd.splat_f64s(1.0);
-    let mut acc_g = [[zero; P]; P];
-    let mut acc_r = [zero; P];
+    let mut acc = LaneSums::<S, P>::new(sd);
     for i in 0..y.len() {
-        let x: [S::f64s; P] = std::array::from_fn(|k| if k == 0 { one } else { z[k - 1][i] });
-        for a in 0..P {
-            acc_r[a] = sd.mul_add_e_f64s(x[a], y[i], acc_r[a]);
-            for b in a..P {
-                acc_g[a][b] = sd.mul_add_e_f64s(x[a], x[b], acc_g[a][b]);
-            }
-        }
+        acc.add(sd, one, &regressors::<S, D, P>(one, &z, i), y[i]);
     }
-    let mut o = Sums::zero();
-    for a in 0..P {
-        o.r[a] = sd.reduce_sum_f64s(acc_r[a]);
-        for b in a..P {
-            o.g[a][b] = sd.reduce_sum_f64s(acc_g[a][b]);
-        }
-    }
-    o
+    acc.reduce(sd)
 }
 
 struct DotOp<'a>(&'a [f64], &'a [f64]);
@@ -523,19 +533,18 @@ mod tests {
         let v = [[0.1, 0.5, -0.2], [-0.3, 0.2, 0.4], [0.05, 0.3, 0.1]];
         let aff = |w: &[f64; 3], k: usize| w[0] + w[1] * d.z0[k] + w[2] * d.z1[k];
         // Trial loss and the update's new sums, directly.
-        let (mut loss, mut sse) = (0.0, 0.0);
+        let mut sse = 0.0;
         let (mut s2, mut num2, mut w2) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
         for k in 0..n {
             let top = num[k] - d.mu_p[k] * aff(&v[2], k) + ma[k] * aff(&v[0], k) + mb[k] * aff(&v[1], k);
             let den = d.s[k] - d.mu_p[k] + ma[k] + mb[k];
             let e = d.y[k] - top / den;
-            loss += e * e;
             sse += e * e;
             (s2[k], num2[k], w2[k]) = (den, top, e * e / den);
         }
         for name in BACKENDS {
             let Some(got) = run(name, LossOp::<2, 3> { z: [&d.z0, &d.z1], cols: [&d.y, &d.mu_p, &d.s, &num, &ma, &mb], v: &v }) else { continue };
-            assert!(close(got, loss, loss), "{name}: {got} vs {loss}");
+            assert!(close(got, sse, sse), "{name}: {got} vs {sse}");
         }
         for backend in BACKENDS {
             let (mut s, mut nm, mut w) = (d.s.clone(), num.clone(), vec![0.0; n]);
