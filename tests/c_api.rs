@@ -2,7 +2,7 @@
 //! NULL pointers, NaN, resource-location forms, states, and many instances in threads.
 
 use fmi_sys::fmi2::*;
-use loli::fmi2::*;
+use loli_fmu::fmi2::*;
 use std::ffi::{CStr, CString};
 use std::path::{Path, PathBuf};
 use std::sync::{Mutex, OnceLock};
@@ -66,8 +66,8 @@ fn init(c: fmi2Component) {
     }
 }
 
-const DAMPER: &str = loli::md::damper::GUID;
-const QC: &str = loli::md::quarter_car::GUID;
+const DAMPER: &str = loli_fmu::registry::damper::GUID;
+const QC: &str = loli_fmu::registry::quarter_car::GUID;
 
 #[test]
 fn wrong_guid_and_null_arguments_give_null_with_a_message() {
@@ -95,7 +95,9 @@ fn resource_location_forms_are_accepted() {
     std::fs::create_dir(&res).unwrap();
     std::fs::copy(resources().join("damper.json"), res.join("damper.json")).unwrap();
     let enc = res.display().to_string().replace(' ', "%20").replace('+', "%2B");
-    for (i, loc) in [format!("file://{enc}"), format!("file://{enc}/"), format!("file:{enc}"), format!("file://localhost{enc}")].iter().enumerate() {
+    for (i, loc) in
+        [format!("file://{enc}"), format!("file://{enc}/"), format!("file:{enc}"), format!("file://localhost{enc}")].iter().enumerate()
+    {
         let c = instantiate(&format!("loc{i}"), DAMPER, loc);
         assert!(!c.is_null(), "{loc}: {}", messages(&format!("loc{i}")));
         unsafe { fmi2FreeInstance(c) };
@@ -114,7 +116,7 @@ fn illegal_sequences_null_pointers_and_nan_are_errors() {
         assert!(messages("seq").contains("fmi2DoStep: Illegal call sequence"));
         assert_eq!(fmi2Reset(c), fmi2Status_fmi2OK);
         init(c);
-        let vr = [loli::md::damper::real::F];
+        let vr = [loli_fmu::registry::damper::real::F];
         assert_eq!(fmi2GetReal(c, vr.as_ptr(), 1, std::ptr::null_mut()), fmi2Status_fmi2Error);
         assert!(messages("seq").contains("NULL"));
         assert_eq!(fmi2Reset(c), fmi2Status_fmi2OK);
@@ -125,7 +127,7 @@ fn illegal_sequences_null_pointers_and_nan_are_errors() {
         assert!(messages("seq").contains("variable F (Output) cannot be set"));
         assert_eq!(fmi2Reset(c), fmi2Status_fmi2OK);
         init(c);
-        let vin = [loli::md::damper::real::V];
+        let vin = [loli_fmu::registry::damper::real::V];
         let nan = [f64::NAN];
         assert_eq!(fmi2SetReal(c, vin.as_ptr(), 1, nan.as_ptr()), fmi2Status_fmi2Error);
         assert!(messages("seq").contains("input v = NaN is not a finite number"));
@@ -143,7 +145,7 @@ fn illegal_sequences_null_pointers_and_nan_are_errors() {
 fn percent_in_messages_is_escaped_for_printf_style_loggers() {
     let dir = tempfile::tempdir().unwrap();
     let c = instantiate("pct", DAMPER, &uri(&resources()));
-    let vr = [loli::md::damper::string::PARAMETER_FILE];
+    let vr = [loli_fmu::registry::damper::string::PARAMETER_FILE];
     let bad = dir.path().join("100%d_%s.json");
     let s = CString::new(bad.display().to_string()).unwrap();
     let ptrs = [s.as_ptr()];
@@ -158,7 +160,7 @@ fn run_quarter_car(name: &str, steps: usize) -> Vec<f64> {
     let c = instantiate(name, QC, &uri(&resources()));
     assert!(!c.is_null(), "{}", messages(name));
     init(c);
-    let vr = [loli::md::quarter_car::real::Z2, loli::md::quarter_car::real::F_D];
+    let vr = [loli_fmu::registry::quarter_car::real::Z2, loli_fmu::registry::quarter_car::real::F_D];
     let mut out = Vec::new();
     let mut v = [0.0; 2];
     unsafe {
@@ -220,8 +222,8 @@ fn version_and_platform() {
 /// The XML is the source of truth: every variable it declares is served by the model code.
 #[test]
 fn every_declared_variable_is_served() {
-    use loli::md::{Causality, Kind};
-    for (guid, vars) in [(DAMPER, loli::md::damper::VARIABLES), (QC, loli::md::quarter_car::VARIABLES)] {
+    use loli_fmu::registry::{Causality, Kind};
+    for (guid, vars) in [(DAMPER, loli_fmu::registry::damper::VARIABLES), (QC, loli_fmu::registry::quarter_car::VARIABLES)] {
         let name = format!("all_{}", &guid[1..9]);
         let c = instantiate(&name, guid, &uri(&resources()));
         init(c);
@@ -278,7 +280,7 @@ fn a_panic_inside_becomes_fmi2_fatal_with_a_message() {
         let mut st2: fmi2FMUstate = std::ptr::null_mut();
         assert_eq!(fmi2DeSerializeFMUstate(c, bad.as_ptr() as *const fmi2Byte, bad.len(), &mut st2), fmi2Status_fmi2OK);
         assert_eq!(fmi2SetFMUstate(c, st2), fmi2Status_fmi2OK);
-        let vr = [loli::md::damper::real::F];
+        let vr = [loli_fmu::registry::damper::real::F];
         let mut x = [0.0];
         assert_eq!(fmi2GetReal(c, vr.as_ptr(), 1, x.as_mut_ptr()), fmi2Status_fmi2Fatal);
         assert!(messages("panic").contains("fmi2GetReal: internal error (panic)"), "{}", messages("panic"));

@@ -1,8 +1,8 @@
 //! The FMI 2.0 co-simulation instance: the state machine, causality checks, status codes and
 //! logging, common to every model (Reference-FMUs' `fmi2Functions.c`, in safe Rust).
 
-use crate::fmu::{FmuModel, StepError};
-use crate::md::{Causality, Kind, Variable};
+use crate::fmu::{FmuError, FmuModel};
+use crate::registry::{Causality, Kind, Variable};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
 #[repr(u32)]
@@ -38,7 +38,6 @@ pub mod mask {
         1 << (s as u32)
     }
     pub const SET_DEBUG_LOGGING: u32 = b(Instantiated) | b(InitializationMode) | b(StepComplete) | b(StepFailed) | b(Terminated) | b(Error);
-    pub const FREE_INSTANCE: u32 = SET_DEBUG_LOGGING;
     pub const SETUP_EXPERIMENT: u32 = b(Instantiated);
     pub const ENTER_INITIALIZATION_MODE: u32 = b(Instantiated);
     pub const EXIT_INITIALIZATION_MODE: u32 = b(InitializationMode);
@@ -87,7 +86,14 @@ pub struct Snapshot {
 }
 
 impl Instance {
-    pub fn new(name: String, guid: &'static str, vars: &'static [Variable], model: Box<dyn FmuModel>, log: LogFn, logging_on: bool) -> Self {
+    pub fn new(
+        name: String,
+        guid: &'static str,
+        vars: &'static [Variable],
+        model: Box<dyn FmuModel>,
+        log: LogFn,
+        logging_on: bool,
+    ) -> Self {
         let initial = model.boxed_clone();
         Instance {
             name,
@@ -110,9 +116,7 @@ impl Instance {
     /// Logs; informational messages only with logging on (and their category enabled).
     pub fn log(&self, status: Status, category: &str, msg: &str) {
         let shown = match status {
-            Status::Ok => {
-                self.logging_on && (self.categories.is_empty() || self.categories.iter().any(|c| c == category || c == "logAll"))
-            }
+            Status::Ok => self.logging_on && (self.categories.is_empty() || self.categories.iter().any(|c| c == category || c == "logAll")),
             _ => true,
         };
         if shown {
@@ -212,7 +216,7 @@ impl Instance {
     }
 
     fn var(&self, kind: Kind, vr: u32) -> Option<&'static Variable> {
-        crate::md::find(self.vars, kind, vr)
+        crate::registry::find(self.vars, kind, vr)
     }
 
     /// Checks that `vr` of `kind` may be set now.
@@ -223,7 +227,9 @@ impl Instance {
         };
         let ok = match v.causality {
             Causality::Input => true,
-            Causality::Parameter => matches!(self.state, State::Instantiated | State::InitializationMode),
+            Causality::Parameter => {
+                matches!(self.state, State::Instantiated | State::InitializationMode)
+            }
             _ => false,
         };
         if !ok {
@@ -351,12 +357,12 @@ impl Instance {
                 self.last_successful_time = self.time;
                 self.flush_warnings()
             }
-            Err(StepError::Discard(m)) => {
+            Err(FmuError::Discard(m)) => {
                 self.log(Status::Discard, "logStatusError", &format!("fmi2DoStep: {m}"));
                 self.state = State::StepFailed;
                 Status::Discard
             }
-            Err(StepError::Error(m)) => self.fail(Status::Error, &format!("fmi2DoStep: {m}")),
+            Err(e) => self.fail(Status::Error, &format!("fmi2DoStep: {e}")),
         }
     }
 
@@ -424,7 +430,7 @@ impl Instance {
         }
         let mut model = self.model.boxed_clone();
         if let Err(e) = model.deserialize(&v["model"]) {
-            return err(self, e);
+            return err(self, e.to_string());
         }
         let parse = || -> Result<(State, f64, f64, Option<f64>, f64), serde_json::Error> {
             Ok((

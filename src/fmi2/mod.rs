@@ -9,8 +9,8 @@
 
 pub mod instance;
 
-use crate::fmu::{damper::DamperFmu, quarter_car::QuarterCarFmu, uri_to_path, FmuModel};
-use crate::md;
+use crate::fmu::uri_to_path;
+use crate::registry;
 use fmi_sys::fmi2::*;
 use instance::{mask, Instance, LogFn, Snapshot, State, Status};
 use std::ffi::{c_char, CStr, CString};
@@ -129,7 +129,9 @@ pub unsafe extern "C" fn fmi2Instantiate(
         return std::ptr::null_mut();
     }
     let functions = unsafe { &*functions };
-    let Some(logf) = functions.logger else { return std::ptr::null_mut() };
+    let Some(logf) = functions.logger else {
+        return std::ptr::null_mut();
+    };
     let name = unsafe { cstr(instanceName) }.unwrap_or("").to_string();
     let logger = Logger { f: logf, env: functions.componentEnvironment, name: CString::new(name.clone()).unwrap_or_default() };
     let result = catch_unwind(AssertUnwindSafe(|| -> Result<Box<Instance>, String> {
@@ -140,30 +142,21 @@ pub unsafe extern "C" fn fmi2Instantiate(
             return Err("fmi2Instantiate: this FMU supports co-simulation only (fmuType must be fmi2CoSimulation)".into());
         }
         let guid = unsafe { cstr(fmuGUID) }.ok_or("fmi2Instantiate: fmuGUID is NULL")?;
-        let loc = unsafe { cstr(fmuResourceLocation) }.ok_or("fmi2Instantiate: fmuResourceLocation is NULL; the FMU needs its resources")?;
+        let loc =
+            unsafe { cstr(fmuResourceLocation) }.ok_or("fmi2Instantiate: fmuResourceLocation is NULL; the FMU needs its resources")?;
         let resources: PathBuf = if loc.starts_with("file:") {
             uri_to_path(loc).ok_or_else(|| format!("fmi2Instantiate: cannot use the resource location '{loc}' (expected a file: URI)"))?
         } else {
             PathBuf::from(loc)
         };
-        let (model, gid, vars): (Box<dyn FmuModel>, &'static str, &'static [md::Variable]) = if guid == md::damper::GUID {
-            (Box::new(DamperFmu::new(&resources).map_err(|e| format!("fmi2Instantiate: {e}"))?), md::damper::GUID, md::damper::VARIABLES)
-        } else if guid == md::quarter_car::GUID {
-            (
-                Box::new(QuarterCarFmu::new(&resources).map_err(|e| format!("fmi2Instantiate: {e}"))?),
-                md::quarter_car::GUID,
-                md::quarter_car::VARIABLES,
-            )
-        } else {
-            return Err(format!(
-                "fmi2Instantiate: GUID '{guid}' does not match this binary's models (damper {}, quarter_car {})",
-                md::damper::GUID,
-                md::quarter_car::GUID
-            ));
+        let Some(info) = registry::by_guid(guid) else {
+            let known: Vec<String> = registry::MODELS.iter().map(|m| format!("{} {}", m.id, m.guid)).collect();
+            return Err(format!("fmi2Instantiate: GUID '{guid}' does not match this binary's models ({})", known.join(", ")));
         };
+        let model = crate::fmu::instantiate(info.id, &resources).map_err(|e| format!("fmi2Instantiate: {e}"))?;
         let log_logger = Logger { f: logger.f, env: logger.env, name: logger.name.clone() };
         let log: LogFn = Box::new(move |s, c, m| log_logger.call(s, c, m));
-        Ok(Box::new(Instance::new(name.clone(), gid, vars, model, log, loggingOn != 0)))
+        Ok(Box::new(Instance::new(name.clone(), info.guid, info.variables, model, log, loggingOn != 0)))
     }));
     match result {
         Ok(Ok(inst)) => Box::into_raw(inst) as fmi2Component,
@@ -187,9 +180,16 @@ pub unsafe extern "C" fn fmi2FreeInstance(c: fmi2Component) {
 }
 
 #[unsafe(no_mangle)]
-pub unsafe extern "C" fn fmi2SetDebugLogging(c: fmi2Component, loggingOn: fmi2Boolean, nCategories: usize, categories: *const fmi2String) -> fmi2Status {
+pub unsafe extern "C" fn fmi2SetDebugLogging(
+    c: fmi2Component,
+    loggingOn: fmi2Boolean,
+    nCategories: usize,
+    categories: *const fmi2String,
+) -> fmi2Status {
     entry(c, "fmi2SetDebugLogging", mask::SET_DEBUG_LOGGING, |inst| {
-        let Some(cats) = (unsafe { slice(categories, nCategories) }) else { return null_arg(inst, "fmi2SetDebugLogging") };
+        let Some(cats) = (unsafe { slice(categories, nCategories) }) else {
+            return null_arg(inst, "fmi2SetDebugLogging");
+        };
         let mut names = Vec::new();
         for &p in cats {
             match unsafe { cstr(p) } {
@@ -244,7 +244,12 @@ pub unsafe extern "C" fn fmi2GetReal(c: fmi2Component, vr: *const fmi2ValueRefer
 }
 
 #[unsafe(no_mangle)]
-pub unsafe extern "C" fn fmi2GetInteger(c: fmi2Component, vr: *const fmi2ValueReference, nvr: usize, value: *mut fmi2Integer) -> fmi2Status {
+pub unsafe extern "C" fn fmi2GetInteger(
+    c: fmi2Component,
+    vr: *const fmi2ValueReference,
+    nvr: usize,
+    value: *mut fmi2Integer,
+) -> fmi2Status {
     entry(c, "fmi2GetInteger", mask::GET, |inst| match unsafe { (slice(vr, nvr), slice_mut(value, nvr)) } {
         (Some(v), Some(o)) => inst.get_integer(v, o),
         _ => null_arg(inst, "fmi2GetInteger"),
@@ -252,7 +257,12 @@ pub unsafe extern "C" fn fmi2GetInteger(c: fmi2Component, vr: *const fmi2ValueRe
 }
 
 #[unsafe(no_mangle)]
-pub unsafe extern "C" fn fmi2GetBoolean(c: fmi2Component, vr: *const fmi2ValueReference, nvr: usize, _value: *mut fmi2Boolean) -> fmi2Status {
+pub unsafe extern "C" fn fmi2GetBoolean(
+    c: fmi2Component,
+    vr: *const fmi2ValueReference,
+    nvr: usize,
+    _value: *mut fmi2Boolean,
+) -> fmi2Status {
     entry(c, "fmi2GetBoolean", mask::GET, |inst| match unsafe { slice(vr, nvr) } {
         Some(v) => inst.get_boolean(v),
         None => null_arg(inst, "fmi2GetBoolean"),
@@ -262,7 +272,9 @@ pub unsafe extern "C" fn fmi2GetBoolean(c: fmi2Component, vr: *const fmi2ValueRe
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn fmi2GetString(c: fmi2Component, vr: *const fmi2ValueReference, nvr: usize, value: *mut fmi2String) -> fmi2Status {
     entry(c, "fmi2GetString", mask::GET, |inst| {
-        let (Some(v), Some(o)) = (unsafe { (slice(vr, nvr), slice_mut(value, nvr)) }) else { return null_arg(inst, "fmi2GetString") };
+        let (Some(v), Some(o)) = (unsafe { (slice(vr, nvr), slice_mut(value, nvr)) }) else {
+            return null_arg(inst, "fmi2GetString");
+        };
         match inst.get_string(v) {
             Ok(strings) => {
                 inst.string_buf = strings.into_iter().map(|s| CString::new(s).unwrap_or_default()).collect();
@@ -285,7 +297,12 @@ pub unsafe extern "C" fn fmi2SetReal(c: fmi2Component, vr: *const fmi2ValueRefer
 }
 
 #[unsafe(no_mangle)]
-pub unsafe extern "C" fn fmi2SetInteger(c: fmi2Component, vr: *const fmi2ValueReference, nvr: usize, value: *const fmi2Integer) -> fmi2Status {
+pub unsafe extern "C" fn fmi2SetInteger(
+    c: fmi2Component,
+    vr: *const fmi2ValueReference,
+    nvr: usize,
+    value: *const fmi2Integer,
+) -> fmi2Status {
     entry(c, "fmi2SetInteger", mask::SET, |inst| match unsafe { (slice(vr, nvr), slice(value, nvr)) } {
         (Some(v), Some(x)) => inst.set_integer(v, x),
         _ => null_arg(inst, "fmi2SetInteger"),
@@ -293,7 +310,12 @@ pub unsafe extern "C" fn fmi2SetInteger(c: fmi2Component, vr: *const fmi2ValueRe
 }
 
 #[unsafe(no_mangle)]
-pub unsafe extern "C" fn fmi2SetBoolean(c: fmi2Component, vr: *const fmi2ValueReference, nvr: usize, _value: *const fmi2Boolean) -> fmi2Status {
+pub unsafe extern "C" fn fmi2SetBoolean(
+    c: fmi2Component,
+    vr: *const fmi2ValueReference,
+    nvr: usize,
+    _value: *const fmi2Boolean,
+) -> fmi2Status {
     entry(c, "fmi2SetBoolean", mask::SET, |inst| match unsafe { slice(vr, nvr) } {
         Some([]) => Status::Ok,
         Some([v, ..]) => inst.fail(Status::Error, &format!("fmi2SetBoolean: no Boolean variable with value reference {v}")),
@@ -302,9 +324,16 @@ pub unsafe extern "C" fn fmi2SetBoolean(c: fmi2Component, vr: *const fmi2ValueRe
 }
 
 #[unsafe(no_mangle)]
-pub unsafe extern "C" fn fmi2SetString(c: fmi2Component, vr: *const fmi2ValueReference, nvr: usize, value: *const fmi2String) -> fmi2Status {
+pub unsafe extern "C" fn fmi2SetString(
+    c: fmi2Component,
+    vr: *const fmi2ValueReference,
+    nvr: usize,
+    value: *const fmi2String,
+) -> fmi2Status {
     entry(c, "fmi2SetString", mask::SET, |inst| {
-        let (Some(v), Some(x)) = (unsafe { (slice(vr, nvr), slice(value, nvr)) }) else { return null_arg(inst, "fmi2SetString") };
+        let (Some(v), Some(x)) = (unsafe { (slice(vr, nvr), slice(value, nvr)) }) else {
+            return null_arg(inst, "fmi2SetString");
+        };
         let mut strings = Vec::with_capacity(x.len());
         for &p in x {
             match unsafe { cstr(p) } {
@@ -371,7 +400,12 @@ pub unsafe extern "C" fn fmi2SerializedFMUstateSize(c: fmi2Component, FMUstate: 
 }
 
 #[unsafe(no_mangle)]
-pub unsafe extern "C" fn fmi2SerializeFMUstate(c: fmi2Component, FMUstate: fmi2FMUstate, serializedState: *mut fmi2Byte, size: usize) -> fmi2Status {
+pub unsafe extern "C" fn fmi2SerializeFMUstate(
+    c: fmi2Component,
+    FMUstate: fmi2FMUstate,
+    serializedState: *mut fmi2Byte,
+    size: usize,
+) -> fmi2Status {
     entry(c, "fmi2SerializeFMUstate", mask::FMU_STATE, |inst| {
         if FMUstate.is_null() || serializedState.is_null() {
             return null_arg(inst, "fmi2SerializeFMUstate");
@@ -390,7 +424,12 @@ pub unsafe extern "C" fn fmi2SerializeFMUstate(c: fmi2Component, FMUstate: fmi2F
 }
 
 #[unsafe(no_mangle)]
-pub unsafe extern "C" fn fmi2DeSerializeFMUstate(c: fmi2Component, serializedState: *const fmi2Byte, size: usize, FMUstate: *mut fmi2FMUstate) -> fmi2Status {
+pub unsafe extern "C" fn fmi2DeSerializeFMUstate(
+    c: fmi2Component,
+    serializedState: *const fmi2Byte,
+    size: usize,
+    FMUstate: *mut fmi2FMUstate,
+) -> fmi2Status {
     entry(c, "fmi2DeSerializeFMUstate", mask::FMU_STATE, |inst| {
         let Some(bytes) = (unsafe { slice(serializedState as *const u8, size) }) else {
             return null_arg(inst, "fmi2DeSerializeFMUstate");
@@ -423,7 +462,8 @@ pub unsafe extern "C" fn fmi2GetDirectionalDerivative(
     dvUnknown: *mut fmi2Real,
 ) -> fmi2Status {
     entry(c, "fmi2GetDirectionalDerivative", mask::DIRECTIONAL_DERIVATIVE, |inst| {
-        match unsafe { (slice(vUnknown_ref, nUnknown), slice(vKnown_ref, nKnown), slice(dvKnown, nKnown), slice_mut(dvUnknown, nUnknown)) } {
+        match unsafe { (slice(vUnknown_ref, nUnknown), slice(vKnown_ref, nKnown), slice(dvKnown, nKnown), slice_mut(dvUnknown, nUnknown)) }
+        {
             (Some(u), Some(k), Some(dk), Some(out)) => inst.directional_derivative(u, k, dk, out),
             _ => null_arg(inst, "fmi2GetDirectionalDerivative"),
         }

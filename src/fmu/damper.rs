@@ -1,17 +1,18 @@
 //! The damper FMU: inputs v, a (and l, u, T where the parameter file uses them) → force F,
 //! with the exact partials dF/dv, dF/da and the dissipated energy.
 
-use super::{finite, DamperSource, FmuModel, StepError};
-use crate::features::{FeatureState, Raw};
-use crate::md::damper::{real, string};
-use crate::model::MAX_INPUTS;
+use super::{finite, DamperSource, FmuError, FmuModel};
+use crate::registry::damper::{real, string};
+use loli_model::features::{Base, FeatureState, Raw, Transform};
+use loli_model::model::MAX_INPUTS;
 
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
+/// The FMU inputs in the order of [`DamperState::inputs`].
 const INPUT_NAMES: [&str; 5] = ["v", "a", "l", "u", "T"];
 
-/// Position of an input's value reference in `Dyn::inputs`.
+/// Position of an input's value reference in [`DamperState::inputs`].
 fn input_index(vr: u32) -> Option<usize> {
     match vr {
         real::V => Some(0),
@@ -23,13 +24,28 @@ fn input_index(vr: u32) -> Option<usize> {
     }
 }
 
+/// What changes during a run (saved and restored with the FMU state).
 #[derive(Clone, Serialize, Deserialize)]
-struct Dyn {
+struct DamperState {
     t: f64,
     /// v, a, l, u, T
     inputs: [f64; 5],
     features: FeatureState,
     warned_box: bool,
+}
+
+impl DamperState {
+    /// The external signals u, T, as the feature resolver indexes them.
+    fn ext(&self) -> [f64; 2] {
+        [self.inputs[3], self.inputs[4]]
+    }
+}
+
+/// F and its gradient over the model inputs, at the current inputs and state.
+#[derive(Clone, Copy)]
+struct Evaluation {
+    force: f64,
+    gradient: [f64; MAX_INPUTS],
 }
 
 #[derive(Clone)]
@@ -38,77 +54,71 @@ pub struct DamperFmu {
     src: DamperSource,
     iv: Option<usize>,
     ia: Option<usize>,
-    d: Dyn,
-    /// F and its gradient at the current inputs and state (a master reads F, dF_dv, dF_da
-    /// together: one evaluation serves all three).
-    cache: Option<(f64, [f64; MAX_INPUTS])>,
+    d: DamperState,
+    /// A master reads F, dF_dv and dF_da together: one evaluation serves all three.
+    cache: Option<Evaluation>,
     warnings: Vec<String>,
 }
 
 impl DamperFmu {
-    pub fn new(resources: &Path) -> Result<Self, String> {
+    pub fn new(resources: &Path) -> Result<Self, FmuError> {
         Ok(Self::with(resources.to_path_buf(), DamperSource::load(resources, "")?))
     }
 
     fn with(resources: PathBuf, src: DamperSource) -> Self {
         let damper = &src.damper;
         let features = FeatureState::new(&damper.features, damper.fmu_ext.clone());
-        let iv = damper.features.iter().position(|f| f.to_string() == "v");
-        let ia = damper.features.iter().position(|f| f.to_string() == "a");
+        let raw_input = |b: Base| damper.features.iter().position(|f| f.base == b && f.transform == Transform::Raw);
+        let (iv, ia) = (raw_input(Base::V), raw_input(Base::A));
         DamperFmu {
             resources,
             src,
             iv,
             ia,
-            d: Dyn { t: 0.0, inputs: [0.0, 0.0, 0.0, 0.0, 20.0], features, warned_box: false },
+            d: DamperState { t: 0.0, inputs: [0.0, 0.0, 0.0, 0.0, 20.0], features, warned_box: false },
             cache: None,
             warnings: Vec::new(),
         }
     }
 
-    fn raw(&self) -> ([f64; 2], f64, f64, f64, f64) {
-        let i = &self.d.inputs;
-        ([i[3], i[4]], i[0], i[1], i[2], self.d.t)
-    }
-
-    /// Model inputs, F and ∂F/∂(model input j).
-    fn evaluate(&mut self) -> Result<(f64, [f64; MAX_INPUTS]), String> {
+    fn evaluate(&mut self) -> Result<Evaluation, FmuError> {
         if let Some(c) = self.cache {
             return Ok(c);
         }
-        let (ext, v, a, l, t) = self.raw();
-        let n = self.src.damper.n_inputs();
+        let [v, a, l, ..] = self.d.inputs;
+        let ext = self.d.ext();
+        let damper = &self.src.damper;
+        let n = damper.n_inputs();
         let mut x = [0.0; MAX_INPUTS];
-        self.d.features.values(&Raw { t, v, a, l, ext: &ext }, &mut x[..n]);
-        let mut g = [0.0; MAX_INPUTS];
-        let f = self.src.damper.model.eval_grad(&x[..n], &mut g[..n]);
+        self.d.features.values(&Raw { t: self.d.t, v, a, l, ext: &ext }, &mut x[..n]);
+        let mut gradient = [0.0; MAX_INPUTS];
+        let force = damper.model.eval_grad(&x[..n], &mut gradient[..n]);
         if !self.d.warned_box {
-            if let Some(j) = self.src.damper.model.first_outside(&x[..n]) {
+            if let Some(w) = damper.box_warning(&x[..n], self.d.t) {
                 self.d.warned_box = true;
-                self.warnings.push(format!(
-                    "damper input {} = {} at t = {} s is outside the training box [{}, {}]: the model extrapolates linearly (reported once)",
-                    self.src.damper.features[j], x[j], t, self.src.damper.model.lo()[j], self.src.damper.model.hi()[j]
-                ));
+                self.warnings.push(format!("{w} (reported once)"));
             }
         }
-        if !f.is_finite() || g[..n].iter().any(|v| !v.is_finite()) {
-            return Err(format!("the damper force is not finite at model inputs {:?}", &x[..n]));
+        if !force.is_finite() || gradient[..n].iter().any(|v| !v.is_finite()) {
+            return Err(FmuError::NonFiniteForce { inputs: x[..n].to_vec() });
         }
-        self.cache = Some((f, g));
-        Ok((f, g))
+        let e = Evaluation { force, gradient };
+        self.cache = Some(e);
+        Ok(e)
     }
 
     /// ∂F/∂(FMU input k): only raw model inputs depend directly on an FMU input.
-    fn d_f_d_input(&mut self, k: usize) -> Result<f64, String> {
-        let (_, g) = self.evaluate()?;
+    fn d_f_d_input(&mut self, k: usize) -> Result<f64, FmuError> {
+        let g = self.evaluate()?.gradient;
+        let damper = &self.src.damper;
         let mut s = 0.0;
-        for (j, f) in self.src.damper.features.iter().enumerate() {
-            if f.transform != crate::features::Transform::Raw {
+        for (j, f) in damper.features.iter().enumerate() {
+            if f.transform != Transform::Raw {
                 continue;
             }
             let hit = match (&f.base, k) {
-                (crate::features::Base::V, 0) | (crate::features::Base::A, 1) | (crate::features::Base::L, 2) => true,
-                (crate::features::Base::External(_), 3 | 4) => self.src.damper.fmu_ext[j] == Some(k - 3),
+                (Base::V, 0) | (Base::A, 1) | (Base::L, 2) => true,
+                (Base::External(_), 3 | 4) => damper.fmu_ext[j] == Some(k - 3),
                 _ => false,
             };
             if hit {
@@ -120,29 +130,29 @@ impl DamperFmu {
 }
 
 impl FmuModel for DamperFmu {
-    fn set_real(&mut self, vr: u32, value: f64) -> Result<(), String> {
-        let k = input_index(vr).ok_or_else(|| format!("Real value reference {vr} is not an input"))?;
+    fn set_real(&mut self, vr: u32, value: f64) -> Result<(), FmuError> {
+        let k = input_index(vr).ok_or(FmuError::WrongCausality { kind: "Real", vr, what: "an input" })?;
         self.d.inputs[k] = finite(INPUT_NAMES[k], value)?;
         self.cache = None;
         Ok(())
     }
 
-    fn get_real(&mut self, vr: u32) -> Result<f64, String> {
+    fn get_real(&mut self, vr: u32) -> Result<f64, FmuError> {
         if let Some(k) = input_index(vr) {
             return Ok(self.d.inputs[k]);
         }
         match vr {
-            real::F => Ok(self.evaluate()?.0),
-            real::DF_DV => self.iv.map_or(Ok(0.0), |i| Ok(self.evaluate()?.1[i])),
-            real::DF_DA => self.ia.map_or(Ok(0.0), |i| Ok(self.evaluate()?.1[i])),
+            real::F => Ok(self.evaluate()?.force),
+            real::DF_DV => self.iv.map_or(Ok(0.0), |i| Ok(self.evaluate()?.gradient[i])),
+            real::DF_DA => self.ia.map_or(Ok(0.0), |i| Ok(self.evaluate()?.gradient[i])),
             real::ENERGY => Ok(self.d.features.energy()),
-            _ => Err(format!("no Real variable with value reference {vr}")),
+            _ => Err(FmuError::NoVariable { kind: "Real", vr }),
         }
     }
 
-    fn set_string(&mut self, vr: u32, value: &str) -> Result<(), String> {
+    fn set_string(&mut self, vr: u32, value: &str) -> Result<(), FmuError> {
         if vr != string::PARAMETER_FILE {
-            return Err(format!("no String variable with value reference {vr}"));
+            return Err(FmuError::NoVariable { kind: "String", vr });
         }
         let src = DamperSource::load(&self.resources, value)?;
         let inputs = self.d.inputs;
@@ -151,7 +161,7 @@ impl FmuModel for DamperFmu {
         Ok(())
     }
 
-    fn get_string(&mut self, vr: u32) -> Result<String, String> {
+    fn get_string(&mut self, vr: u32) -> Result<String, FmuError> {
         self.src.get_string(vr, string::PARAMETER_FILE)
     }
 
@@ -160,7 +170,7 @@ impl FmuModel for DamperFmu {
         self.cache = None;
     }
 
-    fn exit_initialization(&mut self) -> Result<Vec<String>, String> {
+    fn exit_initialization(&mut self) -> Result<Vec<String>, FmuError> {
         let m = &self.src.damper.model;
         Ok(vec![format!(
             "damper model from {}: inputs [{}], {} local models",
@@ -170,17 +180,18 @@ impl FmuModel for DamperFmu {
         )])
     }
 
-    fn do_step(&mut self, t: f64, h: f64) -> Result<(), StepError> {
-        let (f, _) = self.evaluate().map_err(StepError::Error)?;
-        let (ext, v, a, l, _) = self.raw();
-        self.d.features.advance(&Raw { t, v, a, l, ext: &ext }, f, h);
+    fn do_step(&mut self, t: f64, h: f64) -> Result<(), FmuError> {
+        let force = self.evaluate()?.force;
+        let [v, a, l, ..] = self.d.inputs;
+        let ext = self.d.ext();
+        self.d.features.advance(&Raw { t, v, a, l, ext: &ext }, force, h);
         self.d.t = t + h;
         self.cache = None;
         Ok(())
     }
 
-    fn partial(&mut self, unknown: u32, known: u32) -> Result<f64, String> {
-        let k = input_index(known).ok_or_else(|| format!("directional derivative: value reference {known} is not an input"))?;
+    fn partial(&mut self, unknown: u32, known: u32) -> Result<f64, FmuError> {
+        let k = input_index(known).ok_or_else(|| FmuError::Derivative(format!("value reference {known} is not an input")))?;
         match unknown {
             real::F => self.d_f_d_input(k),
             real::ENERGY => Ok(0.0),
@@ -193,13 +204,13 @@ impl FmuModel for DamperFmu {
                 let mut at = |x: f64| {
                     self.d.inputs[k] = x;
                     self.cache = None;
-                    self.evaluate().map(|e| e.1[j])
+                    self.evaluate().map(|e| e.gradient[j])
                 };
                 let (gp, gm) = (at(x0 + h), at(x0 - h));
                 at(x0)?;
                 Ok((gp? - gm?) / (2.0 * h))
             }
-            _ => Err(format!("directional derivative: value reference {unknown} is not an output")),
+            _ => Err(FmuError::Derivative(format!("value reference {unknown} is not an output"))),
         }
     }
 
@@ -215,8 +226,9 @@ impl FmuModel for DamperFmu {
         serde_json::json!({"damper": self.src.to_json(), "dyn": self.d})
     }
 
-    fn deserialize(&mut self, v: &serde_json::Value) -> Result<(), String> {
-        let d: Dyn = serde_json::from_value(v["dyn"].clone()).map_err(|e| format!("serialized damper state: {e}"))?;
+    fn deserialize(&mut self, v: &serde_json::Value) -> Result<(), FmuError> {
+        let d: DamperState =
+            serde_json::from_value(v["dyn"].clone()).map_err(|e| FmuError::Serialized { what: "damper state", msg: e.to_string() })?;
         *self = Self::with(self.resources.clone(), DamperSource::from_json(&v["damper"])?);
         self.d = d;
         Ok(())

@@ -1,49 +1,90 @@
 //! The two FMU models as safe Rust: equations, variables and states, no FMI call.
 //!
 //! [`crate::fmi2`] drives them through [`FmuModel`]; each model only says what its variables
-//! are and how to step. Call-sequence checks, causality checks, logging and status codes are the
+//! are and how to step, and fails with a typed [`FmuError`]. Call-sequence checks, causality checks, logging and status codes are the
 //! FMI layer's business.
 
 pub mod damper;
 pub mod quarter_car;
 
-use crate::params::{Damper, ParamsError};
+use loli_model::params::{Damper, ParamsError};
+use loli_model::quarter_car::QcError;
 use std::path::{Path, PathBuf};
+use thiserror::Error;
 
-/// What a failed step means for the master.
-#[derive(Debug, Clone, PartialEq)]
-pub enum StepError {
-    /// The step could not be done (e.g. Newton did not converge); the state is unchanged and a
-    /// smaller step may succeed.
-    Discard(String),
-    /// The simulation cannot go on.
-    Error(String),
+/// Why a model call failed. [`FmuError::Discard`] is the one the master may retry with a
+/// smaller step (the state is unchanged); every other variant is an error of the call.
+#[derive(Debug, Error, Clone)]
+pub enum FmuError {
+    /// Newton did not converge: the step was not taken, a smaller one may succeed.
+    #[error("{0}")]
+    Discard(QcError),
+    #[error("no {kind} variable with value reference {vr}")]
+    NoVariable { kind: &'static str, vr: u32 },
+    #[error("{kind} value reference {vr} is not {what}")]
+    WrongCausality { kind: &'static str, vr: u32, what: &'static str },
+    #[error("{name} = {value} is not a finite number")]
+    NotFinite { name: String, value: f64 },
+    #[error("parameter {name} = {value}: {expected}")]
+    Parameter { name: &'static str, value: i64, expected: &'static str },
+    /// The packed default (`parameter_file` empty) or the file named by `parameterFile`.
+    #[error("{}{source}", if *.packed { "" } else { "parameterFile: " })]
+    ParameterFile { packed: bool, source: std::sync::Arc<ParamsError> },
+    #[error(transparent)]
+    QuarterCar(QcError),
+    #[error("the damper force is not finite at model inputs {inputs:?}")]
+    NonFiniteForce { inputs: Vec<f64> },
+    #[error("outputs are not finite at t = {t}")]
+    NonFiniteOutputs { t: f64 },
+    #[error("serialized {what}: {msg}")]
+    Serialized { what: &'static str, msg: String },
+    #[error("directional derivative: {0}")]
+    Derivative(String),
+}
+
+impl FmuError {
+    /// A quarter-car failure: a Newton failure is retryable, the rest are not.
+    fn from_qc(e: QcError) -> FmuError {
+        match e {
+            QcError::Newton { .. } => FmuError::Discard(e),
+            e => FmuError::QuarterCar(e),
+        }
+    }
 }
 
 /// One FMU model behind the FMI layer.
 pub trait FmuModel: Send {
-    fn set_real(&mut self, vr: u32, value: f64) -> Result<(), String>;
-    fn get_real(&mut self, vr: u32) -> Result<f64, String>;
-    fn set_integer(&mut self, vr: u32, _value: i32) -> Result<(), String> {
-        Err(format!("no Integer variable with value reference {vr}"))
+    fn set_real(&mut self, vr: u32, value: f64) -> Result<(), FmuError>;
+    fn get_real(&mut self, vr: u32) -> Result<f64, FmuError>;
+    fn set_integer(&mut self, vr: u32, _value: i32) -> Result<(), FmuError> {
+        Err(FmuError::NoVariable { kind: "Integer", vr })
     }
-    fn get_integer(&mut self, vr: u32) -> Result<i32, String> {
-        Err(format!("no Integer variable with value reference {vr}"))
+    fn get_integer(&mut self, vr: u32) -> Result<i32, FmuError> {
+        Err(FmuError::NoVariable { kind: "Integer", vr })
     }
-    fn set_string(&mut self, vr: u32, value: &str) -> Result<(), String>;
-    fn get_string(&mut self, vr: u32) -> Result<String, String>;
+    fn set_string(&mut self, vr: u32, value: &str) -> Result<(), FmuError>;
+    fn get_string(&mut self, vr: u32) -> Result<String, FmuError>;
     /// Start of the experiment.
     fn setup(&mut self, start_time: f64);
     /// Freezes the parameters; returns informational notes for the log.
-    fn exit_initialization(&mut self) -> Result<Vec<String>, String>;
-    fn do_step(&mut self, t: f64, h: f64) -> Result<(), StepError>;
+    fn exit_initialization(&mut self) -> Result<Vec<String>, FmuError>;
+    fn do_step(&mut self, t: f64, h: f64) -> Result<(), FmuError>;
     /// ∂unknown/∂known at the current point.
-    fn partial(&mut self, unknown: u32, known: u32) -> Result<f64, String>;
+    fn partial(&mut self, unknown: u32, known: u32) -> Result<f64, FmuError>;
     /// Warnings produced since the last call (each reported once per instance).
     fn take_warnings(&mut self) -> Vec<String>;
     fn boxed_clone(&self) -> Box<dyn FmuModel>;
     fn serialize(&self) -> serde_json::Value;
-    fn deserialize(&mut self, v: &serde_json::Value) -> Result<(), String>;
+    fn deserialize(&mut self, v: &serde_json::Value) -> Result<(), FmuError>;
+}
+
+/// Builds the model with identifier `id` (from the registry) over its resources folder.
+pub fn instantiate(id: &str, resources: &Path) -> Result<Box<dyn FmuModel>, FmuError> {
+    Ok(match id {
+        "damper" => Box::new(damper::DamperFmu::new(resources)?),
+        "quarter_car" => Box::new(quarter_car::QuarterCarFmu::new(resources)?),
+        other => unreachable!("the registry names model '{other}', which has no implementation"),
+    })
 }
 
 /// The packed default parameter file of both FMUs.
@@ -106,23 +147,18 @@ pub struct DamperSource {
 
 impl DamperSource {
     /// The `parameterFile` value `value` (empty: the packed default in `resources`).
-    pub fn load(resources: &Path, value: &str) -> Result<Self, String> {
-        let (damper, loaded_from) = load_damper(resources, value).map_err(|e| {
-            if value.is_empty() {
-                e.to_string()
-            } else {
-                format!("parameterFile: {e}")
-            }
-        })?;
+    pub fn load(resources: &Path, value: &str) -> Result<Self, FmuError> {
+        let (damper, loaded_from) = load_damper(resources, value)
+            .map_err(|e| FmuError::ParameterFile { packed: value.is_empty(), source: std::sync::Arc::new(e) })?;
         Ok(DamperSource { parameter_file: value.to_string(), loaded_from, damper })
     }
 
     /// The `parameterFile` String variable (value reference `own_vr`), the only String of both FMUs.
-    pub fn get_string(&self, vr: u32, own_vr: u32) -> Result<String, String> {
+    pub fn get_string(&self, vr: u32, own_vr: u32) -> Result<String, FmuError> {
         if vr == own_vr {
             Ok(self.parameter_file.clone())
         } else {
-            Err(format!("no String variable with value reference {vr}"))
+            Err(FmuError::NoVariable { kind: "String", vr })
         }
     }
 
@@ -130,22 +166,22 @@ impl DamperSource {
         serde_json::json!({"parameter_file": self.parameter_file, "loaded_from": self.loaded_from, "params": self.damper.file})
     }
 
-    pub fn from_json(v: &serde_json::Value) -> Result<Self, String> {
-        let bad = |e: serde_json::Error| format!("serialized damper: {e}");
-        let file: crate::params::ParamsFile = serde_json::from_value(v["params"].clone()).map_err(bad)?;
+    pub fn from_json(v: &serde_json::Value) -> Result<Self, FmuError> {
+        let bad = |e: serde_json::Error| FmuError::Serialized { what: "damper", msg: e.to_string() };
+        let file: loli_model::params::ParamsFile = serde_json::from_value(v["params"].clone()).map_err(bad)?;
         let loaded_from: PathBuf = serde_json::from_value(v["loaded_from"].clone()).map_err(bad)?;
         let parameter_file: String = serde_json::from_value(v["parameter_file"].clone()).map_err(bad)?;
-        let damper = file.to_damper(&loaded_from).map_err(|e| e.to_string())?;
+        let damper = file.to_damper(&loaded_from).map_err(|e| FmuError::Serialized { what: "damper", msg: e.to_string() })?;
         Ok(DamperSource { parameter_file, loaded_from, damper })
     }
 }
 
 /// Rejects NaN and infinity in an input, naming it.
-pub fn finite(name: &str, v: f64) -> Result<f64, String> {
+pub fn finite(name: &str, v: f64) -> Result<f64, FmuError> {
     if v.is_finite() {
         Ok(v)
     } else {
-        Err(format!("input {name} = {v} is not a finite number"))
+        Err(FmuError::NotFinite { name: format!("input {name}"), value: v })
     }
 }
 

@@ -1,9 +1,9 @@
 //! The quarter-car FMU: road in, body and wheel motion out; the LOLI damper's implicit
 //! acceleration is solved inside.
 
-use super::{finite, DamperSource, FmuModel, StepError};
-use crate::md::quarter_car::{integer, real, string};
-use crate::quarter_car::{QcOutputs, QcParams, QcState, QuarterCar, RoadKind, EDAMP, WROAD};
+use super::{finite, DamperSource, FmuError, FmuModel};
+use crate::registry::quarter_car::{integer, real, string};
+use loli_model::quarter_car::{QcOutputs, QcParams, QcState, QuarterCar, RoadKind, EDAMP, WROAD};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -29,7 +29,7 @@ pub struct QuarterCarFmu {
 }
 
 impl QuarterCarFmu {
-    pub fn new(resources: &Path) -> Result<Self, String> {
+    pub fn new(resources: &Path) -> Result<Self, FmuError> {
         Ok(QuarterCarFmu {
             resources: resources.to_path_buf(),
             src: DamperSource::load(resources, "")?,
@@ -45,32 +45,35 @@ impl QuarterCarFmu {
     }
 
     /// Builds the quarter car from the parameters (checks them and the well-posedness).
-    fn build(&self) -> Result<QuarterCar, String> {
+    fn build(&self) -> Result<QuarterCar, FmuError> {
         let mut p = self.p.clone();
-        p.road = RoadKind::from_code(self.road_code)
-            .ok_or_else(|| format!("parameter road = {} must be 0 (external), 1 (harmonic), 2 (ISO 8608) or 3 (bump)", self.road_code))?;
-        let mut qc = QuarterCar::new(p, self.src.damper.clone()).map_err(|e| e.to_string())?;
+        p.road = RoadKind::from_code(self.road_code).ok_or(FmuError::Parameter {
+            name: "road",
+            value: self.road_code as i64,
+            expected: "must be 0 (external), 1 (harmonic), 2 (ISO 8608) or 3 (bump)",
+        })?;
+        let mut qc = QuarterCar::new(p, self.src.damper.clone()).map_err(FmuError::from_qc)?;
         qc.state.t = self.start_time;
         qc.state.z0_ext = self.inputs.z0;
         qc.state.ext = [self.inputs.u, self.inputs.temp];
         Ok(qc)
     }
 
-    fn qc(&mut self) -> Result<&mut QuarterCar, String> {
+    fn qc(&mut self) -> Result<&mut QuarterCar, FmuError> {
         if self.qc.is_none() {
             self.qc = Some(self.build()?);
         }
         Ok(self.qc.as_mut().unwrap())
     }
 
-    fn outputs(&mut self) -> Result<QcOutputs, String> {
+    fn outputs(&mut self) -> Result<QcOutputs, FmuError> {
         if let Some(o) = self.cache {
             return Ok(o);
         }
-        let o = self.qc()?.outputs().map_err(|e| e.to_string())?;
+        let o = self.qc()?.outputs().map_err(FmuError::from_qc)?;
         let vals = [o.z1, o.z2, o.z1_dot, o.z2_dot, o.z1_ddot, o.z2_ddot, o.l, o.l_dot, o.l_ddot, o.f_d, o.f_tyre];
         if vals.iter().any(|v| !v.is_finite()) {
-            return Err(format!("outputs are not finite at t = {}", self.qc()?.state.t));
+            return Err(FmuError::NonFiniteOutputs { t: self.qc()?.state.t });
         }
         self.cache = Some(o);
         Ok(o)
@@ -97,32 +100,18 @@ impl QuarterCarFmu {
         if self.warned_box {
             return;
         }
-        let Some(qc) = &self.qc else { return };
-        let Some(o) = self.cache else { return };
-        let m = &self.src.damper.model;
-        for (j, f) in self.src.damper.features.iter().enumerate() {
-            let x = match f.to_string().as_str() {
-                "v" => o.l_dot,
-                "a" => o.l_ddot,
-                "l" => o.l + qc.p.damper_length_offset,
-                _ => continue,
-            };
-            if x < m.lo()[j] || x > m.hi()[j] {
-                self.warned_box = true;
-                self.warnings.push(format!(
-                    "damper input {f} = {x} at t = {} s is outside the training box [{}, {}]: the model extrapolates linearly (reported once)",
-                    qc.state.t,
-                    m.lo()[j],
-                    m.hi()[j]
-                ));
-                return;
-            }
+        let (Some(qc), Some(o)) = (&self.qc, self.cache) else {
+            return;
+        };
+        if let Some(w) = qc.damper.box_warning(&qc.model_inputs(o.l_ddot), qc.state.t) {
+            self.warned_box = true;
+            self.warnings.push(format!("{w} (reported once)"));
         }
     }
 }
 
 impl FmuModel for QuarterCarFmu {
-    fn set_real(&mut self, vr: u32, value: f64) -> Result<(), String> {
+    fn set_real(&mut self, vr: u32, value: f64) -> Result<(), FmuError> {
         match vr {
             real::Z0 => {
                 self.inputs.z0 = finite("z0", value)?;
@@ -133,15 +122,21 @@ impl FmuModel for QuarterCarFmu {
             real::U | real::T => {
                 let name = if vr == real::U { "u" } else { "T" };
                 let v = finite(name, value)?;
-                if vr == real::U { self.inputs.u = v } else { self.inputs.temp = v }
+                if vr == real::U {
+                    self.inputs.u = v
+                } else {
+                    self.inputs.temp = v
+                }
                 if let Some(qc) = &mut self.qc {
                     qc.state.ext = [self.inputs.u, self.inputs.temp];
                 }
             }
             _ => {
-                let slot = self.param_mut(vr).ok_or_else(|| format!("Real value reference {vr} is not settable"))?;
+                let slot = self.param_mut(vr).ok_or(FmuError::WrongCausality { kind: "Real", vr, what: "settable" })?;
                 if !value.is_finite() {
-                    return Err(format!("parameter with value reference {vr} = {value} is not a finite number"));
+                    let name = crate::registry::find(crate::registry::quarter_car::VARIABLES, crate::registry::Kind::Real, vr)
+                        .map_or_else(|| format!("value reference {vr}"), |v| v.name.to_string());
+                    return Err(FmuError::NotFinite { name: format!("parameter {name}"), value });
                 }
                 *slot = value;
                 self.qc = None;
@@ -151,7 +146,7 @@ impl FmuModel for QuarterCarFmu {
         Ok(())
     }
 
-    fn get_real(&mut self, vr: u32) -> Result<f64, String> {
+    fn get_real(&mut self, vr: u32) -> Result<f64, FmuError> {
         if let Some(v) = self.param_mut(vr) {
             return Ok(*v);
         }
@@ -183,37 +178,41 @@ impl FmuModel for QuarterCarFmu {
             real::E_DAMPER => s.y[EDAMP],
             real::E_STORED => qc.stored_energy(),
             real::NEWTON_ITERATIONS_MEAN => {
-                if s.total_solves == 0 { 0.0 } else { s.total_iterations as f64 / s.total_solves as f64 }
+                if s.total_solves == 0 {
+                    0.0
+                } else {
+                    s.total_iterations as f64 / s.total_solves as f64
+                }
             }
-            _ => return Err(format!("no Real variable with value reference {vr}")),
+            _ => return Err(FmuError::NoVariable { kind: "Real", vr }),
         })
     }
 
-    fn set_integer(&mut self, vr: u32, value: i32) -> Result<(), String> {
+    fn set_integer(&mut self, vr: u32, value: i32) -> Result<(), FmuError> {
         match vr {
             integer::ROAD => self.road_code = value,
             integer::ROAD_CLASS => self.p.road_class = value,
             integer::ROAD_SEED => self.p.road_seed = value,
-            _ => return Err(format!("Integer value reference {vr} is not settable")),
+            _ => return Err(FmuError::WrongCausality { kind: "Integer", vr, what: "settable" }),
         }
         self.qc = None;
         self.cache = None;
         Ok(())
     }
 
-    fn get_integer(&mut self, vr: u32) -> Result<i32, String> {
+    fn get_integer(&mut self, vr: u32) -> Result<i32, FmuError> {
         match vr {
             integer::ROAD => Ok(self.road_code),
             integer::ROAD_CLASS => Ok(self.p.road_class),
             integer::ROAD_SEED => Ok(self.p.road_seed),
             integer::NEWTON_ITERATIONS => Ok(self.qc()?.state.last_iterations as i32),
-            _ => Err(format!("no Integer variable with value reference {vr}")),
+            _ => Err(FmuError::NoVariable { kind: "Integer", vr }),
         }
     }
 
-    fn set_string(&mut self, vr: u32, value: &str) -> Result<(), String> {
+    fn set_string(&mut self, vr: u32, value: &str) -> Result<(), FmuError> {
         if vr != string::PARAMETER_FILE {
-            return Err(format!("no String variable with value reference {vr}"));
+            return Err(FmuError::NoVariable { kind: "String", vr });
         }
         self.src = DamperSource::load(&self.resources, value)?;
         self.qc = None;
@@ -222,7 +221,7 @@ impl FmuModel for QuarterCarFmu {
         Ok(())
     }
 
-    fn get_string(&mut self, vr: u32) -> Result<String, String> {
+    fn get_string(&mut self, vr: u32) -> Result<String, FmuError> {
         self.src.get_string(vr, string::PARAMETER_FILE)
     }
 
@@ -232,9 +231,9 @@ impl FmuModel for QuarterCarFmu {
         self.cache = None;
     }
 
-    fn exit_initialization(&mut self) -> Result<Vec<String>, String> {
+    fn exit_initialization(&mut self) -> Result<Vec<String>, FmuError> {
         let qc = self.build()?;
-        let margin = qc.check_well_posed().map_err(|e| e.to_string())?;
+        let margin = qc.check_well_posed().map_err(FmuError::from_qc)?;
         let note = format!(
             "damper model from {} ({} local models, inputs [{}]); well-posedness margin min(1 + mu*dF/da) = {margin:.4} over the model's box for m1 = {} kg, m2 = {} kg",
             self.src.loaded_from.display(),
@@ -248,18 +247,14 @@ impl FmuModel for QuarterCarFmu {
         Ok(vec![note])
     }
 
-    fn do_step(&mut self, _t: f64, h: f64) -> Result<(), StepError> {
-        let qc = self.qc().map_err(StepError::Error)?;
-        qc.advance(h).map_err(|e| match e {
-            crate::quarter_car::QcError::Newton { .. } => StepError::Discard(e.to_string()),
-            _ => StepError::Error(e.to_string()),
-        })?;
+    fn do_step(&mut self, _t: f64, h: f64) -> Result<(), FmuError> {
+        self.qc()?.advance(h).map_err(FmuError::from_qc)?;
         self.cache = None;
         Ok(())
     }
 
-    fn partial(&mut self, _unknown: u32, _known: u32) -> Result<f64, String> {
-        Err("the quarter car does not provide directional derivatives".into())
+    fn partial(&mut self, _unknown: u32, _known: u32) -> Result<f64, FmuError> {
+        Err(FmuError::Derivative("the quarter car does not provide directional derivatives".into()))
     }
 
     fn take_warnings(&mut self) -> Vec<String> {
@@ -282,8 +277,8 @@ impl FmuModel for QuarterCarFmu {
         })
     }
 
-    fn deserialize(&mut self, v: &serde_json::Value) -> Result<(), String> {
-        let bad = |e: serde_json::Error| format!("serialized quarter-car state: {e}");
+    fn deserialize(&mut self, v: &serde_json::Value) -> Result<(), FmuError> {
+        let bad = |e: serde_json::Error| FmuError::Serialized { what: "quarter-car state", msg: e.to_string() };
         self.src = DamperSource::from_json(&v["damper"])?;
         self.p = serde_json::from_value(v["qc_params"].clone()).map_err(bad)?;
         self.road_code = serde_json::from_value(v["road_code"].clone()).map_err(bad)?;

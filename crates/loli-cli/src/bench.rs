@@ -1,0 +1,221 @@
+//! `loli bench`: LOLIMOT training time against the number of samples, and the quarter car's
+//! Newton-solved internal steps per second. Figures, not assertions: they go to the report.
+
+use crate::pipeline::Prepared;
+use crate::record::{Differentiator, Record};
+use crate::rig::{self, Excitation, RigConfig};
+use loli_fmu::fmi2::instance::{Instance, Status};
+use loli_fmu::fmu::{quarter_car::QuarterCarFmu, FmuError, DEFAULT_PARAMS};
+use loli_fmu::registry;
+use loli_model::features::{Base, Feature};
+use loli_model::params::{Damper, ParamsError};
+use loli_model::quarter_car::{QcError, QuarterCar};
+use lolimot::{Dataset, LolimotParams};
+use serde::Serialize;
+use std::path::Path;
+use std::time::Instant;
+use thiserror::Error;
+
+#[derive(Debug, Error)]
+pub enum BenchError {
+    #[error(transparent)]
+    Params(#[from] ParamsError),
+    #[error(transparent)]
+    QuarterCar(#[from] QcError),
+    #[error(transparent)]
+    Fmu(#[from] FmuError),
+    #[error("the quarter car did not initialize")]
+    Init,
+    #[error("the quarter-car step at t = {0} s failed")]
+    Step(f64),
+}
+
+/// The quarter car's speed through the FMI instance.
+#[derive(Debug, Clone, Serialize)]
+pub struct QuarterCarTiming {
+    pub internal_steps_per_second: f64,
+    pub newton_mean: f64,
+    pub newton_max: usize,
+    pub local_models: usize,
+}
+
+/// One training size: median and fastest of its repetitions.
+#[derive(Debug, Clone, Serialize)]
+pub struct TrainingRow {
+    pub n: usize,
+    pub seconds: f64,
+    pub min_seconds: f64,
+    pub repetitions: usize,
+}
+
+/// The figures of `loli bench` (the JSON the report reads).
+#[derive(Debug, Clone, Serialize)]
+pub struct BenchOutcome {
+    pub training: Vec<TrainingRow>,
+    pub training_seconds_50k: f64,
+    pub training_min_seconds_50k: f64,
+    pub scaling_exponent: f64,
+    pub threads: usize,
+    pub quarter_car: Option<QuarterCarTiming>,
+    #[serde(skip)]
+    pub quarter_car_error: Option<String>,
+}
+
+/// Rig data of `n` samples (1 kHz, random excitation) as (v, a, F) columns.
+pub fn damper_data(n: usize, seed: u64) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+    let dur = n as f64 / 1000.0;
+    let out = rig::simulate(&RigConfig { seed, ..Default::default() }, Excitation::Random { duration: dur, v_rms: 0.15 });
+    let r = Record {
+        path: "bench".into(),
+        t: out.t,
+        l: out.l,
+        f: out.f,
+        fs: 1000.0,
+        extra_names: vec![],
+        extra: vec![],
+        skipped: vec![],
+        notes: vec![],
+    };
+    let p = Prepared::new(&r, &Differentiator::default()).expect("long enough");
+    let cols = p.columns(&[Feature::raw(Base::V), Feature::raw(Base::A)]);
+    let mut it = cols.into_iter();
+    let v = it.next().unwrap();
+    let a = it.next().unwrap();
+    let mut f = p.f;
+    f.truncate(n);
+    (v[..n].to_vec(), a[..n].to_vec(), f)
+}
+
+/// Timings of training 21 models on (v, a) → F for every prefix length in `sizes`, `reps(n)`
+/// each. The sizes take turns, so a burst of load on the machine spreads over all of them
+/// instead of spoiling one.
+pub fn training_times(v: &[f64], a: &[f64], f: &[f64], sizes: &[usize], reps: impl Fn(usize) -> usize) -> Vec<Vec<f64>> {
+    let params = LolimotParams::new().max_models(21).check().unwrap();
+    let sets: Vec<Dataset> = sizes.iter().map(|&n| Dataset::new(vec!["v".into(), "a".into()], vec![&v[..n], &a[..n]], &f[..n])).collect();
+    let mut times = vec![Vec::new(); sizes.len()];
+    let most = sizes.iter().map(|&n| reps(n)).max().unwrap_or(0);
+    for round in 0..most {
+        for (i, ds) in sets.iter().enumerate() {
+            if round < reps(sizes[i]) {
+                let t = Instant::now();
+                let fit = params.fit(ds, None).unwrap();
+                std::hint::black_box(fit.model().n_models());
+                times[i].push(t.elapsed().as_secs_f64());
+            }
+        }
+    }
+    times
+}
+
+/// (median, minimum).
+fn median_min(t: &[f64]) -> (f64, f64) {
+    let mut t = t.to_vec();
+    t.sort_by(|a, b| a.total_cmp(b));
+    (t[t.len() / 2], t[0])
+}
+
+/// Repetitions per size: many where a run is short and the machine's noise large, few where a
+/// run takes seconds.
+fn reps_for(n: usize) -> usize {
+    match n {
+        0..=100_000 => 11,
+        100_001..=200_000 => 5,
+        _ => 3,
+    }
+}
+
+/// Least-squares slope of log t against log N: the exponent of t ∝ N^b.
+pub fn scaling_exponent(points: &[(f64, f64)]) -> f64 {
+    let m = points.len() as f64;
+    let (lx, ly): (Vec<f64>, Vec<f64>) = points.iter().map(|(n, t)| (n.ln(), t.ln())).unzip();
+    let (mx, my) = (lx.iter().sum::<f64>() / m, ly.iter().sum::<f64>() / m);
+    let sxy: f64 = lx.iter().zip(&ly).map(|(x, y)| (x - mx) * (y - my)).sum();
+    let sxx: f64 = lx.iter().map(|x| (x - mx).powi(2)).sum();
+    sxy / sxx
+}
+
+/// Quarter car through the FMI instance, `seconds` of the default road.
+pub fn time_quarter_car(resources: &Path, seconds: f64) -> Result<QuarterCarTiming, BenchError> {
+    let model = QuarterCarFmu::new(resources)?;
+    let mut inst = Instance::new(
+        "bench".into(),
+        registry::quarter_car::GUID,
+        registry::quarter_car::VARIABLES,
+        Box::new(model),
+        Box::new(|_, _, m| eprintln!("{m}")),
+        false,
+    );
+    inst.setup_experiment(0.0, None);
+    inst.enter_initialization_mode();
+    if inst.exit_initialization_mode() > Status::Warning {
+        return Err(BenchError::Init);
+    }
+    let h = 1e-3;
+    let steps = (seconds / h) as usize;
+    let t0 = Instant::now();
+    for k in 0..steps {
+        if inst.do_step(k as f64 * h, h) > Status::Warning {
+            return Err(BenchError::Step(k as f64 * h));
+        }
+    }
+    let el = t0.elapsed().as_secs_f64();
+    let mut mean = [0.0];
+    inst.get_real(&[registry::quarter_car::real::NEWTON_ITERATIONS_MEAN], &mut mean);
+    let internal = seconds / 1e-4; // default internal step
+    let damper = Damper::load(&resources.join(DEFAULT_PARAMS))?;
+    let local_models = damper.model.n_models();
+    let mut qc = QuarterCar::new(Default::default(), damper)?;
+    qc.advance(seconds)?;
+    Ok(QuarterCarTiming {
+        internal_steps_per_second: internal / el,
+        newton_mean: mean[0],
+        newton_max: qc.state.max_iterations,
+        local_models,
+    })
+}
+
+/// Training times against N (10 k … 200 k, or … 1 M without `quick`) and the quarter car with
+/// the damper in `resources`.
+pub fn run(quick: bool, resources: &Path) -> BenchOutcome {
+    let sizes: Vec<usize> = if quick {
+        vec![10_000, 20_000, 50_000, 100_000, 200_000]
+    } else {
+        vec![10_000, 20_000, 50_000, 100_000, 200_000, 500_000, 1_000_000]
+    };
+    let nmax = *sizes.last().unwrap();
+    let (v, a, f) = damper_data(nmax, 7);
+    let mut training = Vec::new();
+    let mut points = Vec::new();
+    for (&n, t) in sizes.iter().zip(training_times(&v, &a, &f, &sizes, reps_for)) {
+        let (s, min) = median_min(&t);
+        training.push(TrainingRow { n, seconds: s, min_seconds: min, repetitions: t.len() });
+        points.push((n as f64, s));
+    }
+    let at50 = training.iter().find(|r| r.n == 50_000);
+    let qc = time_quarter_car(resources, if quick { 5.0 } else { 20.0 });
+    BenchOutcome {
+        training_seconds_50k: at50.map_or(f64::NAN, |r| r.seconds),
+        training_min_seconds_50k: at50.map_or(f64::NAN, |r| r.min_seconds),
+        training,
+        scaling_exponent: scaling_exponent(&points),
+        threads: rayon::current_num_threads(),
+        quarter_car_error: qc.as_ref().err().map(|e| e.to_string()),
+        quarter_car: qc.ok(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn scaling_exponent_recovers_a_power_law() {
+        let pts: Vec<(f64, f64)> = [1e4, 3e4, 1e5, 1e6].iter().map(|&n: &f64| (n, 2e-7 * n.powf(1.12))).collect();
+        assert!((scaling_exponent(&pts) - 1.12).abs() < 1e-12);
+        // Noise at one end moves the fit less than it moves a two-point estimate.
+        let mut noisy = pts.clone();
+        noisy[0].1 *= 1.3;
+        let two_point = (noisy[3].1 / noisy[0].1).ln() / (noisy[3].0 / noisy[0].0).ln();
+        assert!((scaling_exponent(&noisy) - 1.12).abs() < (two_point - 1.12).abs());
+    }
+}

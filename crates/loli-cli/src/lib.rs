@@ -1,0 +1,13 @@
+//! The `loli` command's library: rig records, identification, the study and the loop, packing,
+//! benchmarks and reports. The algorithms return typed outcomes; only [`report`] (and [`pack`],
+//! through it) writes files, and only the binary's `main` sees the command line.
+#![deny(unsafe_code)]
+
+pub mod bench;
+pub mod idloop;
+pub mod pack;
+pub mod pipeline;
+pub mod record;
+pub mod report;
+pub mod rig;
+pub mod study;

@@ -1,0 +1,444 @@
+//! `loli`: identify dampers from rig data and pack them as FMUs. A thin layer over the library.
+
+use anyhow::{bail, Context, Result};
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use loli_cli::pipeline::{self, Prepared, Split};
+use loli_cli::record::{self, ColumnMap, Differentiator};
+use loli_cli::report::{self, write_json};
+use loli_cli::rig::{self, Effects, Excitation, RigConfig};
+use loli_cli::{bench, idloop, pack, study};
+use loli_model::features::Feature;
+use loli_model::params::Provenance;
+use lolimot::{LolimotParams, Termination};
+use std::path::{Path, PathBuf};
+
+#[derive(Parser)]
+#[command(name = "loli", version, about = "LOLIMOT damper identification from rig data, packed as FMI 2.0 co-simulation FMUs")]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Generate "measured" damper data with the physics-based rig simulator
+    Rig(RigArgs),
+    /// Train a LOLI damper model by LOLIMOT
+    Train(TrainArgs),
+    /// Error against the number of local models for F(v), F(l,v), F(v,a), F(l,v,a) (the seed's Fig. 5)
+    Study(StudyArgs),
+    /// Closed identification loop: residual → missing effect → added → error before and after
+    Loop(LoopArgs),
+    /// Pack damper.fmu and quarter_car.fmu
+    Pack(PackArgs),
+    /// Benchmarks: LOLIMOT training time against N, quarter-car steps per second
+    Bench(BenchArgs),
+}
+
+/// How to read a rig file (the same on every data-reading command).
+#[derive(Args, Clone)]
+struct DataArgs {
+    /// time column
+    #[arg(long, default_value = "time_s")]
+    time: String,
+    /// length (displacement) column
+    #[arg(long, default_value = "length_m")]
+    length: String,
+    /// force column
+    #[arg(long, default_value = "force_N")]
+    force: String,
+    /// factor from the length column's unit to metres (e.g. 0.01 for cm)
+    #[arg(long, default_value_t = 1.0)]
+    length_scale: f64,
+    /// factor from the force column's unit to newtons (e.g. 1000 for kN)
+    #[arg(long, default_value_t = 1.0)]
+    force_scale: f64,
+    /// sampling rate [Hz]; default: estimated from the time column
+    #[arg(long)]
+    fs: Option<f64>,
+    /// window of the local-polynomial differentiation that gives v and a [ms]
+    #[arg(long, default_value_t = 15.0)]
+    window_ms: f64,
+}
+
+impl DataArgs {
+    fn map(&self) -> ColumnMap {
+        ColumnMap {
+            time: self.time.clone(),
+            length: self.length.clone(),
+            force: self.force.clone(),
+            length_scale: self.length_scale,
+            force_scale: self.force_scale,
+            fs: self.fs,
+        }
+    }
+    fn diff(&self) -> Result<Differentiator> {
+        if !(self.window_ms.is_finite() && self.window_ms > 0.0) {
+            bail!("--window-ms {} must be a positive number of milliseconds", self.window_ms);
+        }
+        Ok(Differentiator { window_s: self.window_ms * 1e-3, ..Default::default() })
+    }
+    fn load(&self, path: &Path) -> Result<Prepared> {
+        let r = record::read_csv(path, &self.map())?;
+        for n in &r.notes {
+            eprintln!("note: {}: {n}", path.display());
+        }
+        Ok(Prepared::new(&r, &self.diff()?)?)
+    }
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum ExcitationArg {
+    Training,
+    Random,
+    Duty,
+}
+
+#[derive(Args)]
+struct RigArgs {
+    #[arg(long, value_enum, default_value = "training")]
+    excitation: ExcitationArg,
+    /// duration of the random / duty excitation [s]
+    #[arg(long, default_value_t = 20.0)]
+    duration: f64,
+    /// RMS velocity of the random excitation [m/s]
+    #[arg(long, default_value_t = 0.15)]
+    v_rms: f64,
+    /// physical effects to switch on: gas, thermal, endstop, friction, delay, semiactive
+    #[arg(long, value_delimiter = ',')]
+    effects: Vec<String>,
+    /// with thermal: also write the oil temperature column T_oil
+    #[arg(long)]
+    temperature_column: bool,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// sampling rate [Hz]
+    #[arg(long, default_value_t = 1000.0)]
+    fs: f64,
+    /// output CSV (time_s, length_m, force_N, …)
+    #[arg(long, short)]
+    out: PathBuf,
+    /// also write the noise-free truth (v, a, force, internal states)
+    #[arg(long)]
+    truth: Option<PathBuf>,
+}
+
+#[derive(Args)]
+struct ModelArgs {
+    /// largest number of local models (the seed: 21)
+    #[arg(long, default_value_t = 21)]
+    models: usize,
+    /// validity width factor k_sigma
+    #[arg(long, default_value_t = 1.0 / 3.0)]
+    k_sigma: f64,
+    /// ridge on the local slopes
+    #[arg(long, default_value_t = 1e-8)]
+    ridge: f64,
+    /// which model to return: the last, the best AICc, or the best on validation data
+    #[arg(long, value_enum, default_value = "max-models")]
+    termination: TermArg,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum TermArg {
+    MaxModels,
+    Aicc,
+    Validation,
+}
+
+impl ModelArgs {
+    fn params(&self) -> Result<lolimot::ValidLolimotParams> {
+        let t = match self.termination {
+            TermArg::MaxModels => Termination::MaxModels,
+            TermArg::Aicc => Termination::Aicc,
+            TermArg::Validation => Termination::Validation,
+        };
+        Ok(LolimotParams::new().max_models(self.models).k_sigma(self.k_sigma).ridge(self.ridge).termination(t).check()?)
+    }
+}
+
+#[derive(Args)]
+struct TrainArgs {
+    #[arg(long)]
+    data: PathBuf,
+    /// separate validation record (same column mapping)
+    #[arg(long)]
+    validate: Option<PathBuf>,
+    /// model inputs, e.g. v,a or v,a,l or v,a,Y:lowpass(2.5ms)
+    #[arg(long, default_value = "v,a")]
+    inputs: String,
+    #[command(flatten)]
+    model: ModelArgs,
+    #[command(flatten)]
+    data_args: DataArgs,
+    /// parameter file to write
+    #[arg(short, long)]
+    out: PathBuf,
+    /// summary JSON: inputs, models, nrmse_train, nrmse_validation, seconds
+    #[arg(long)]
+    json: Option<PathBuf>,
+}
+
+#[derive(Args)]
+struct StudyArgs {
+    #[arg(long)]
+    data: PathBuf,
+    #[arg(long)]
+    validate: Option<PathBuf>,
+    #[arg(long, default_value_t = 21)]
+    max_models: usize,
+    #[command(flatten)]
+    data_args: DataArgs,
+    #[arg(long)]
+    json: PathBuf,
+    /// error-against-splits plot (PNG); time traces go beside it
+    #[arg(long)]
+    plot: PathBuf,
+}
+
+#[derive(Args)]
+struct LoopArgs {
+    #[arg(long)]
+    data: PathBuf,
+    #[arg(long)]
+    validate: Option<PathBuf>,
+    #[command(flatten)]
+    data_args: DataArgs,
+    #[arg(long, default_value_t = 21)]
+    models: usize,
+    /// smallest relative validation gain that counts as an effect
+    #[arg(long, default_value_t = idloop::DEFAULT_MIN_GAIN)]
+    min_gain: f64,
+    /// smallest absolute drop of the validation NRMSE that counts as an effect
+    #[arg(long, default_value_t = idloop::DEFAULT_MIN_DROP)]
+    min_drop: f64,
+    #[arg(long)]
+    json: PathBuf,
+    /// folder for the report (Markdown), plots and the final parameter file
+    #[arg(long)]
+    report: PathBuf,
+}
+
+#[derive(Args)]
+struct PackArgs {
+    /// parameter file to pack as the default (resources/damper.json)
+    #[arg(long, default_value = "resources/damper.json")]
+    params: PathBuf,
+    /// the FMU binary (default: libloli_fmu.so next to this executable)
+    #[arg(long)]
+    lib: Option<PathBuf>,
+    #[arg(long, default_value = "out")]
+    out: PathBuf,
+}
+
+#[derive(Args)]
+struct BenchArgs {
+    /// JSON file for the figures
+    #[arg(long)]
+    json: Option<PathBuf>,
+    /// quick run (fewer sizes)
+    #[arg(long)]
+    quick: bool,
+    /// folder with the damper (damper.json) for the quarter-car timing
+    #[arg(long, default_value = "resources")]
+    resources: PathBuf,
+}
+
+fn main() {
+    let cli = Cli::parse();
+    if let Err(e) = run(cli) {
+        eprintln!("loli: error: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+fn provenance(data: &Path, extra: &str) -> Provenance {
+    Provenance {
+        data: Some(data.display().to_string()),
+        created: Some(report::now_iso8601()),
+        command: Some(std::env::args().collect::<Vec<_>>().join(" ")),
+        note: (!extra.is_empty()).then(|| extra.to_string()),
+        ..Default::default()
+    }
+}
+
+fn progress_bar(len: u64, what: &str) -> indicatif::ProgressBar {
+    let pb = indicatif::ProgressBar::new(len);
+    pb.set_style(indicatif::ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} models").unwrap().progress_chars("=> "));
+    pb.set_message(what.to_string());
+    pb
+}
+
+fn run(cli: Cli) -> Result<()> {
+    match cli.cmd {
+        Cmd::Rig(a) => cmd_rig(a),
+        Cmd::Train(a) => cmd_train(a),
+        Cmd::Study(a) => cmd_study(a),
+        Cmd::Loop(a) => cmd_loop(a),
+        Cmd::Pack(a) => {
+            let lib = match a.lib {
+                Some(l) => l,
+                None => pack::default_library().with_context(|| {
+                    format!("cannot find {} next to loli; build with `cargo build --release` or give --lib", pack::LIBRARY)
+                })?,
+            };
+            for p in pack::pack(&lib, &a.params, &a.out)? {
+                println!("wrote {}", p.display());
+            }
+            Ok(())
+        }
+        Cmd::Bench(a) => cmd_bench(a),
+    }
+}
+
+fn cmd_study(a: StudyArgs) -> Result<()> {
+    let data = a.data_args.load(&a.data)?;
+    let validate = a.validate.as_ref().map(|p| a.data_args.load(p)).transpose()?;
+    let o = study::run(&data, validate.as_ref(), a.max_models)?;
+    for v in &o.variants {
+        println!(
+            "{:<10} {} models: NRMSE train {:.4}, validation {}",
+            v.variant,
+            v.model.n_models(),
+            v.nrmse_train,
+            v.nrmse_validation.map_or("-".into(), |x| format!("{x:.4}"))
+        );
+    }
+    report::study_report::write(&o, &data, &a.json, &a.plot)?;
+    println!("wrote {}, {}", a.json.display(), a.plot.display());
+    Ok(())
+}
+
+fn cmd_loop(a: LoopArgs) -> Result<()> {
+    let data = a.data_args.load(&a.data)?;
+    let validate = a.validate.as_ref().map(|p| a.data_args.load(p)).transpose()?;
+    let opts = idloop::LoopOptions { models: a.models, min_gain: a.min_gain, min_drop: a.min_drop, ..Default::default() };
+    let o = idloop::run(&data, validate.as_ref(), &opts)?;
+    let json = report::loop_report::write(&o, &data, validate.as_ref(), &opts, provenance(&a.data, ""), &a.report)?;
+    write_json(&a.json, &json)?;
+    println!(
+        "baseline F(v, a): validation NRMSE {:.4}; effects found: [{}]; final F({}): validation NRMSE {:.4} ({:.1} s) -> {}",
+        o.baseline.nrmse_validation,
+        o.effect_names().join(", "),
+        o.final_model.inputs.join(", "),
+        o.final_model.nrmse_validation,
+        o.seconds,
+        a.report.join("report.md").display()
+    );
+    Ok(())
+}
+
+fn cmd_bench(a: BenchArgs) -> Result<()> {
+    println!("LOLIMOT, 2 inputs, 21 local models (threads: {})", rayon::current_num_threads());
+    let o = bench::run(a.quick, &a.resources);
+    for r in &o.training {
+        println!(
+            "  N = {:>8}: median {:.4} s, min {:.4} s of {}  ({:.2} µs per sample)",
+            r.n,
+            r.seconds,
+            r.min_seconds,
+            r.repetitions,
+            r.seconds / r.n as f64 * 1e6
+        );
+    }
+    println!("  time ∝ N^{:.2} (least squares over all sizes)", o.scaling_exponent);
+    match (&o.quarter_car, &o.quarter_car_error) {
+        (Some(q), _) => println!(
+            "quarter car ({}-model damper): {:.3e} Newton-solved internal steps/s (each 4 RK4 stages), Newton iterations mean {:.2}, max {}",
+            q.local_models, q.internal_steps_per_second, q.newton_mean, q.newton_max
+        ),
+        (None, e) => println!("quarter car: {}", e.as_deref().unwrap_or("not timed")),
+    }
+    if let Some(p) = a.json {
+        write_json(&p, &o)?;
+    }
+    Ok(())
+}
+
+fn cmd_rig(a: RigArgs) -> Result<()> {
+    let mut fx = Effects::default();
+    for e in &a.effects {
+        match e.as_str() {
+            "gas" => fx.gas = Some(Default::default()),
+            "thermal" => fx.thermal = Some(Default::default()),
+            "endstop" => fx.end_stop = Some(Default::default()),
+            "friction" => fx.friction = Some(Default::default()),
+            "delay" => fx.sensor_delay = Some(0.002),
+            "semiactive" => fx.semi_active = Some(Default::default()),
+            "" | "none" => {}
+            other => bail!("--effects: unknown effect '{other}' (expected gas, thermal, endstop, friction, delay, semiactive)"),
+        }
+    }
+    fx.temperature_column = a.temperature_column;
+    if !(a.fs.is_finite() && a.fs > 0.0) {
+        bail!("--fs {} must be a positive rate in Hz", a.fs);
+    }
+    if !(a.duration.is_finite() && a.duration > 0.0) {
+        bail!("--duration {} must be a positive time in s", a.duration);
+    }
+    let cfg = RigConfig { fs: a.fs, effects: fx, seed: a.seed, ..Default::default() };
+    let ex = match a.excitation {
+        ExcitationArg::Training => Excitation::Training,
+        ExcitationArg::Random => Excitation::Random { duration: a.duration, v_rms: a.v_rms },
+        ExcitationArg::Duty => Excitation::Duty { duration: a.duration },
+    };
+    let out = rig::simulate(&cfg, ex);
+    let extra: Vec<(&str, &[f64])> = out.columns.iter().map(|(n, c)| (n.as_str(), c.as_slice())).collect();
+    report::write_csv(&a.out, &out.t, &out.l, &out.f, &extra)?;
+    println!("wrote {} ({} samples, {:.1} s at {} Hz)", a.out.display(), out.t.len(), out.t.last().unwrap_or(&0.0), a.fs);
+    if let Some(tp) = a.truth {
+        let mut cols: Vec<(&str, &[f64])> = vec![("v_true", &out.v_true), ("a_true", &out.a_true), ("force_true", &out.f_true)];
+        cols.extend(out.states.iter().map(|(n, c)| (n.as_str(), c.as_slice())));
+        report::write_csv(&tp, &out.t, &out.l, &out.f_true, &cols)?;
+        println!("wrote {}", tp.display());
+    }
+    Ok(())
+}
+
+fn cmd_train(a: TrainArgs) -> Result<()> {
+    let features: Vec<Feature> = pipeline::parse_inputs(&a.inputs)?;
+    let params = a.model.params()?;
+    let data = a.data_args.load(&a.data)?;
+    data.check_features(&features)?;
+    let split = match &a.validate {
+        Some(p) => {
+            let v = a.data_args.load(p)?;
+            v.check_features(&features)?;
+            Split::two(&data, &v, &features)
+        }
+        None => Split::train_only(&data, &features),
+    };
+    let start = std::time::Instant::now();
+    let pb = progress_bar(params.max_models() as u64, "training");
+    let trained = pipeline::train(&split, &features, &params, |m| pb.set_position(m as u64))?;
+    pb.finish_and_clear();
+    let seconds = start.elapsed().as_secs_f64();
+    let file = trained.params_file(provenance(&a.data, ""));
+    // Write only what the FMUs will load.
+    file.to_damper(&a.out)?;
+    report::write_atomic(&a.out, file.to_json().as_bytes())?;
+    let names: Vec<String> = features.iter().map(|f| f.to_string()).collect();
+    println!(
+        "F({}) with {} local models: NRMSE train {:.4}, validation {}  ({:.2} s) -> {}",
+        names.join(", "),
+        trained.fitted.model().n_models(),
+        trained.nrmse_train,
+        trained.nrmse_validation.map_or("-".into(), |v| format!("{v:.4}")),
+        seconds,
+        a.out.display()
+    );
+    if let Some(j) = a.json {
+        write_json(
+            &j,
+            &serde_json::json!({
+                "inputs": names,
+                "models": trained.fitted.model().n_models(),
+                "nrmse_train": trained.nrmse_train,
+                "nrmse_validation": trained.nrmse_validation,
+                "seconds": seconds,
+                "params": a.out,
+            }),
+        )?;
+    }
+    Ok(())
+}

@@ -1,0 +1,185 @@
+//! From a rig record to a trained LOLI damper: reconstruct v and a, compute the feature
+//! columns, train, and describe the result.
+
+use crate::record::{DiffError, Differentiator, Record};
+use loli_model::features::{compute_columns, Base, Feature, FeatureError, Signals};
+use loli_model::params::{ParamsFile, Provenance};
+use lolimot::{nrmse, predict, Dataset, Fitted, LolimotError, ValidLolimotParams};
+use thiserror::Error;
+
+#[derive(Debug, Error)]
+pub enum PipelineError {
+    #[error("{source_file}: {source}")]
+    Differentiation { source_file: String, source: DiffError },
+    #[error("{source_file}: input '{feature}' needs a column '{column}', but the usable extra columns are [{available}]")]
+    MissingColumn { source_file: String, feature: String, column: String, available: String },
+    #[error("--inputs: {0}")]
+    Input(#[from] FeatureError),
+    #[error("--inputs: give at least one input, e.g. v,a")]
+    NoInputs,
+}
+
+/// A record with v and a reconstructed: everything the features need.
+#[derive(Debug, Clone)]
+pub struct Prepared {
+    pub t: Vec<f64>,
+    pub v: Vec<f64>,
+    pub a: Vec<f64>,
+    pub l: Vec<f64>,
+    pub f: Vec<f64>,
+    pub fs: f64,
+    pub ext_names: Vec<String>,
+    pub ext: Vec<Vec<f64>>,
+    pub source: String,
+}
+
+impl Prepared {
+    pub fn new(r: &Record, diff: &Differentiator) -> Result<Self, PipelineError> {
+        let (v, a) = diff
+            .derivatives(&r.l, r.fs)
+            .map_err(|source| PipelineError::Differentiation { source_file: r.path.display().to_string(), source })?;
+        Ok(Prepared {
+            t: r.t.clone(),
+            v,
+            a,
+            l: r.l.clone(),
+            f: r.f.clone(),
+            fs: r.fs,
+            ext_names: r.extra_names.clone(),
+            ext: r.extra.clone(),
+            source: r.path.display().to_string(),
+        })
+    }
+
+    pub fn len(&self) -> usize {
+        self.t.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.t.is_empty()
+    }
+
+    /// Feature columns over the whole record (stateful features run from its start).
+    pub fn columns(&self, features: &[Feature]) -> Vec<Vec<f64>> {
+        compute_columns(
+            features,
+            &Signals { t: &self.t, v: &self.v, a: &self.a, l: &self.l, f: &self.f, ext_names: &self.ext_names, ext: &self.ext },
+        )
+    }
+
+    /// Checks that every external feature names a column of the record.
+    pub fn check_features(&self, features: &[Feature]) -> Result<(), PipelineError> {
+        for f in features {
+            if let Base::External(name) = &f.base {
+                if !self.ext_names.contains(name) {
+                    return Err(PipelineError::MissingColumn {
+                        source_file: self.source.clone(),
+                        feature: f.to_string(),
+                        column: name.clone(),
+                        available: self.ext_names.join(", "),
+                    });
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Columns and target, split at `split` (train: [0, split), validation: [split, n)).
+pub struct Split {
+    pub train_x: Vec<Vec<f64>>,
+    pub train_y: Vec<f64>,
+    pub val_x: Vec<Vec<f64>>,
+    pub val_y: Vec<f64>,
+}
+
+impl Split {
+    /// One record, samples from `s` on for validation; columns computed on the whole, so that
+    /// stateful features run from the record's start.
+    pub fn at(p: &Prepared, features: &[Feature], s: usize) -> Split {
+        let cols = p.columns(features);
+        Split {
+            train_x: cols.iter().map(|c| c[..s].to_vec()).collect(),
+            train_y: p.f[..s].to_vec(),
+            val_x: cols.iter().map(|c| c[s..].to_vec()).collect(),
+            val_y: p.f[s..].to_vec(),
+        }
+    }
+    /// One record, all for training.
+    pub fn train_only(p: &Prepared, features: &[Feature]) -> Split {
+        Split { train_x: p.columns(features), train_y: p.f.clone(), val_x: vec![vec![]; features.len()], val_y: vec![] }
+    }
+    /// Separate training and validation records.
+    pub fn two(train: &Prepared, val: &Prepared, features: &[Feature]) -> Split {
+        Split { train_x: train.columns(features), train_y: train.f.clone(), val_x: val.columns(features), val_y: val.f.clone() }
+    }
+    pub fn has_validation(&self) -> bool {
+        !self.val_y.is_empty()
+    }
+}
+
+#[derive(Debug, Clone)]
+pub struct Trained {
+    pub fitted: Fitted,
+    pub nrmse_train: f64,
+    pub nrmse_validation: Option<f64>,
+    pub features: Vec<Feature>,
+}
+
+impl Trained {
+    pub fn params_file(&self, provenance: Provenance) -> ParamsFile {
+        let mut p = provenance;
+        p.nrmse_train = Some(self.nrmse_train);
+        p.nrmse_validation = self.nrmse_validation;
+        ParamsFile::from_model(&self.features, self.fitted.model(), self.fitted.k_sigma(), p)
+    }
+}
+
+pub fn train(
+    split: &Split,
+    features: &[Feature],
+    params: &ValidLolimotParams,
+    progress: impl FnMut(usize) + Send,
+) -> Result<Trained, LolimotError> {
+    let names: Vec<String> = features.iter().map(|f| f.to_string()).collect();
+    let ds = Dataset::new(names.clone(), split.train_x.iter().map(|c| c.as_slice()).collect(), &split.train_y);
+    let vds = split.has_validation().then(|| Dataset::new(names, split.val_x.iter().map(|c| c.as_slice()).collect(), &split.val_y));
+    let fitted = params.fit_with_progress(&ds, vds.as_ref(), progress)?;
+    let tx: Vec<&[f64]> = split.train_x.iter().map(|c| c.as_slice()).collect();
+    let nrmse_train = nrmse(&split.train_y, &predict(fitted.model(), &tx));
+    let nrmse_validation = split.has_validation().then(|| {
+        let vx: Vec<&[f64]> = split.val_x.iter().map(|c| c.as_slice()).collect();
+        nrmse(&split.val_y, &predict(fitted.model(), &vx))
+    });
+    Ok(Trained { fitted, nrmse_train, nrmse_validation, features: features.to_vec() })
+}
+
+pub fn parse_inputs(s: &str) -> Result<Vec<Feature>, PipelineError> {
+    let feats = split_top_level(s).iter().map(|p| Feature::parse(p)).collect::<Result<Vec<Feature>, _>>()?;
+    if feats.is_empty() {
+        return Err(PipelineError::NoInputs);
+    }
+    Ok(feats)
+}
+
+/// Splits at commas that are not inside parentheses.
+fn split_top_level(s: &str) -> Vec<String> {
+    let mut out = Vec::new();
+    let mut depth = 0;
+    let mut cur = String::new();
+    for c in s.chars() {
+        match c {
+            '(' => depth += 1,
+            ')' => depth -= 1,
+            ',' if depth == 0 => {
+                out.push(std::mem::take(&mut cur));
+                continue;
+            }
+            _ => {}
+        }
+        cur.push(c);
+    }
+    if !cur.trim().is_empty() {
+        out.push(cur);
+    }
+    out.into_iter().map(|s| s.trim().to_string()).filter(|s| !s.is_empty()).collect()
+}

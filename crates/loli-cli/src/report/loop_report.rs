@@ -1,0 +1,182 @@
+//! The loop's report: the final parameter file, residual and force–velocity plots, Markdown,
+//! and the JSON contract (`baseline`, `candidates`, `effects`, `final`, `params`).
+
+use super::plot::{panels, thin, PlotError, Series};
+use super::{write_atomic, ReportError};
+use crate::idloop::{loop_data, Effect, LoopData, LoopOptions, LoopOutcome};
+use crate::pipeline::{Prepared, Trained};
+use loli_model::model::LoliModel;
+use loli_model::params::Provenance;
+use lolimot::predict;
+use std::path::Path;
+
+/// Writes everything into `dir`; returns the JSON (with the paths of what was written).
+pub fn write(
+    o: &LoopOutcome,
+    data: &Prepared,
+    validate: Option<&Prepared>,
+    opts: &LoopOptions,
+    provenance: Provenance,
+    dir: &Path,
+) -> Result<serde_json::Value, ReportError> {
+    std::fs::create_dir_all(dir).map_err(|source| ReportError::Write { path: dir.to_path_buf(), source })?;
+    let d = loop_data(data, validate, opts);
+    let params_path = dir.join("damper_final.json");
+    let mut prov = provenance;
+    prov.note = Some(format!("identification loop: effects [{}]", o.effect_names().join(", ")));
+    write_atomic(&params_path, o.final_trained.params_file(prov).to_json().as_bytes())?;
+    let mut residual_plots = Vec::new();
+    for (i, e) in o.effects.iter().enumerate() {
+        let plot = dir.join(format!("residual_{}.png", i + 1));
+        plot_residual(&d, e, &plot)?;
+        residual_plots.push(plot);
+    }
+    let loops_plot = dir.join("force_velocity.png");
+    plot_loops(&d, &o.baseline_trained, &o.final_trained, &loops_plot)?;
+    let mut json = serde_json::to_value(o).expect("plain data");
+    for (e, p) in json["effects"].as_array_mut().into_iter().flatten().zip(&residual_plots) {
+        e["plot"] = serde_json::json!(p);
+    }
+    json["params"] = serde_json::json!(params_path);
+    json["plots"] = serde_json::json!({"force_velocity": loops_plot, "residuals": residual_plots});
+    write_atomic(&dir.join("report.md"), markdown(&json).as_bytes())?;
+    Ok(json)
+}
+
+fn predict_cols(model: &LoliModel, cols: &[Vec<f64>]) -> Vec<f64> {
+    let x: Vec<&[f64]> = cols.iter().map(|c| c.as_slice()).collect();
+    predict(model, &x)
+}
+
+fn plot_residual(d: &LoopData, e: &Effect, path: &Path) -> Result<(), PlotError> {
+    let (before, after, signal) = (&e.before, &e.after, &e.feature);
+    let sb = d.split(&before.features);
+    let sa = d.split(&after.features);
+    let sig = d.split(std::slice::from_ref(signal));
+    let (x, y, xb, xa) = if sb.has_validation() {
+        (&sig.val_x[0], &sb.val_y, &sb.val_x, &sa.val_x)
+    } else {
+        (&sig.train_x[0], &sb.train_y, &sb.train_x, &sa.train_x)
+    };
+    let rb = predict_cols(before.fitted.model(), xb);
+    let ra = predict_cols(after.fitted.model(), xa);
+    let pb = thin(x.iter().zip(y.iter().zip(&rb)).map(|(s, (y, m))| (*s, y - m)).collect(), 6000);
+    let pa = thin(x.iter().zip(y.iter().zip(&ra)).map(|(s, (y, m))| (*s, y - m)).collect(), 6000);
+    let name = signal.to_string();
+    let tb = format!("Residual against {name} before (validation data)");
+    let ta = format!("Residual against {name} after adding it");
+    panels(
+        path,
+        900,
+        &[
+            (&tb, &name, "residual [N]", vec![Series { name: "before".into(), points: &pb, dots: true }]),
+            (&ta, &name, "residual [N]", vec![Series { name: "after".into(), points: &pa, dots: true }]),
+        ],
+    )
+}
+
+fn plot_loops(d: &LoopData, base: &Trained, after: &Trained, path: &Path) -> Result<(), PlotError> {
+    let af = &after.features;
+    let sb = d.split(&base.features);
+    let sa = d.split(af);
+    let (vcol, y, xb, xa) = if sb.has_validation() {
+        (&sb.val_x[0], &sb.val_y, &sb.val_x, &sa.val_x)
+    } else {
+        (&sb.train_x[0], &sb.train_y, &sb.train_x, &sa.train_x)
+    };
+    let mb = predict_cols(base.fitted.model(), xb);
+    let ma = predict_cols(after.fitted.model(), xa);
+    // A window of two seconds (or the whole validation part if shorter).
+    let len = ((2.0 * d.train.fs) as usize).min(y.len());
+    let meas: Vec<(f64, f64)> = (0..len).map(|k| (vcol[k], y[k])).collect();
+    let pb: Vec<(f64, f64)> = (0..len).map(|k| (vcol[k], mb[k])).collect();
+    let pa: Vec<(f64, f64)> = (0..len).map(|k| (vcol[k], ma[k])).collect();
+    let names: Vec<String> = af.iter().map(|f| f.to_string()).collect();
+    let t1 = "Force-velocity: measured and baseline F(v, a) (validation, first 2 s)".to_string();
+    let t2 = format!("Force-velocity: measured and final F({})", names.join(", "));
+    panels(
+        path,
+        900,
+        &[
+            (
+                &t1,
+                "v [m/s]",
+                "F [N]",
+                vec![
+                    Series { name: "measured".into(), points: &meas, dots: true },
+                    Series { name: "F(v, a)".into(), points: &pb, dots: true },
+                ],
+            ),
+            (
+                &t2,
+                "v [m/s]",
+                "F [N]",
+                vec![
+                    Series { name: "measured".into(), points: &meas, dots: true },
+                    Series { name: "final".into(), points: &pa, dots: true },
+                ],
+            ),
+        ],
+    )
+}
+
+fn markdown(j: &serde_json::Value) -> String {
+    use std::fmt::Write;
+    let mut s = String::new();
+    let f = |v: &serde_json::Value| v.as_f64().map_or("-".into(), |x| format!("{x:.4}"));
+    let _ = writeln!(s, "# Identification loop report\n");
+    let _ = writeln!(s, "Data: `{}`  \nValidation: {}  \nLOLIMOT: {} local models; an effect must cut the validation NRMSE by at least {:.0} % and by at least {} (absolute).\n", j["data"].as_str().unwrap_or(""), j["validation"].as_str().unwrap_or(""), j["models"], j["min_gain"].as_f64().unwrap_or(0.0) * 100.0, j["min_drop"]);
+    let _ = writeln!(s, "| model | inputs | NRMSE train | NRMSE validation |\n|---|---|---|---|");
+    let inputs = |v: &serde_json::Value| {
+        v.as_array().map(|a| a.iter().filter_map(|x| x.as_str()).collect::<Vec<_>>().join(", ")).unwrap_or_default()
+    };
+    let _ = writeln!(
+        s,
+        "| baseline | {} | {} | {} |",
+        inputs(&j["baseline"]["inputs"]),
+        f(&j["baseline"]["nrmse_train"]),
+        f(&j["baseline"]["nrmse_validation"])
+    );
+    let _ = writeln!(
+        s,
+        "| final | {} | {} | {} |\n",
+        inputs(&j["final"]["inputs"]),
+        f(&j["final"]["nrmse_train"]),
+        f(&j["final"]["nrmse_validation"])
+    );
+    let effects = j["effects"].as_array().cloned().unwrap_or_default();
+    if effects.is_empty() {
+        let _ = writeln!(s, "**No effect found**: no candidate passes the significance rule; the final model is the baseline.\n");
+    }
+    for (i, e) in effects.iter().enumerate() {
+        let _ = writeln!(
+            s,
+            "## Effect {}: `{}`\n\n{}.  \nValidation NRMSE {} → {}.\n\n![residual](residual_{}.png)\n",
+            i + 1,
+            e["signal"].as_str().unwrap_or(""),
+            e["description"].as_str().unwrap_or(""),
+            f(&e["nrmse_validation_before"]),
+            f(&e["nrmse_validation_after"]),
+            i + 1
+        );
+    }
+    let _ = writeln!(s, "## Force–velocity loops\n\n![loops](force_velocity.png)\n");
+    let _ = writeln!(s, "## First-round candidates (best first)\n\n| signal | NRMSE validation | gain | note |\n|---|---|---|---|");
+    for c in j["candidates"].as_array().into_iter().flatten().take(25) {
+        let _ = writeln!(
+            s,
+            "| `{}` | {} | {:.1} % | {} |",
+            c["signal"].as_str().unwrap_or(""),
+            f(&c["nrmse_validation"]),
+            c["gain"].as_f64().unwrap_or(0.0) * 100.0,
+            c["excluded"].as_str().unwrap_or("")
+        );
+    }
+    let _ = writeln!(
+        s,
+        "\nFinal parameter file: `{}` (loads in damper.fmu and quarter_car.fmu). Loop time {:.1} s.",
+        j["params"].as_str().unwrap_or(""),
+        j["seconds"].as_f64().unwrap_or(0.0)
+    );
+    s
+}

@@ -1,0 +1,125 @@
+//! The identification loop on rig data whose effect it is not told: it must name the effect,
+//! and cut the validation error; on effect-free data it must find nothing.
+
+use loli_cli::idloop::{run, LoopOptions, LoopOutcome};
+use loli_cli::pipeline::Prepared;
+use loli_cli::record::{Differentiator, Record};
+use loli_cli::rig::{self, Effects, Excitation, RigConfig};
+use loli_model::features::{Base, Feature, Transform};
+use loli_model::params::Provenance;
+use std::path::Path;
+
+/// The loop and its report, as `loli loop` runs them.
+fn run_loop(p: &Prepared, dir: &Path) -> (LoopOutcome, serde_json::Value) {
+    let opts = LoopOptions::default();
+    let o = run(p, None, &opts).unwrap();
+    let j = loli_cli::report::loop_report::write(&o, p, None, &opts, Provenance::default(), dir).unwrap();
+    (o, j)
+}
+
+fn record(effects: Effects, seed: u64) -> Prepared {
+    let out = rig::simulate(&RigConfig { effects, seed, ..Default::default() }, Excitation::Random { duration: 40.0, v_rms: 0.15 });
+    let r = Record {
+        path: "rig".into(),
+        t: out.t,
+        l: out.l,
+        f: out.f,
+        fs: 1000.0,
+        extra_names: out.columns.iter().map(|c| c.0.clone()).collect(),
+        extra: out.columns.into_iter().map(|c| c.1).collect(),
+        skipped: vec![],
+        notes: vec![],
+    };
+    Prepared::new(&r, &Differentiator::default()).unwrap()
+}
+
+fn check(effects: Effects, expect_base: Base) {
+    let dir = tempfile::tempdir().unwrap();
+    let (rep, json) = run_loop(&record(effects, 3), dir.path());
+    assert!(!rep.effects.is_empty(), "no effect found");
+    let first = Feature::parse(&rep.effects[0].signal).unwrap();
+    assert_eq!(first.base, expect_base, "found {:?}", rep.effect_names());
+    assert!(
+        rep.final_model.nrmse_validation <= 0.5 * rep.baseline.nrmse_validation,
+        "{} -> {}",
+        rep.baseline.nrmse_validation,
+        rep.final_model.nrmse_validation
+    );
+    // The report contract.
+    let j = &json;
+    for key in ["baseline", "candidates", "effects", "final", "params"] {
+        assert!(!j[key].is_null(), "{key}");
+    }
+    assert_eq!(j["baseline"]["inputs"], serde_json::json!(["v", "a"]));
+    let c = j["candidates"].as_array().unwrap();
+    // Best first: the scored candidates by validation NRMSE, then the excluded ones.
+    let scored: Vec<f64> = c.iter().take_while(|x| x["excluded"].is_null()).map(|x| x["nrmse_validation"].as_f64().unwrap()).collect();
+    assert!(scored.windows(2).all(|w| w[0] <= w[1]));
+    assert!(c[scored.len()..].iter().all(|x| !x["excluded"].is_null()));
+    assert!(dir.path().join("report.md").exists() && dir.path().join("force_velocity.png").exists());
+    // The final parameter file is a valid damper with the found input.
+    let d = loli_model::params::Damper::load(std::path::Path::new(j["params"].as_str().unwrap())).unwrap();
+    assert!(d.features.iter().any(|f| f.base == expect_base));
+}
+
+#[test]
+fn effect_free_data_yields_no_effect() {
+    for seed in [3, 4] {
+        let dir = tempfile::tempdir().unwrap();
+        let (rep, json) = run_loop(&record(Effects::default(), seed), dir.path());
+        assert!(rep.effects.is_empty(), "seed {seed}: {:?}", rep.effect_names());
+        assert_eq!(rep.final_model.nrmse_validation, rep.baseline.nrmse_validation);
+        assert_eq!(json["effects"], serde_json::json!([]));
+        assert_eq!(json["final"]["inputs"], serde_json::json!(["v", "a"]));
+    }
+}
+
+#[test]
+fn gas_spring_is_traced_to_the_length() {
+    check(Effects { gas: Some(Default::default()), ..Default::default() }, Base::L);
+}
+
+#[test]
+fn end_stop_is_traced_to_the_length() {
+    check(Effects { end_stop: Some(Default::default()), ..Default::default() }, Base::L);
+}
+
+#[test]
+fn thermal_fade_without_temperature_is_traced_to_the_dissipated_energy() {
+    check(Effects { thermal: Some(Default::default()), ..Default::default() }, Base::Energy);
+}
+
+#[test]
+fn thermal_fade_with_a_temperature_column_is_traced_to_that_column() {
+    check(Effects { thermal: Some(Default::default()), temperature_column: true, ..Default::default() }, Base::External("T_oil".into()));
+}
+
+#[test]
+fn semi_active_damper_is_traced_to_its_control_column_through_a_lag() {
+    let dir = tempfile::tempdir().unwrap();
+    let fx = Effects { semi_active: Some(Default::default()), ..Default::default() };
+    let (rep, _) = run_loop(&record(fx, 3), dir.path());
+    let first = Feature::parse(&rep.effects[0].signal).unwrap();
+    assert_eq!(first.base, Base::External("u".into()));
+    // The field lag is 15 ms: the fitted low-pass should be near it.
+    match first.transform {
+        Transform::Lowpass(t) => assert!((0.008..0.03).contains(&t), "tau {t}"),
+        other => panic!("expected a low-pass variant, got {other:?}"),
+    }
+    assert!(rep.final_model.nrmse_validation <= 0.5 * rep.baseline.nrmse_validation);
+}
+
+#[test]
+fn a_column_that_echoes_the_velocity_cannot_win() {
+    // Add a scaled, slightly noisy copy of the true velocity as a column.
+    let mut p = record(Effects::default(), 5);
+    let echo: Vec<f64> = p.v.iter().enumerate().map(|(k, v)| 100.0 * v + 0.01 * ((k * 7919 % 13) as f64 - 6.0)).collect();
+    p.ext_names.push("V".into());
+    p.ext.push(echo);
+    let dir = tempfile::tempdir().unwrap();
+    let (rep, json) = run_loop(&p, dir.path());
+    assert!(rep.effects.is_empty(), "{:?}", rep.effect_names());
+    let cands = json["candidates"].as_array().unwrap();
+    let v = cands.iter().find(|c| c["signal"] == "V").unwrap();
+    assert!(v["excluded"].as_str().unwrap().contains("echoes"));
+}

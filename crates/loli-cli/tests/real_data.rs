@@ -1,0 +1,66 @@
+//! The real MR damper record (../shared/data, read through column mapping and unit options,
+//! never edited): v reconstruction against the authors' velocity column, and the loop target.
+
+use loli_cli::idloop::{run, LoopOptions, LoopOutcome};
+use loli_cli::pipeline::Prepared;
+use loli_cli::record::{read_csv, ColumnMap, Differentiator};
+use loli_model::features::{Base, Feature, Transform};
+use loli_model::params::Provenance;
+use std::path::Path;
+use std::path::PathBuf;
+
+/// The loop and its report, as `loli loop` runs them.
+fn run_loop(p: &Prepared, dir: &Path) -> (LoopOutcome, serde_json::Value) {
+    let opts = LoopOptions::default();
+    let o = run(p, None, &opts).unwrap();
+    let j = loli_cli::report::loop_report::write(&o, p, None, &opts, Provenance::default(), dir).unwrap();
+    (o, j)
+}
+
+/// The record: `$LOLI_MR_DATA`, or `shared/data/` beside the repository, as CI lays it out.
+/// Missing, the tests fail: a real-record test that passes on no data proves nothing.
+fn record_path() -> PathBuf {
+    let p = std::env::var_os("LOLI_MR_DATA")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/mr_damper_ranran_50.csv"));
+    assert!(p.exists(), "the measured record is expected at {} (set LOLI_MR_DATA to its path)", p.display());
+    p
+}
+
+fn map(fs: Option<f64>) -> ColumnMap {
+    ColumnMap { time: "t".into(), length: "D".into(), force: "F".into(), length_scale: 0.01, force_scale: 1.0, fs }
+}
+
+#[test]
+fn reads_the_rig_file_as_it_is_and_reconstructs_its_velocity() {
+    let p = record_path();
+    let r = read_csv(&p, &map(Some(3004.8))).unwrap();
+    assert_eq!(r.len(), 74_068);
+    assert_eq!(r.extra_names, vec!["A", "Y", "V"]);
+    assert_eq!(r.skipped[0].0, "fs");
+    // Without --fs the rate is estimated from the quantised time column.
+    let r2 = read_csv(&p, &map(None)).unwrap();
+    assert!((r2.fs - 3004.8).abs() < 0.5, "{}", r2.fs);
+    let prep = Prepared::new(&r, &Differentiator::default()).unwrap();
+    let v_ref: Vec<f64> = r.extra("V").unwrap().iter().map(|v| v * 0.01).collect();
+    let nrmse = lolimot::nrmse(&v_ref, &prep.v);
+    assert!(nrmse < 0.1, "velocity NRMSE against the authors' V column: {nrmse}");
+}
+
+#[test]
+fn the_loop_finds_the_coil_voltage_through_a_lag_and_meets_the_target() {
+    let p = record_path();
+    let r = read_csv(&p, &map(Some(3004.8))).unwrap();
+    let prep = Prepared::new(&r, &Differentiator::default()).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let (rep, json) = run_loop(&prep, dir.path());
+    let first = Feature::parse(&rep.effects[0].signal).unwrap();
+    assert_eq!(first.base, Base::External("Y".into()));
+    assert!(matches!(first.transform, Transform::Lowpass(t) if (0.001..0.03).contains(&t)));
+    assert!(rep.baseline.nrmse_validation > 0.35, "{}", rep.baseline.nrmse_validation);
+    assert!(rep.final_model.nrmse_validation <= 0.19, "final validation NRMSE {}", rep.final_model.nrmse_validation);
+    // V and A echo the kinematics and are left out, not ranked as effects.
+    let cands = json["candidates"].as_array().unwrap();
+    let v = cands.iter().find(|c| c["signal"] == "V").unwrap();
+    assert!(v["excluded"].as_str().unwrap_or("").contains("echoes"), "{v}");
+}

@@ -1,0 +1,15 @@
+//! The LOLI damper as pure, safe math: what a trained damper is and how it is evaluated, with
+//! nothing of FMI, training or plotting.
+//!
+//! - [`model`]: local affine models blended by normalized Gaussians, with the exact gradient;
+//! - [`params`]: the swappable parameter file (JSON) and the checked [`params::Damper`];
+//! - [`features`]: the model inputs (v, a, l, energy, `Y:lowpass(8ms)` …), causal and streaming,
+//!   the one implementation shared by training and the FMUs;
+//! - [`newton`]: a safeguarded scalar Newton solver that knows only a residual;
+//! - [`quarter_car`]: the seed's quarter car with the implicit relative acceleration.
+
+pub mod features;
+pub mod model;
+pub mod newton;
+pub mod params;
+pub mod quarter_car;

@@ -1,0 +1,576 @@
+//! The quarter car of the seed (eqs. 2–5) with a LOLI damper F_d(l̇, l̈, …).
+//!
+//! z0 road, z1 unsprung mass m1, z2 sprung mass m2, positive up, measured from static
+//! equilibrium; l = z2 − z1. The damper force depends on the relative acceleration, so l̈ solves
+//! R(x) = x + μ·(F_d(l̇, x) − F_d,0 + k2·l) − k1·(z1 − z0)/m1 = 0, μ = 1/m1 + 1/m2,
+//! by Newton with R'(x) = 1 + μ·∂F_d/∂a, at every Runge–Kutta stage. F_d,0 = F_d at rest (gas
+//! preload) belongs to the static balance, as gravity does.
+//!
+//! The state carries the road work W = ∫ k1(z0 − z1)·ż0 dt and the damper energy
+//! E = ∫ F_d·l̇ dt, so that W = ΔE_stored + E − F_d,0·Δl holds as a check.
+
+use crate::features::{Base, FeatureState, Raw, Transform};
+use crate::model::MAX_INPUTS;
+use crate::newton::{self, Convergence, NewtonError};
+use crate::params::Damper;
+use serde::{Deserialize, Serialize};
+use std::f64::consts::PI;
+use thiserror::Error;
+
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum QcError {
+    #[error("invalid parameter {name} = {value}: {expected}")]
+    Parameter { name: &'static str, value: f64, expected: &'static str },
+    #[error("the implicit acceleration equation is ill-posed for m1 = {m1} kg, m2 = {m2} kg: 1 + μ·∂F/∂a falls to {margin:.4} at v = {v:.4} m/s, a = {a:.2} m/s² (it must stay > {min}); use a heavier wheel or a damper model with a smaller ∂F/∂a")]
+    IllPosed { m1: f64, m2: f64, margin: f64, v: f64, a: f64, min: f64 },
+    #[error("at t = {t} s (l = {l:e} m, l̇ = {l_dot:e} m/s, z1 − z0 = {tyre:e} m): {source}")]
+    Newton { t: f64, l: f64, l_dot: f64, tyre: f64, source: NewtonError },
+    #[error("the state became non-finite at t = {t} s")]
+    NonFinite { t: f64 },
+}
+
+/// Road models, selected by the integer parameter `road`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum RoadKind {
+    External,
+    Harmonic,
+    Iso8608,
+    Bump,
+}
+
+impl RoadKind {
+    pub fn from_code(c: i32) -> Option<RoadKind> {
+        match c {
+            0 => Some(RoadKind::External),
+            1 => Some(RoadKind::Harmonic),
+            2 => Some(RoadKind::Iso8608),
+            3 => Some(RoadKind::Bump),
+            _ => None,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct QcParams {
+    pub m1: f64,
+    pub m2: f64,
+    pub k1: f64,
+    pub k2: f64,
+    pub road: RoadKind,
+    pub road_frequency: f64,
+    pub road_amplitude: f64,
+    /// ISO 8608 class 1 = A … 8 = H
+    pub road_class: i32,
+    pub vehicle_speed: f64,
+    pub road_seed: i32,
+    pub bump_length: f64,
+    pub bump_start: f64,
+    pub internal_step: f64,
+    /// damper length at static equilibrium, in the coordinates of the training data
+    pub damper_length_offset: f64,
+}
+
+impl Default for QcParams {
+    fn default() -> Self {
+        QcParams {
+            m1: 40.0,
+            m2: 300.0,
+            k1: 200e3,
+            k2: 20e3,
+            road: RoadKind::Harmonic,
+            road_frequency: 2.0,
+            road_amplitude: 0.005,
+            road_class: 3,
+            vehicle_speed: 20.0,
+            road_seed: 1,
+            bump_length: 0.5,
+            bump_start: 0.5,
+            internal_step: 1e-4,
+            damper_length_offset: 0.0,
+        }
+    }
+}
+
+/// SplitMix64 (Steele, Lea, Flood 2014): the road phases need a seeded, portable sequence, not
+/// a cryptographic one, and this keeps the model free of a random-number crate.
+struct SplitMix64(u64);
+
+impl SplitMix64 {
+    fn next(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    /// Uniform in [0, 1), 53 bits.
+    fn unit(&mut self) -> f64 {
+        (self.next() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+    }
+}
+
+/// Built-in road profiles as analytic functions of time (z0, ż0).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Road {
+    kind: RoadKind,
+    sines: Vec<(f64, f64, f64)>,
+    bump: (f64, f64, f64),
+}
+
+impl Road {
+    pub fn new(p: &QcParams) -> Road {
+        let mut sines = Vec::new();
+        match p.road {
+            RoadKind::Harmonic => sines.push((p.road_amplitude, 2.0 * PI * p.road_frequency, 0.0)),
+            RoadKind::Iso8608 => {
+                // Gd(n) = Gd(n0)·(n/n0)^−2, n0 = 0.1 cycle/m, Gd(n0) = 16e-6·4^(class−1) m³;
+                // 0.011–2.83 cycle/m in log-spaced bands, random phases from the seed.
+                let gd0 = 16e-6 * 4f64.powi(p.road_class - 1);
+                let mut rng = SplitMix64(p.road_seed as u64);
+                let (n_lo, n_hi, bands) = (0.011f64, 2.83f64, 200);
+                for i in 0..bands {
+                    let a = n_lo * (n_hi / n_lo).powf(i as f64 / bands as f64);
+                    let b = n_lo * (n_hi / n_lo).powf((i + 1) as f64 / bands as f64);
+                    let n = (a * b).sqrt();
+                    let gd = gd0 * (n / 0.1).powi(-2);
+                    let amp = (2.0 * gd * (b - a)).sqrt();
+                    sines.push((amp, 2.0 * PI * n * p.vehicle_speed, rng.unit() * 2.0 * PI));
+                }
+            }
+            _ => {}
+        }
+        let dur = p.bump_length / p.vehicle_speed;
+        Road { kind: p.road, sines, bump: (p.road_amplitude, p.bump_start, dur) }
+    }
+
+    /// z0, ż0 at time t (external: zero; the caller supplies it).
+    pub fn eval(&self, t: f64) -> (f64, f64) {
+        match self.kind {
+            RoadKind::External => (0.0, 0.0),
+            RoadKind::Harmonic | RoadKind::Iso8608 => {
+                let mut z = 0.0;
+                let mut dz = 0.0;
+                for &(a, w, ph) in &self.sines {
+                    let (s, c) = (w * t + ph).sin_cos();
+                    z += a * s;
+                    dz += a * w * c;
+                }
+                if self.kind == RoadKind::Iso8608 {
+                    // Remove the offset at t = 0 so the car starts at rest on the profile.
+                    let z00: f64 = self.sines.iter().map(|&(a, _, ph)| a * ph.sin()).sum();
+                    z -= z00;
+                }
+                (z, dz)
+            }
+            RoadKind::Bump => {
+                let (h, t0, d) = self.bump;
+                if t < t0 || t > t0 + d {
+                    (0.0, 0.0)
+                } else {
+                    let w = 2.0 * PI / d;
+                    (0.5 * h * (1.0 - (w * (t - t0)).cos()), 0.5 * h * w * (w * (t - t0)).sin())
+                }
+            }
+        }
+    }
+}
+
+/// Indices into the state vector.
+pub const Z1: usize = 0;
+pub const V1: usize = 1;
+pub const Z2: usize = 2;
+pub const V2: usize = 3;
+pub const WROAD: usize = 4;
+pub const EDAMP: usize = 5;
+
+/// Everything that changes during a run: save it, restore it, continue bit-identically.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct QcState {
+    pub t: f64,
+    pub y: [f64; 6],
+    pub features: FeatureState,
+    pub x_prev: f64,
+    /// smallest 1 + μ·∂F/∂a seen (f64::MAX before the first step: JSON has no infinity)
+    pub min_margin: f64,
+    pub last_iterations: usize,
+    pub total_iterations: u64,
+    pub total_solves: u64,
+    pub max_iterations: usize,
+    /// external inputs: road z0, control u, temperature T
+    pub z0_ext: f64,
+    pub ext: [f64; 2],
+}
+
+/// Values at the current time (after solving the acceleration there).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct QcOutputs {
+    pub z0: f64,
+    pub z1: f64,
+    pub z2: f64,
+    pub z1_dot: f64,
+    pub z2_dot: f64,
+    pub z1_ddot: f64,
+    pub z2_ddot: f64,
+    pub l: f64,
+    pub l_dot: f64,
+    pub l_ddot: f64,
+    pub f_d: f64,
+    pub f_tyre: f64,
+    pub margin: f64,
+}
+
+#[derive(Debug, Clone)]
+pub struct QuarterCar {
+    pub p: QcParams,
+    pub damper: Damper,
+    road: Road,
+    a_index: Option<usize>,
+    f_d0: f64,
+    pub conv: Convergence,
+    pub state: QcState,
+}
+
+/// The relative acceleration solved at one instant.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AccSolution {
+    /// l̈ [m/s²]
+    pub l_ddot: f64,
+    /// damper force there [N]
+    pub f_d: f64,
+    /// ∂R/∂l̈ = 1 + μ·∂F/∂a there: the well-posedness margin met
+    pub margin: f64,
+    pub iterations: usize,
+}
+
+/// Refuse below this well-posedness margin.
+pub const MIN_MARGIN: f64 = 0.02;
+
+impl QuarterCar {
+    pub fn new(p: QcParams, damper: Damper) -> Result<Self, QcError> {
+        for (name, value) in [("m1", p.m1), ("m2", p.m2), ("k1", p.k1), ("k2", p.k2), ("internal_step", p.internal_step)] {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(QcError::Parameter { name, value, expected: "must be a positive number" });
+            }
+        }
+        if p.road != RoadKind::External && !(p.road_amplitude.is_finite()) {
+            return Err(QcError::Parameter { name: "road_amplitude", value: p.road_amplitude, expected: "must be finite" });
+        }
+        if p.road == RoadKind::Harmonic && !(p.road_frequency.is_finite() && p.road_frequency >= 0.0) {
+            return Err(QcError::Parameter { name: "road_frequency", value: p.road_frequency, expected: "must be ≥ 0 Hz" });
+        }
+        if matches!(p.road, RoadKind::Iso8608 | RoadKind::Bump) {
+            if !(p.vehicle_speed.is_finite() && p.vehicle_speed > 0.0) {
+                return Err(QcError::Parameter { name: "vehicle_speed", value: p.vehicle_speed, expected: "must be > 0 m/s" });
+            }
+            if !(1..=8).contains(&p.road_class) {
+                return Err(QcError::Parameter { name: "road_class", value: p.road_class as f64, expected: "must be 1 (A) … 8 (H)" });
+            }
+            if !(p.bump_length.is_finite() && p.bump_length > 0.0) {
+                return Err(QcError::Parameter { name: "bump_length", value: p.bump_length, expected: "must be > 0 m" });
+            }
+        }
+        let a_index = damper.features.iter().position(|f| f.base == Base::A && f.transform == Transform::Raw);
+        let features = FeatureState::new(&damper.features, damper.fmu_ext.clone());
+        let road = Road::new(&p);
+        let mut qc = QuarterCar {
+            p,
+            damper,
+            road,
+            a_index,
+            f_d0: 0.0,
+            conv: Convergence::default(),
+            state: QcState {
+                t: 0.0,
+                y: [0.0; 6],
+                features,
+                x_prev: 0.0,
+                min_margin: f64::MAX,
+                last_iterations: 0,
+                total_iterations: 0,
+                total_solves: 0,
+                max_iterations: 0,
+                z0_ext: 0.0,
+                ext: [0.0; 2],
+            },
+        };
+        qc.check_well_posed()?;
+        qc.f_d0 = qc.damper_force(0.0, 0.0, 0.0, 0.0, &qc.state.clone()).0;
+        Ok(qc)
+    }
+
+    pub fn mu(&self) -> f64 {
+        1.0 / self.p.m1 + 1.0 / self.p.m2
+    }
+
+    pub fn f_d0(&self) -> f64 {
+        self.f_d0
+    }
+
+    /// min over the model's box of 1 + μ·∂F/∂a: a grid over v and a (41 × 41), other inputs at
+    /// 5 levels, plus every local-model centre.
+    pub fn check_well_posed(&self) -> Result<f64, QcError> {
+        let Some(ia) = self.a_index else {
+            return Ok(1.0);
+        };
+        let m = &self.damper.model;
+        let d = m.n_inputs();
+        let mu = self.mu();
+        let levels: Vec<usize> = (0..d).map(|j| if j == ia || self.damper.features[j].base == Base::V { 41 } else { 5 }).collect();
+        let total: usize = levels.iter().product::<usize>().min(400_000);
+        let mut worst = (f64::INFINITY, 0.0, 0.0);
+        let iv = self.damper.features.iter().position(|f| f.base == Base::V);
+        let mut x = vec![0.0; d];
+        let mut g = vec![0.0; d];
+        let mut check = |x: &[f64], worst: &mut (f64, f64, f64)| {
+            m.eval_grad(x, &mut g);
+            let margin = 1.0 + mu * g[ia];
+            if margin < worst.0 {
+                *worst = (margin, iv.map_or(0.0, |i| x[i]), x[ia]);
+            }
+        };
+        for k in 0..total {
+            let mut r = k;
+            for j in 0..d {
+                let lv = levels[j];
+                let idx = r % lv;
+                r /= lv;
+                x[j] = m.lo()[j] + (m.hi()[j] - m.lo()[j]) * idx as f64 / (lv - 1) as f64;
+            }
+            check(&x, &mut worst);
+        }
+        for lm in m.locals() {
+            for j in 0..d {
+                x[j] = m.lo()[j] + (m.hi()[j] - m.lo()[j]) * lm.centre[j];
+            }
+            check(&x, &mut worst);
+        }
+        if worst.0 < MIN_MARGIN {
+            return Err(QcError::IllPosed { m1: self.p.m1, m2: self.p.m2, margin: worst.0, v: worst.1, a: worst.2, min: MIN_MARGIN });
+        }
+        Ok(worst.0)
+    }
+
+    /// F_d and ∂F_d/∂a for the given kinematics, with the feature states of `st`.
+    fn damper_force(&self, t: f64, l: f64, l_dot: f64, x: f64, st: &QcState) -> (f64, f64) {
+        let d = self.damper.n_inputs();
+        let mut feat = [0.0; MAX_INPUTS];
+        let raw = Raw { t, v: l_dot, a: x, l: l + self.p.damper_length_offset, ext: &st.ext };
+        st.features.values(&raw, &mut feat[..d]);
+        let mut g = [0.0; MAX_INPUTS];
+        let f = self.damper.model.eval_grad(&feat[..d], &mut g[..d]);
+        (f, self.a_index.map_or(0.0, |i| g[i]))
+    }
+
+    /// The damper model's inputs at the current state, with the solved acceleration `l_ddot`.
+    pub fn model_inputs(&self, l_ddot: f64) -> Vec<f64> {
+        let s = &self.state;
+        let mut features = s.features.clone();
+        features.set_energy(s.y[EDAMP]);
+        let raw = Raw { t: s.t, v: s.y[V2] - s.y[V1], a: l_ddot, l: s.y[Z2] - s.y[Z1] + self.p.damper_length_offset, ext: &s.ext };
+        let mut x = vec![0.0; self.damper.n_inputs()];
+        features.values(&raw, &mut x);
+        x
+    }
+
+    fn road_at(&self, t: f64) -> (f64, f64) {
+        match self.p.road {
+            RoadKind::External => (self.state.z0_ext, 0.0),
+            _ => self.road.eval(t),
+        }
+    }
+
+    /// Solves the implicit acceleration at (t, y), starting Newton from `x0`.
+    fn solve_acc(&self, t: f64, y: &[f64; 6], st: &QcState, x0: f64) -> Result<AccSolution, QcError> {
+        let (z0, _) = self.road_at(t);
+        let l = y[Z2] - y[Z1];
+        let l_dot = y[V2] - y[V1];
+        let mu = self.mu();
+        let tyre = self.p.k1 * (y[Z1] - z0) / self.p.m1;
+        let k2l = self.p.k2 * l;
+        let mut st_e = st.clone();
+        st_e.features.set_energy(y[EDAMP]);
+        let mut res = |x: f64| {
+            let (f, dfa) = self.damper_force(t, l, l_dot, x, &st_e);
+            (x + mu * (f - self.f_d0 + k2l) - tyre, 1.0 + mu * dfa)
+        };
+        let sol = newton::solve(&mut res, x0, &self.conv).map_err(|source| QcError::Newton { t, l, l_dot, tyre: y[Z1] - z0, source })?;
+        let (f_d, _) = self.damper_force(t, l, l_dot, sol.x, &st_e);
+        Ok(AccSolution { l_ddot: sol.x, f_d, margin: sol.derivative, iterations: sol.iterations })
+    }
+
+    /// State derivatives at (t, y), with the acceleration solution they rest on.
+    fn rhs(&self, t: f64, y: &[f64; 6], st: &QcState, x0: f64) -> Result<([f64; 6], AccSolution), QcError> {
+        let acc = self.solve_acc(t, y, st, x0)?;
+        let (x, f) = (acc.l_ddot, acc.f_d);
+        let (z0, dz0) = self.road_at(t);
+        let m = self.p.m1 + self.p.m2;
+        let tyre_force = self.p.k1 * (z0 - y[Z1]);
+        let zs_dd = tyre_force / m;
+        let z2_dd = zs_dd + self.p.m1 / m * x;
+        let z1_dd = zs_dd - self.p.m2 / m * x;
+        let l_dot = y[V2] - y[V1];
+        Ok(([y[V1], z1_dd, y[V2], z2_dd, tyre_force * dz0, f * l_dot], acc))
+    }
+
+    /// One internal RK4 step of length h.
+    fn rk4(&mut self, h: f64) -> Result<(), QcError> {
+        let st = self.state.clone();
+        let t = st.t;
+        let y = st.y;
+        let stage = |y: &[f64; 6], k: &[f64; 6], c: f64| -> [f64; 6] {
+            let mut o = *y;
+            for i in 0..6 {
+                o[i] += c * k[i];
+            }
+            o
+        };
+        let (k1, s1) = self.rhs(t, &y, &st, st.x_prev)?;
+        let (k2, s2) = self.rhs(t + 0.5 * h, &stage(&y, &k1, 0.5 * h), &st, s1.l_ddot)?;
+        let (k3, s3) = self.rhs(t + 0.5 * h, &stage(&y, &k2, 0.5 * h), &st, s2.l_ddot)?;
+        let (k4, s4) = self.rhs(t + h, &stage(&y, &k3, h), &st, s3.l_ddot)?;
+        let mut yn = y;
+        for i in 0..6 {
+            yn[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+        }
+        if yn.iter().any(|v| !v.is_finite()) {
+            return Err(QcError::NonFinite { t: t + h });
+        }
+        // Feature states (lags, travel, …) advance with the start-of-step values held; stage 1
+        // already has the damper force there.
+        let mut features = st.features.clone();
+        features.set_energy(y[EDAMP]);
+        let raw = Raw { t, v: y[V2] - y[V1], a: s1.l_ddot, l: y[Z2] - y[Z1] + self.p.damper_length_offset, ext: &st.ext };
+        features.advance(&raw, s1.f_d, h);
+        features.set_energy(yn[EDAMP]);
+        let s = &mut self.state;
+        s.t = t + h;
+        s.y = yn;
+        s.features = features;
+        let stages = [s1, s2, s3, s4];
+        s.x_prev = s4.l_ddot;
+        s.min_margin = stages.iter().fold(s.min_margin, |m, st| m.min(st.margin));
+        s.last_iterations = stages.iter().map(|st| st.iterations).max().unwrap_or(0);
+        s.max_iterations = s.max_iterations.max(s.last_iterations);
+        s.total_iterations += stages.iter().map(|st| st.iterations as u64).sum::<u64>();
+        s.total_solves += 4;
+        Ok(())
+    }
+
+    /// Advances by `h` with internal steps of at most `internal_step` (the last one partial).
+    /// On error the state is unchanged.
+    pub fn advance(&mut self, h: f64) -> Result<(), QcError> {
+        let saved = self.state.clone();
+        let t_end = self.state.t + h;
+        let hi = self.p.internal_step;
+        let n = (h / hi - 1e-9).ceil().max(1.0) as usize;
+        let result = (|| {
+            for k in 0..n {
+                let step = if k + 1 == n { t_end - self.state.t } else { hi };
+                if step > 0.0 {
+                    self.rk4(step)?;
+                }
+            }
+            Ok(())
+        })();
+        match result {
+            Ok(()) => {
+                self.state.t = t_end;
+                Ok(())
+            }
+            Err(e) => {
+                self.state = saved;
+                Err(e)
+            }
+        }
+    }
+
+    /// Sets the external road; the jump's work on the tyre spring enters the road work.
+    pub fn set_z0(&mut self, z0: f64) {
+        let k1 = self.p.k1;
+        let z1 = self.state.y[Z1];
+        let old = self.state.z0_ext;
+        if self.p.road == RoadKind::External {
+            self.state.y[WROAD] += 0.5 * k1 * ((z1 - z0).powi(2) - (z1 - old).powi(2));
+        }
+        self.state.z0_ext = z0;
+    }
+
+    pub fn outputs(&self) -> Result<QcOutputs, QcError> {
+        let s = &self.state;
+        let AccSolution { l_ddot: x, f_d: f, margin, .. } = self.solve_acc(s.t, &s.y, s, s.x_prev)?;
+        let (z0, _) = self.road_at(s.t);
+        let m = self.p.m1 + self.p.m2;
+        let f_tyre = self.p.k1 * (z0 - s.y[Z1]);
+        Ok(QcOutputs {
+            z0,
+            z1: s.y[Z1],
+            z2: s.y[Z2],
+            z1_dot: s.y[V1],
+            z2_dot: s.y[V2],
+            z1_ddot: f_tyre / m - self.p.m2 / m * x,
+            z2_ddot: f_tyre / m + self.p.m1 / m * x,
+            l: s.y[Z2] - s.y[Z1],
+            l_dot: s.y[V2] - s.y[V1],
+            l_ddot: x,
+            f_d: f,
+            f_tyre,
+            margin,
+        })
+    }
+
+    /// Stored mechanical energy: kinetic + suspension spring + tyre.
+    pub fn stored_energy(&self) -> f64 {
+        let y = &self.state.y;
+        let (z0, _) = self.road_at(self.state.t);
+        0.5 * self.p.m1 * y[V1].powi(2)
+            + 0.5 * self.p.m2 * y[V2].powi(2)
+            + 0.5 * self.p.k2 * (y[Z2] - y[Z1]).powi(2)
+            + 0.5 * self.p.k1 * (y[Z1] - z0).powi(2)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::features::Feature;
+    use crate::model::{LocalModel, LoliModel};
+    use crate::params::{ParamsFile, Provenance};
+
+    /// F = c·v + m_d·a over a box, as a one-model LOLI file.
+    pub fn linear_damper(c: f64, md: f64) -> Damper {
+        let (vl, vh, al, ah) = (-2.0, 2.0, -200.0, 200.0);
+        // y = w0 + w1 z_v + w2 z_a with z = (x − lo)/(hi − lo).
+        let w1 = c * (vh - vl);
+        let w2 = md * (ah - al);
+        let w0 = c * vl + md * al;
+        let model = LoliModel::new(
+            vec![vl, al],
+            vec![vh, ah],
+            vec![LocalModel { centre: vec![0.5, 0.5], sigma: vec![0.33, 0.33], weights: vec![w0, w1, w2] }],
+        )
+        .unwrap();
+        let f = ParamsFile::from_model(&[Feature::raw(Base::V), Feature::raw(Base::A)], &model, 0.33, Provenance::default());
+        f.to_damper(std::path::Path::new("linear")).unwrap()
+    }
+
+    #[test]
+    fn energy_balance_closes() {
+        let mut qc = QuarterCar::new(QcParams::default(), linear_damper(1500.0, 5.0)).unwrap();
+        for _ in 0..200 {
+            qc.advance(0.01).unwrap();
+        }
+        let w = qc.state.y[WROAD];
+        let e = qc.state.y[EDAMP] - qc.f_d0() * (qc.state.y[Z2] - qc.state.y[Z1]);
+        let bal = w - qc.stored_energy() - e;
+        assert!(bal.abs() < 1e-6 * w.abs(), "imbalance {bal} of road work {w}");
+    }
+
+    #[test]
+    fn ill_posed_masses_are_refused_with_the_numbers() {
+        // ∂F/∂a = −30 kg: 1 + μ·(−30) < 0 for a 20 kg wheel.
+        let e = QuarterCar::new(QcParams { m1: 20.0, ..Default::default() }, linear_damper(1500.0, -30.0)).unwrap_err();
+        let msg = e.to_string();
+        assert!(msg.contains("m1 = 20 kg") && msg.contains("ill-posed"), "{msg}");
+        assert!(QuarterCar::new(QcParams { m1: 40.0, ..Default::default() }, linear_damper(1500.0, -30.0)).is_ok());
+    }
+}

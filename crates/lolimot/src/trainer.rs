@@ -1,0 +1,643 @@
+//! The tree construction: split the worst local model, keep the best split, refit locally.
+
+use crate::kernels::{self, Gauss, Sums};
+use crate::{nrmse, Dataset, LolimotError, Termination, ValidLolimotParams};
+use loli_model::model::{LocalModel, LoliModel, MAX_INPUTS};
+use nalgebra::{DMatrix, DVector};
+use rayon::prelude::*;
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct HistoryEntry {
+    pub models: usize,
+    pub nrmse_train: f64,
+    pub nrmse_validation: Option<f64>,
+    pub aicc: Option<f64>,
+}
+
+#[derive(Debug, Clone)]
+pub struct Fitted {
+    model: LoliModel,
+    history: Vec<HistoryEntry>,
+    k_sigma: f64,
+}
+
+impl Fitted {
+    pub fn model(&self) -> &LoliModel {
+        &self.model
+    }
+    pub fn into_model(self) -> LoliModel {
+        self.model
+    }
+    /// One entry per model count, 1 … final.
+    pub fn history(&self) -> &[HistoryEntry] {
+        &self.history
+    }
+    pub fn k_sigma(&self) -> f64 {
+        self.k_sigma
+    }
+}
+
+/// Evaluates a model on columns.
+pub fn predict(model: &LoliModel, x: &[&[f64]]) -> Vec<f64> {
+    let n = x.first().map_or(0, |c| c.len());
+    let d = x.len();
+    (0..n)
+        .into_par_iter()
+        .with_min_len(4096)
+        .map(|k| {
+            let mut row = [0.0; MAX_INPUTS];
+            for j in 0..d {
+                row[j] = x[j][k];
+            }
+            model.eval(&row[..d])
+        })
+        .collect()
+}
+
+/// Points per parallel task: one chunk's arrays stay in a core's L2 cache through the passes of
+/// a trial split. A fixed partition makes the result independent of the number of threads.
+const CHUNK: usize = 2048;
+
+#[derive(Debug, Clone)]
+struct Leaf {
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+    w: Vec<f64>,
+    splittable: bool,
+}
+
+impl Leaf {
+    fn centre_sigma(&self, k_sigma: f64) -> (Vec<f64>, Vec<f64>) {
+        let c = self.lo.iter().zip(&self.hi).map(|(l, h)| 0.5 * (l + h)).collect();
+        let s = self.lo.iter().zip(&self.hi).map(|(l, h)| k_sigma * (h - l)).collect();
+        (c, s)
+    }
+    fn gauss<const D: usize>(&self, k_sigma: f64) -> Gauss<D> {
+        Gauss {
+            c: std::array::from_fn(|j| 0.5 * (self.lo[j] + self.hi[j])),
+            h: std::array::from_fn(|j| {
+                let s = k_sigma * (self.hi[j] - self.lo[j]);
+                0.5 / (s * s)
+            }),
+        }
+    }
+    fn halves(&self, dim: usize) -> [Leaf; 2] {
+        let mid = 0.5 * (self.lo[dim] + self.hi[dim]);
+        let (mut a, mut b) = (self.clone(), self.clone());
+        a.hi[dim] = mid;
+        b.lo[dim] = mid;
+        [a, b]
+    }
+}
+
+struct Trainer<'a> {
+    d: usize,
+    n: usize,
+    /// Inputs scaled to [0, 1], one column per input.
+    z: Vec<Vec<f64>>,
+    y: &'a [f64],
+    k: f64,
+    ridge: f64,
+    ranges: Vec<std::ops::Range<usize>>,
+}
+
+/// Weighted normal equations of an affine model in z.
+struct Gram {
+    p: usize,
+    g: [f64; (MAX_INPUTS + 1) * (MAX_INPUTS + 1)],
+    r: [f64; MAX_INPUTS + 1],
+    sw: f64,
+}
+
+impl Gram {
+    fn new(d: usize) -> Self {
+        Gram { p: d + 1, g: [0.0; (MAX_INPUTS + 1) * (MAX_INPUTS + 1)], r: [0.0; MAX_INPUTS + 1], sw: 0.0 }
+    }
+    fn from_sums<const P: usize>(s: &Sums<P>) -> Self {
+        let mut out = Gram::new(P - 1);
+        for i in 0..P {
+            out.r[i] = s.r[i];
+            for j in i..P {
+                out.g[i * P + j] = s.g[i][j];
+            }
+        }
+        out.sw = s.g[0][0];
+        out
+    }
+    #[inline]
+    fn add(&mut self, z: &[f64], y: f64, w: f64) {
+        let p = self.p;
+        self.sw += w;
+        let mut x = [1.0; MAX_INPUTS + 1];
+        x[1..p].copy_from_slice(z);
+        for a in 0..p {
+            let wa = w * x[a];
+            self.r[a] += wa * y;
+            for b in a..p {
+                self.g[a * p + b] += wa * x[b];
+            }
+        }
+    }
+    fn solve(&self, ridge: f64) -> Vec<f64> {
+        let p = self.p;
+        let m = DMatrix::<f64>::from_fn(p, p, |a, b| if a <= b { self.g[a * p + b] } else { self.g[b * p + a] });
+        let rhs = DVector::from_column_slice(&self.r[..p]);
+        // A singular system (e.g. a dead input in a small region) gets a growing ridge.
+        let mut lam = ridge * self.sw.max(1e-300);
+        for _ in 0..8 {
+            let mut mm = m.clone();
+            for j in 1..p {
+                mm[(j, j)] += lam;
+            }
+            if let Some(ch) = mm.cholesky() {
+                return ch.solve(&rhs).iter().cloned().collect();
+            }
+            lam = if lam == 0.0 { 1e-12 * self.sw.max(1.0) } else { lam * 1e3 };
+        }
+        // Degenerate beyond repair: constant model at the weighted mean.
+        let mut w = vec![0.0; p];
+        w[0] = if self.sw > 0.0 { self.r[0] / self.sw } else { 0.0 };
+        w
+    }
+}
+
+/// Per-point sums over all local models, kept current split by split.
+struct State {
+    /// S = Σ μ_i.
+    s: Vec<f64>,
+    /// Σ μ_i ŷ_i.
+    num: Vec<f64>,
+    /// e² / S, so that the local loss of model i is Σ μ_i w.
+    w: Vec<f64>,
+    sse: f64,
+    /// Σ Φ_i e² per model; −1 for a model that cannot be split.
+    local: Vec<f64>,
+}
+
+/// Point buffers recycled between splits, so that trial validities are written, never zeroed.
+struct Pool {
+    n: usize,
+    free: Vec<Vec<f64>>,
+}
+
+impl Pool {
+    fn take(&mut self) -> Vec<f64> {
+        self.free.pop().unwrap_or_else(|| vec![0.0; self.n])
+    }
+    fn give(&mut self, v: Vec<f64>) {
+        self.free.push(v);
+    }
+}
+
+struct Split {
+    leaves: [Leaf; 2],
+    mus: [Vec<f64>; 2],
+}
+
+/// Calls `f::<D, D + 1>` for the trainer's input count, so the point loops unroll over inputs.
+macro_rules! by_inputs {
+    ($d:expr, $f:ident ( $($a:expr),* )) => {
+        match $d {
+            1 => $f::<1, 2>($($a),*),
+            2 => $f::<2, 3>($($a),*),
+            3 => $f::<3, 4>($($a),*),
+            4 => $f::<4, 5>($($a),*),
+            5 => $f::<5, 6>($($a),*),
+            6 => $f::<6, 7>($($a),*),
+            7 => $f::<7, 8>($($a),*),
+            _ => $f::<8, 9>($($a),*),
+        }
+    };
+}
+
+impl<'a> Trainer<'a> {
+    fn row(&self, k: usize) -> [f64; MAX_INPUTS] {
+        let mut r = [0.0; MAX_INPUTS];
+        for j in 0..self.d {
+            r[j] = self.z[j][k];
+        }
+        r
+    }
+    fn cols<const D: usize>(&self, r: &std::ops::Range<usize>) -> [&[f64]; D] {
+        std::array::from_fn(|j| &self.z[j][r.clone()])
+    }
+}
+
+fn weights<const P: usize>(w: &[f64]) -> [f64; P] {
+    w.try_into().expect("P weights")
+}
+
+/// Least squares over all points, chunk by chunk on the threads.
+fn root_weights<const D: usize, const P: usize>(tr: &Trainer) -> Vec<f64> {
+    let parts: Vec<Sums<P>> = tr.ranges.par_iter().map(|r| kernels::normal_equations::<D, P>(tr.cols::<D>(r), &tr.y[r.clone()])).collect();
+    let mut tot = Sums::<P>::zero();
+    for s in &parts {
+        tot.add(s);
+    }
+    Gram::from_sums(&tot).solve(tr.ridge)
+}
+
+/// The Gaussian of one local model at every point.
+fn gaussian_n<const D: usize, const P: usize>(tr: &Trainer, leaf: &Leaf, out: &mut [f64]) {
+    kernels::gaussian::<D>(tr.cols::<D>(&(0..tr.n)), &leaf.gauss::<D>(tr.k), out);
+}
+
+/// Tries halving `leaf` along every input and returns the split with the lowest global loss.
+/// Two passes per chunk of points: the children's Gaussians and normal equations for every
+/// input at once, then, with their weights solved, each trial's loss.
+fn best_split_n<const D: usize, const P: usize>(tr: &Trainer, leaf: &Leaf, mu_p: &[f64], st: &State, pool: &mut Pool) -> Option<Split> {
+    let mut kids: Vec<[Leaf; 2]> = (0..D).map(|dim| leaf.halves(dim)).collect();
+    let gs: Vec<[Gauss<D>; 2]> = kids.iter().map(|[a, b]| [a.gauss::<D>(tr.k), b.gauss::<D>(tr.k)]).collect();
+    let mut bufs: Vec<[Vec<f64>; 2]> = (0..D).map(|_| [pool.take(), pool.take()]).collect();
+    let sums: Vec<Vec<[Sums<P>; 2]>> = {
+        let mut outs: Vec<Vec<(&mut [f64], &mut [f64])>> = tr.ranges.iter().map(|_| Vec::with_capacity(D)).collect();
+        for [a, b] in bufs.iter_mut() {
+            for (o, pair) in outs.iter_mut().zip(a.chunks_mut(CHUNK).zip(b.chunks_mut(CHUNK))) {
+                o.push(pair);
+            }
+        }
+        outs.into_par_iter()
+            .zip(tr.ranges.par_iter())
+            .map(|(o, r)| {
+                let z = tr.cols::<D>(r);
+                o.into_iter()
+                    .zip(&gs)
+                    .map(|((ma, mb), g)| kernels::children::<D, P>(z, [&tr.y[r.clone()], &mu_p[r.clone()], &st.s[r.clone()]], g, ma, mb))
+                    .collect()
+            })
+            .collect()
+    };
+    let need = P as f64;
+    let solved: Vec<Option<[[f64; P]; 2]>> = (0..D)
+        .map(|dim| {
+            let mut tot = [Sums::<P>::zero(); 2];
+            for c in &sums {
+                tot[0].add(&c[dim][0]);
+                tot[1].add(&c[dim][1]);
+            }
+            (tot[0].g[0][0] >= need && tot[1].g[0][0] >= need).then(|| {
+                let solve = |s: &Sums<P>| weights::<P>(&Gram::from_sums(s).solve(tr.ridge));
+                [solve(&tot[0]), solve(&tot[1])]
+            })
+        })
+        .collect();
+    let vp = weights::<P>(&leaf.w);
+    let losses: Vec<Vec<f64>> = tr
+        .ranges
+        .par_iter()
+        .map(|r| {
+            let z = tr.cols::<D>(r);
+            let (y, mp, s, num) = (&tr.y[r.clone()], &mu_p[r.clone()], &st.s[r.clone()], &st.num[r.clone()]);
+            (0..D)
+                .map(|dim| match &solved[dim] {
+                    Some([va, vb]) => {
+                        kernels::trial_loss::<D, P>(z, [y, mp, s, num, &bufs[dim][0][r.clone()], &bufs[dim][1][r.clone()]], &[*va, *vb, vp])
+                    }
+                    None => 0.0,
+                })
+                .collect()
+        })
+        .collect();
+    let mut best: Option<(usize, f64)> = None;
+    for dim in 0..D {
+        if solved[dim].is_some() {
+            let loss: f64 = losses.iter().map(|c| c[dim]).sum();
+            if best.is_none_or(|(_, b)| loss < b) {
+                best = Some((dim, loss));
+            }
+        }
+    }
+    let mut won = None;
+    for (dim, [a, b]) in bufs.into_iter().enumerate() {
+        if best.is_some_and(|(bd, _)| bd == dim) {
+            won = Some([a, b]);
+        } else {
+            pool.give(a);
+            pool.give(b);
+        }
+    }
+    let (dim, _) = best?;
+    let [va, vb] = solved[dim].expect("the best split was solved");
+    let [mut a, mut b] = kids.swap_remove(dim);
+    a.w = va.to_vec();
+    b.w = vb.to_vec();
+    Some(Split { leaves: [a, b], mus: won.expect("buffers of the best split") })
+}
+
+/// Replaces the validities `mu[2]` (weights `v[2]`) by `mu[0]` and `mu[1]` in the per-point
+/// sums, and computes every model's local loss in the same pass.
+fn apply_n<const D: usize, const P: usize>(
+    tr: &Trainer,
+    leaves: &[Leaf],
+    mus: &[Vec<f64>],
+    mu: [&[f64]; 3],
+    v: [&[f64]; 3],
+    st: &mut State,
+) {
+    let v = [weights::<P>(v[0]), weights::<P>(v[1]), weights::<P>(v[2])];
+    let per_chunk: Vec<(f64, Vec<f64>)> =
+        st.s.par_chunks_mut(CHUNK)
+            .zip(st.num.par_chunks_mut(CHUNK))
+            .zip(st.w.par_chunks_mut(CHUNK))
+            .zip(tr.ranges.par_iter())
+            .map(|(((s, num), w), r)| {
+                let z = tr.cols::<D>(r);
+                let sse =
+                    kernels::update::<D, P>(z, [&tr.y[r.clone()], &mu[0][r.clone()], &mu[1][r.clone()], &mu[2][r.clone()]], &v, s, num, w);
+                let local = leaves.iter().zip(mus).map(|(l, m)| if l.splittable { kernels::dot(&m[r.clone()], w) } else { 0.0 }).collect();
+                (sse, local)
+            })
+            .collect();
+    st.sse = per_chunk.iter().map(|c| c.0).sum();
+    st.local = (0..leaves.len()).map(|i| if leaves[i].splittable { per_chunk.iter().map(|c| c.1[i]).sum() } else { -1.0 }).collect();
+}
+
+impl ValidLolimotParams {
+    pub fn fit(&self, data: &Dataset, validation: Option<&Dataset>) -> Result<Fitted, LolimotError> {
+        self.fit_with_progress(data, validation, |_| {})
+    }
+
+    /// `progress(models)` is called after each split.
+    pub fn fit_with_progress(
+        &self,
+        data: &Dataset,
+        validation: Option<&Dataset>,
+        progress: impl FnMut(usize) + Send,
+    ) -> Result<Fitted, LolimotError> {
+        // The loop runs on a pool thread, so that each of its many short parallel passes starts
+        // without handing work to the pool from outside and sleeping until it is done.
+        rayon::scope(|_| self.fit_in_pool(data, validation, progress))
+    }
+
+    fn fit_in_pool(&self, data: &Dataset, validation: Option<&Dataset>, mut progress: impl FnMut(usize)) -> Result<Fitted, LolimotError> {
+        data.check()?;
+        if let Some(v) = validation {
+            v.check()?;
+            if v.x.len() != data.x.len() {
+                return Err(LolimotError::Length { input: v.x.len(), got: v.x.len(), expected: data.x.len() });
+            }
+        }
+        let p = &self.0;
+        let d = data.x.len();
+        let n = data.y.len();
+        let mut lo = vec![0.0; d];
+        let mut hi = vec![0.0; d];
+        for j in 0..d {
+            let (mn, mx) = data.x[j].iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+            if !(mx > mn) {
+                return Err(LolimotError::ConstantInput { input: j, name: data.name(j) });
+            }
+            lo[j] = mn;
+            hi[j] = mx;
+        }
+        let z = (0..d).map(|j| data.x[j].iter().map(|x| (x - lo[j]) / (hi[j] - lo[j])).collect()).collect();
+        let ranges = (0..n.div_ceil(CHUNK)).map(|c| c * CHUNK..((c + 1) * CHUNK).min(n)).collect();
+        let tr = Trainer { d, n, z, y: data.y, k: p.k_sigma, ridge: p.ridge, ranges };
+        let var = {
+            let mean = data.y.iter().sum::<f64>() / n as f64;
+            data.y.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n as f64
+        };
+
+        // One model over the whole box.
+        let mut root = Leaf { lo: vec![0.0; d], hi: vec![1.0; d], w: vec![0.0; d + 1], splittable: true };
+        root.w = by_inputs!(d, root_weights(&tr));
+        let mut mu0 = vec![0.0; n];
+        by_inputs!(d, gaussian_n(&tr, &root, &mut mu0));
+        let mut leaves = vec![root];
+        let mut mus = vec![mu0];
+        let mut pool = Pool { n, free: Vec::new() };
+        let mut st = State { s: vec![0.0; n], num: vec![0.0; n], w: vec![0.0; n], sse: 0.0, local: Vec::new() };
+        {
+            // The sums start at zero: "replace" a zero-validity model by the root.
+            let zeros = vec![0.0; n];
+            let wz = vec![0.0; d + 1];
+            by_inputs!(d, apply_n(&tr, &leaves, &mus, [&mus[0], &zeros, &zeros], [&leaves[0].w, &wz, &wz], &mut st));
+        }
+
+        let make_model = |leaves: &[Leaf]| -> LoliModel {
+            let locals = leaves
+                .iter()
+                .map(|l| {
+                    let (centre, sigma) = l.centre_sigma(p.k_sigma);
+                    LocalModel { centre, sigma, weights: l.w.clone() }
+                })
+                .collect();
+            LoliModel::new(lo.clone(), hi.clone(), locals).expect("trainer builds consistent models")
+        };
+        let mut history = Vec::new();
+        let mut snapshots: Vec<Vec<Leaf>> = Vec::new();
+        let record = |leaves: &[Leaf], mus: &[Vec<f64>], st: &State, history: &mut Vec<HistoryEntry>| {
+            let nrmse_train = (st.sse / n as f64 / var).sqrt();
+            let nrmse_validation = validation.map(|v| {
+                let m = make_model(leaves);
+                nrmse(v.y, &predict(&m, &v.x))
+            });
+            let aicc = (p.termination == Termination::Aicc).then(|| {
+                let pe = tr_effective_parameters(&tr, mus, &st.s, p.ridge);
+                let nf = n as f64;
+                nf * (st.sse / nf).max(1e-300).ln() + 2.0 * pe + 2.0 * pe * (pe + 1.0) / (nf - pe - 1.0).max(1.0)
+            });
+            history.push(HistoryEntry { models: leaves.len(), nrmse_train, nrmse_validation, aicc });
+        };
+        record(&leaves, &mus, &st, &mut history);
+        snapshots.push(leaves.clone());
+        progress(1);
+
+        while leaves.len() < p.max_models {
+            let worst =
+                st.local.iter().enumerate().filter(|(_, l)| **l >= 0.0).max_by(|a, b| a.1.partial_cmp(b.1).unwrap()).map(|(i, _)| i);
+            let Some(worst) = worst else { break };
+            let Some(Split { leaves: [a, b], mus: [mu_a, mu_b] }) =
+                by_inputs!(d, best_split_n(&tr, &leaves[worst], &mus[worst], &st, &mut pool))
+            else {
+                leaves[worst].splittable = false;
+                st.local[worst] = -1.0;
+                continue;
+            };
+            let parent = std::mem::replace(&mut leaves[worst], a);
+            let mu_parent = std::mem::replace(&mut mus[worst], mu_a);
+            leaves.push(b);
+            mus.push(mu_b);
+            let last = leaves.len() - 1;
+            // Only the parent and its two children change the per-point sums.
+            by_inputs!(
+                d,
+                apply_n(&tr, &leaves, &mus, [&mus[worst], &mus[last], &mu_parent], [&leaves[worst].w, &leaves[last].w, &parent.w], &mut st)
+            );
+            pool.give(mu_parent);
+            record(&leaves, &mus, &st, &mut history);
+            snapshots.push(leaves.clone());
+            progress(leaves.len());
+        }
+
+        let pick = match p.termination {
+            Termination::MaxModels => history.len() - 1,
+            Termination::Aicc => argmin(history.iter().map(|h| h.aicc.unwrap_or(f64::INFINITY))),
+            Termination::Validation => match validation {
+                Some(_) => argmin(history.iter().map(|h| h.nrmse_validation.unwrap_or(f64::INFINITY))),
+                None => history.len() - 1,
+            },
+        };
+        Ok(Fitted { model: make_model(&snapshots[pick]), history, k_sigma: p.k_sigma })
+    }
+}
+
+fn argmin(it: impl Iterator<Item = f64>) -> usize {
+    it.enumerate().fold((0, f64::INFINITY), |(bi, bv), (i, v)| if v < bv { (i, v) } else { (bi, bv) }).0
+}
+
+/// Σ_i tr((XᵀQ_iX + R)⁻¹ XᵀQ_i²X): the trace of the global smoother matrix (LMN-Tool's
+/// effective number of parameters).
+fn tr_effective_parameters(tr: &Trainer, mus: &[Vec<f64>], s: &[f64], ridge: f64) -> f64 {
+    let d = tr.d;
+    let p = d + 1;
+    mus.par_iter()
+        .map(|mu| {
+            let mut g1 = Gram::new(d);
+            let mut g2 = Gram::new(d);
+            for k in 0..tr.n {
+                let phi = mu[k] / s[k];
+                let row = tr.row(k);
+                g1.add(&row[..d], 0.0, phi);
+                g2.add(&row[..d], 0.0, phi * phi);
+            }
+            let full = |g: &Gram| DMatrix::<f64>::from_fn(p, p, |a, b| if a <= b { g.g[a * p + b] } else { g.g[b * p + a] });
+            let mut a = full(&g1);
+            for j in 1..p {
+                a[(j, j)] += ridge * g1.sw.max(1e-300);
+            }
+            match a.clone().cholesky() {
+                Some(ch) => (ch.solve(&full(&g2))).trace(),
+                None => p as f64,
+            }
+        })
+        .sum()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::LolimotParams;
+    use approx::assert_relative_eq;
+
+    #[test]
+    fn rejects_bad_hyperparameters_before_fitting() {
+        assert_eq!(LolimotParams::new().max_models(0).check().unwrap_err(), LolimotError::InvalidMaxModels(0));
+        assert_eq!(LolimotParams::new().k_sigma(-1.0).check().unwrap_err(), LolimotError::InvalidKSigma(-1.0));
+        assert!(matches!(LolimotParams::new().ridge(f64::NAN).check().unwrap_err(), LolimotError::InvalidRidge(_)));
+    }
+
+    #[test]
+    fn one_model_equals_ordinary_least_squares() {
+        // y = 3 + 2 x0 − x1 + noise-free: one local model recovers it exactly in physical units.
+        let n = 500;
+        let x0: Vec<f64> = (0..n).map(|k| (k as f64 * 0.37).sin()).collect();
+        let x1: Vec<f64> = (0..n).map(|k| (k as f64 * 0.11).cos() * 5.0).collect();
+        let y: Vec<f64> = x0.iter().zip(&x1).map(|(a, b)| 3.0 + 2.0 * a - b).collect();
+        let ds = Dataset::new(vec!["x0".into(), "x1".into()], vec![&x0, &x1], &y);
+        let f = LolimotParams::new().max_models(1).ridge(0.0).check().unwrap().fit(&ds, None).unwrap();
+        let mut g = [0.0; 2];
+        let y0 = f.model().eval_grad(&[0.2, 1.0], &mut g);
+        assert_relative_eq!(y0, 3.0 + 0.4 - 1.0, epsilon = 1e-9);
+        assert_relative_eq!(g[0], 2.0, epsilon = 1e-9);
+        assert_relative_eq!(g[1], -1.0, epsilon = 1e-9);
+    }
+
+    #[test]
+    fn weighted_least_squares_matches_a_direct_qr_solve() {
+        let n = 300;
+        let z: Vec<f64> = (0..n).map(|k| k as f64 / n as f64).collect();
+        let y: Vec<f64> = z.iter().map(|z| (6.0 * z).sin() + 0.1 * z * z).collect();
+        let w: Vec<f64> = z.iter().map(|z| (-((z - 0.3) / 0.2f64).powi(2)).exp()).collect();
+        let mut g = Gram::new(1);
+        for k in 0..n {
+            g.add(&[z[k]], y[k], w[k]);
+        }
+        let ours = g.solve(0.0);
+        // √w-weighted rows, solved by QR: minimises Σ w e².
+        let a = DMatrix::from_fn(n, 2, |r, c| w[r].sqrt() * if c == 0 { 1.0 } else { z[r] });
+        let b = DVector::from_fn(n, |r, _| w[r].sqrt() * y[r]);
+        let qr = a.qr();
+        let sol = qr.r().solve_upper_triangular(&(qr.q().transpose() * b)).unwrap();
+        assert_relative_eq!(ours[0], sol[0], epsilon = 1e-9);
+        assert_relative_eq!(ours[1], sol[1], epsilon = 1e-9);
+    }
+
+    #[test]
+    fn finds_the_kink_of_a_piecewise_linear_function() {
+        // y = |x0 − 0.5| depends on x0 only: every split must be along x0, the first at its kink.
+        let n = 4000;
+        let x0: Vec<f64> = (0..n).map(|k| ((k * 7919) % n) as f64 / n as f64).collect();
+        let x1: Vec<f64> = (0..n).map(|k| ((k * 104729) % n) as f64 / n as f64).collect();
+        let y: Vec<f64> = x0.iter().map(|x| (x - 0.5).abs()).collect();
+        let ds = Dataset::new(vec!["x0".into(), "x1".into()], vec![&x0, &x1], &y);
+        let f = LolimotParams::new().max_models(2).check().unwrap().fit(&ds, None).unwrap();
+        let locals = f.model().locals();
+        let mut c0: Vec<f64> = locals.iter().map(|m| m.centre[0]).collect();
+        c0.sort_by(|a, b| a.partial_cmp(b).unwrap());
+        assert_relative_eq!(c0[0], 0.25, epsilon = 0.01);
+        assert_relative_eq!(c0[1], 0.75, epsilon = 0.01);
+        assert!(locals.iter().all(|m| (m.centre[1] - 0.5).abs() < 1e-9), "no split along x1");
+        // Slopes ≈ ∓1 on either side.
+        let mut g = [0.0; 2];
+        f.model().eval_grad(&[0.1, 0.5], &mut g);
+        assert!(g[0] < -0.8 && g[1].abs() < 0.05, "{g:?}");
+        f.model().eval_grad(&[0.9, 0.5], &mut g);
+        assert!(g[0] > 0.8, "{g:?}");
+        // More models: the error falls by an order of magnitude.
+        let f = LolimotParams::new().max_models(8).check().unwrap().fit(&ds, None).unwrap();
+        let h = f.history();
+        assert_eq!(h.len(), 8);
+        assert!(h[7].nrmse_train < 0.1 * h[0].nrmse_train, "{h:?}");
+    }
+
+    #[test]
+    fn recovers_a_piecewise_linear_function_in_two_inputs() {
+        // Continuous, with kinks along x1 at 0.5 and along x0 at 0.25: the tree must find both.
+        let n = 6000;
+        let x0: Vec<f64> = (0..n).map(|k| ((k * 7919) % n) as f64 / n as f64).collect();
+        let x1: Vec<f64> = (0..n).map(|k| ((k * 104729 + 17) % n) as f64 / n as f64).collect();
+        let f = |a: f64, b: f64| a + 2.0 * (b - 0.5).max(0.0) - 3.0 * (0.25 - a).max(0.0);
+        let y: Vec<f64> = x0.iter().zip(&x1).map(|(a, b)| f(*a, *b)).collect();
+        let ds = Dataset::new(vec!["x0".into(), "x1".into()], vec![&x0, &x1], &y);
+        let fit = LolimotParams::new().max_models(12).check().unwrap().fit(&ds, None).unwrap();
+        assert!(fit.history()[11].nrmse_train < 0.05, "{:?}", fit.history().last());
+        // Far from the kinks the model is close to the local planes (range of y ≈ 2).
+        for (a, b) in [(0.1, 0.15), (0.1, 0.85), (0.85, 0.85), (0.85, 0.15)] {
+            assert_relative_eq!(fit.model().eval(&[a, b]), f(a, b), epsilon = 0.05);
+        }
+        let splits_x1 = fit.model().locals().iter().filter(|m| (m.centre[1] - 0.5).abs() > 1e-9).count();
+        let splits_x0 = fit.model().locals().iter().filter(|m| (m.centre[0] - 0.5).abs() > 1e-9).count();
+        assert!(splits_x1 > 0 && splits_x0 > 0);
+    }
+
+    #[test]
+    fn aicc_and_validation_termination_pick_from_history() {
+        let n = 2000;
+        let x: Vec<f64> = (0..n).map(|k| k as f64 / n as f64).collect();
+        let y: Vec<f64> = x.iter().map(|x| (8.0 * x).sin()).collect();
+        let ds = Dataset::new(vec!["x".into()], vec![&x], &y);
+        let f = LolimotParams::new().max_models(15).termination(Termination::Aicc).check().unwrap().fit(&ds, None).unwrap();
+        let best = f.history().iter().map(|h| h.aicc.unwrap()).fold(f64::INFINITY, f64::min);
+        let chosen = f.history().iter().find(|h| h.models == f.model().n_models()).unwrap();
+        assert_eq!(chosen.aicc.unwrap(), best);
+        let f = LolimotParams::new().max_models(15).termination(Termination::Validation).check().unwrap().fit(&ds, Some(&ds)).unwrap();
+        let chosen = f.history().iter().find(|h| h.models == f.model().n_models()).unwrap();
+        let best = f.history().iter().map(|h| h.nrmse_validation.unwrap()).fold(f64::INFINITY, f64::min);
+        assert_eq!(chosen.nrmse_validation.unwrap(), best);
+    }
+
+    #[test]
+    fn data_errors_name_the_input() {
+        let x = vec![1.0; 100];
+        let y: Vec<f64> = (0..100).map(|k| k as f64).collect();
+        let ds = Dataset::new(vec!["v".into()], vec![&x], &y);
+        let e = LolimotParams::new().check().unwrap().fit(&ds, None).unwrap_err();
+        assert_eq!(e.to_string(), "input 0 ('v') is constant over the training data: it cannot be scaled");
+        let mut x2 = y.clone();
+        x2[42] = f64::NAN;
+        let ds = Dataset::new(vec!["a".into()], vec![&x2], &y);
+        let e = LolimotParams::new().check().unwrap().fit(&ds, None).unwrap_err();
+        assert!(e.to_string().contains("sample 42"));
+    }
+}
