@@ -96,4 +96,9 @@ fn main() {
     let dest = Path::new(&std::env::var("OUT_DIR").unwrap()).join("model_descriptions.rs");
     std::fs::write(dest, out).unwrap();
     println!("cargo:rerun-if-changed=build.rs");
+    // fmi-sys links a C logger (`callback_log`) from a static archive; an FMU exports the FMI
+    // functions only, so symbols from static archives stay local.
+    if std::env::var("CARGO_CFG_TARGET_OS").as_deref() == Ok("linux") {
+        println!("cargo:rustc-cdylib-link-arg=-Wl,--exclude-libs,ALL");
+    }
 }

@@ -4,5 +4,5 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
-cargo test --release --quiet 2>&1
+cargo test --release --workspace --quiet 2>&1
 .venv/bin/python -m pytest -q tests/python

@@ -6,6 +6,9 @@ import subprocess
 import numpy as np
 import pytest
 from fmpy import simulate_fmu
+from fmpy.fmi1 import FMICallException
+
+from conftest import LogCapture, simulate_logged
 
 
 @pytest.fixture(scope="module")
@@ -27,7 +30,8 @@ def test_control_effect_is_an_input_of_the_damper_fmu(fmus, semiactive_params):
     t = np.linspace(0, 1, 1001)
     res = {}
     for level in [0.0, 2.0]:
-        sig = np.array([(ti, 0.2 * np.sin(2 * np.pi * 3 * ti), -0.2 * 6 * np.pi * np.cos(2 * np.pi * 3 * ti) * 0 + 0.0, level)
+        w = 2 * np.pi * 3
+        sig = np.array([(ti, 0.2 * np.sin(w * ti), 0.2 * w * np.cos(w * ti), level)
                         for ti in t], dtype=[("time", float), ("v", float), ("a", float), ("u", float)])
         res[level] = simulate_fmu(fmus["damper"], input=sig, stop_time=1.0, output_interval=0.001, output=["F"],
                                   start_values={"parameterFile": semiactive_params})["F"]
@@ -42,8 +46,11 @@ def test_quarter_car_runs_the_improved_damper_with_its_control_input(fmus, semia
     # At full control the rig damper is 2.25x harder, and its identified dF/da reaches about
     # -55 kg (the Maxwell lag c²/k_s grows with c²): with a 40 kg wheel 1 + mu*dF/da < 0 and the
     # quarter car rightly refuses. A 120 kg (truck) wheel keeps the implicit equation well-posed.
-    with pytest.raises(Exception):
-        simulate_fmu(fmus["quarter_car"], stop_time=0.1, start_values={"parameterFile": semiactive_params})
+    log = LogCapture()
+    with pytest.raises(FMICallException) as e:
+        simulate_logged(fmus["quarter_car"], log, stop_time=0.1, start_values={"parameterFile": semiactive_params})
+    assert e.value.function == "fmi2ExitInitializationMode" and e.value.status == 3
+    assert "ill-posed for m1 = 40 kg" in log.text(), log.text()
     out = {}
     for level in [0.0, 2.0]:
         t = np.linspace(0, 3, 31)

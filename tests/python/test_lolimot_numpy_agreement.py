@@ -19,13 +19,14 @@ def test_same_splits_and_error_as_the_numpy_reference(loli, tmp_path):
     v = rng.uniform(-0.5, 0.5, n)
     a = rng.uniform(-30, 30, n)
     F = np.where(v > 0, 5000, 2000) * 0.08 * np.sign(v) * np.log1p(np.abs(v) / 0.08) - 4.0 * a + 0.2 * a * np.abs(a)
-    # The same (v, a) go to `loli train` as two extra columns of a rig-format CSV.
+    # The same (v, a) go to `loli train` as measured kinematic columns of a rig-format CSV.
     t = np.arange(n) / 1000.0
     csv = tmp_path / "d.csv"
     np.savetxt(csv, np.column_stack([t, np.zeros(n) + 1e-3 * np.sin(t), F, v, a]), delimiter=",",
                header="time_s,length_m,force_N,vv,aa", comments="")
     out = tmp_path / "p.json"
-    subprocess.run([loli, "train", "--data", str(csv), "--inputs", "vv,aa", "--models", "12", "--ridge", "0",
+    subprocess.run([loli, "train", "--data", str(csv), "--velocity", "vv", "--acceleration", "aa",
+                    "--inputs", "v,a", "--models", "12", "--ridge", "0",
                     "-o", str(out), "--json", str(tmp_path / "s.json")], check=True, capture_output=True)
     ours = json.loads(out.read_text())
     e_ref, centres_ref = lolimot(np.column_stack([v, a]), F, max_models=12)

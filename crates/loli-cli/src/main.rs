@@ -2,7 +2,7 @@
 
 use anyhow::{bail, Context, Result};
 use clap::{Args, Parser, Subcommand, ValueEnum};
-use loli_cli::pipeline::{self, Prepared, Split};
+use loli_cli::pipeline::{self, Kinematic, Prepared, Split};
 use loli_cli::record::{self, ColumnMap, Differentiator};
 use loli_cli::report::{self, write_json};
 use loli_cli::rig::{self, Effects, Excitation, RigConfig};
@@ -59,6 +59,18 @@ struct DataArgs {
     /// window of the local-polynomial differentiation that gives v and a [ms]
     #[arg(long, default_value_t = 15.0)]
     window_ms: f64,
+    /// a measured velocity column, used instead of the reconstruction from the length
+    #[arg(long)]
+    velocity: Option<String>,
+    /// factor from the velocity column's unit to m/s
+    #[arg(long, default_value_t = 1.0)]
+    velocity_scale: f64,
+    /// a measured acceleration column, used instead of the reconstruction from the length
+    #[arg(long)]
+    acceleration: Option<String>,
+    /// factor from the acceleration column's unit to m/s²
+    #[arg(long, default_value_t = 1.0)]
+    acceleration_scale: f64,
 }
 
 impl DataArgs {
@@ -83,7 +95,17 @@ impl DataArgs {
         for n in &r.notes {
             eprintln!("note: {}: {n}", path.display());
         }
-        Ok(Prepared::new(&r, &self.diff()?)?)
+        let mut p = Prepared::new(&r, &self.diff()?)?;
+        for (which, col, scale, flag) in [
+            (Kinematic::Velocity, &self.velocity, self.velocity_scale, "--velocity-scale"),
+            (Kinematic::Acceleration, &self.acceleration, self.acceleration_scale, "--acceleration-scale"),
+        ] {
+            if let Some(c) = col {
+                finite_flag(flag, scale)?;
+                p.use_measured(which, c, scale)?;
+            }
+        }
+        Ok(p)
     }
 }
 
@@ -249,6 +271,15 @@ fn main() {
     if let Err(e) = run(cli) {
         eprintln!("loli: error: {e:#}");
         std::process::exit(1);
+    }
+}
+
+/// Refuses a NaN or infinite numeric flag (clap parses "nan" and "inf" as numbers).
+fn finite_flag(flag: &str, v: f64) -> Result<f64> {
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        bail!("{flag} {v} must be a finite number")
     }
 }
 

@@ -17,6 +17,15 @@ pub enum PipelineError {
     Input(#[from] FeatureError),
     #[error("--inputs: give at least one input, e.g. v,a")]
     NoInputs,
+    #[error("{source_file}: no numeric column '{column}' for the measured {what} (numeric extra columns are [{available}]); choose one with --{what}")]
+    MissingKinematic { source_file: String, column: String, what: &'static str, available: String },
+}
+
+/// A measured kinematic signal that replaces the reconstruction from the length.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kinematic {
+    Velocity,
+    Acceleration,
 }
 
 /// A record with v and a reconstructed: everything the features need.
@@ -49,6 +58,28 @@ impl Prepared {
             ext: r.extra.clone(),
             source: r.path.display().to_string(),
         })
+    }
+
+    /// Uses the record's column `column` (times `scale`, to SI) as the velocity or the
+    /// acceleration instead of the reconstruction. The column stays an extra column, where
+    /// the loop's echo rule keeps it from becoming a candidate effect.
+    pub fn use_measured(&mut self, which: Kinematic, column: &str, scale: f64) -> Result<(), PipelineError> {
+        let what = match which {
+            Kinematic::Velocity => "velocity",
+            Kinematic::Acceleration => "acceleration",
+        };
+        let i = self.ext_names.iter().position(|n| n == column).ok_or_else(|| PipelineError::MissingKinematic {
+            source_file: self.source.clone(),
+            column: column.into(),
+            what,
+            available: self.ext_names.join(", "),
+        })?;
+        let x: Vec<f64> = self.ext[i].iter().map(|v| v * scale).collect();
+        match which {
+            Kinematic::Velocity => self.v = x,
+            Kinematic::Acceleration => self.a = x,
+        }
+        Ok(())
     }
 
     pub fn len(&self) -> usize {

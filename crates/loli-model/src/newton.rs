@@ -122,9 +122,7 @@ pub fn solve(r: &mut impl Residual, x0: f64, conv: &Convergence) -> Result<Solut
     };
     let lo_sign = flo.signum();
     let mut x = 0.5 * (lo + hi);
-    let mut iters = conv.max_iter;
-    for _ in 0..200 {
-        iters += 1;
+    for iters in conv.max_iter + 1..=conv.max_iter + 200 {
         let (f, df) = r.eval(x);
         if f == 0.0 || (hi - lo) <= conv.rtol * (1.0 + x.abs()) {
             return Ok(Solution { x, iterations: iters, derivative: df, fallback: true });

@@ -1,0 +1,47 @@
+"""The architecture, as the build sees it: the FMU runtime and the model crate link no plotting or
+CLI crate, the math crates need no bindgen (so no libclang), and the FMU binary exports the FMI
+functions and nothing else."""
+import shutil
+import subprocess
+import zipfile
+
+import pytest
+
+from conftest import ROOT
+
+CLI_OR_PLOTTING = {"plotters", "clap", "csv", "indicatif", "rayon", "zip", "anyhow", "rand", "pulp"}
+
+
+def crates(package, edges="normal"):
+    out = subprocess.run(["cargo", "tree", "--offline", "-p", package, "-e", edges, "--prefix", "none", "--format", "{p}"],
+                         cwd=ROOT, check=True, capture_output=True, text=True).stdout
+    return {line.split()[0] for line in out.splitlines() if line.strip()}
+
+
+@pytest.mark.skipif(shutil.which("cargo") is None, reason="needs cargo")
+def test_runtime_and_model_link_no_cli_or_plotting_crate():
+    runtime, model = crates("loli-fmu"), crates("loli-model")
+    assert "loli-model" in runtime and "fmi-sys" in runtime
+    assert not (runtime & CLI_OR_PLOTTING), runtime & CLI_OR_PLOTTING
+    assert not (model & CLI_OR_PLOTTING), model & CLI_OR_PLOTTING
+    assert model <= {"loli-model", "serde", "serde_core", "serde_derive", "serde_json", "thiserror", "thiserror-impl",
+                     "itoa", "memchr", "ryu", "zmij", "proc-macro2", "quote", "syn", "unicode-ident"}, model
+
+
+@pytest.mark.skipif(shutil.which("cargo") is None, reason="needs cargo")
+def test_math_crates_need_no_bindgen():
+    for package in ["loli-model", "lolimot"]:
+        deps = crates(package, "normal,build")
+        assert "fmi-sys" not in deps and "bindgen" not in deps and "clang-sys" not in deps, (package, deps)
+
+
+@pytest.mark.skipif(shutil.which("nm") is None, reason="needs nm (binutils)")
+def test_fmu_binaries_export_only_fmi2_functions(fmus, tmp_path):
+    for name, path in fmus.items():
+        with zipfile.ZipFile(path) as z:
+            so = z.extract(f"binaries/linux64/{name}.so", tmp_path / name)
+        out = subprocess.run(["nm", "-D", "--defined-only", so], check=True, capture_output=True, text=True).stdout
+        symbols = [line.split()[-1] for line in out.splitlines() if line.strip()]
+        assert len(symbols) == 34, symbols  # the 34 functions of the FMI 2.0 co-simulation API
+        assert all(s.startswith("fmi2") for s in symbols), [s for s in symbols if not s.startswith("fmi2")]
+        assert "fmi2DoStep" in symbols and "fmi2Instantiate" in symbols
