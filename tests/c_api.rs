@@ -1,5 +1,7 @@
 //! The exported C API called in-process, as a master would: call sequences legal and illegal,
 //! NULL pointers, NaN, resource-location forms, states, and many instances in threads.
+// This file is a C master: it calls the exported FMI functions as a host would.
+#![allow(unsafe_code)]
 
 use fmi_sys::fmi2::*;
 use loli_fmu::fmi2::*;

@@ -170,7 +170,8 @@ pub struct RigConfig {
 }
 
 impl Default for RigConfig {
-    /// k_s = 300 kN/m gives a 17 ms force lag at low speed, 3 ms at 0.4 m/s; 1 kHz sampling;
+    /// k_s = 1 MN/m gives a force lag c/k_s of 5 ms at low speed in rebound, 0.8 ms at 0.4 m/s
+    /// (where the digressive valve's slope has fallen to 833 N·s/m); 1 kHz sampling;
     /// 10 µm length noise and 5 N force noise.
     fn default() -> Self {
         RigConfig {

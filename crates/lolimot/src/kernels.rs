@@ -91,8 +91,8 @@ fn exp_neg_v<S: Simd>(sd: S, x: S::f64s) -> S::f64s {
     let shifted = sd.mul_add_e_f64s(x, c(std::f64::consts::LOG2_E), c(MAGIC));
     let k = sd.sub_f64s(shifted, c(MAGIC));
     // Cody–Waite: ln 2 in two parts keeps r exact to the last bit for |k| up to ~1000.
-    let r = sd.mul_add_e_f64s(k, c(-6.931_471_803_691_238_164_9e-1), x);
-    let r = sd.mul_add_e_f64s(k, c(-1.908_214_929_270_587_700_02e-10), r);
+    let r = sd.mul_add_e_f64s(k, c(-6.931_471_803_691_238e-1), x);
+    let r = sd.mul_add_e_f64s(k, c(-1.908_214_929_270_587_7e-10), r);
     let mut p = c(1.0 / 6_227_020_800.0);
     for q in [
         1.0 / 479_001_600.0,
@@ -149,7 +149,7 @@ fn split<S: Simd, const N: usize>(v: [&[f64]; N], head: usize) -> ([&[S::f64s]; 
     (std::array::from_fn(|j| S::as_simd_f64s(&v[j][..head]).0), std::array::from_fn(|j| &v[j][head..]))
 }
 
-fn split_mut<'a, S: Simd>(v: &'a mut [f64], head: usize) -> (&'a mut [S::f64s], &'a mut [f64]) {
+fn split_mut<S: Simd>(v: &mut [f64], head: usize) -> (&mut [S::f64s], &mut [f64]) {
     let (a, b) = v.split_at_mut(head);
     (S::as_mut_simd_f64s(a).0, b)
 }

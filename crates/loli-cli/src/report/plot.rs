@@ -11,6 +11,9 @@ pub struct PlotError {
     pub msg: String,
 }
 
+/// (x, y) points of one series.
+pub type Points = Vec<(f64, f64)>;
+
 pub struct Series<'a> {
     pub name: String,
     pub points: &'a [(f64, f64)],

@@ -1,6 +1,6 @@
 //! The study's plots (error against splits; slow and fast time traces) and its JSON.
 
-use super::plot::{panels, thin, Series};
+use super::plot::{panels, thin, Points, Series};
 use super::{write_json, ReportError};
 use crate::pipeline::Prepared;
 use crate::study::{pick_window, StudyOutcome};
@@ -48,7 +48,8 @@ pub fn write(o: &StudyOutcome, d: &Prepared, json: &Path, plot: &Path) -> Result
         let len = (secs * d.fs) as usize;
         let s = pick_window(&d.v, len, low);
         let e = (s + len).min(d.len());
-        let mut owned: Vec<(String, [Vec<(f64, f64)>; 3])> = Vec::new();
+        // Per variant: process, model and error traces.
+        let mut owned: Vec<(String, [Points; 3])> = Vec::new();
         for v in o.variants.iter().filter(|v| v.variant == "F(v)" || v.variant == "F(v,a)") {
             let cols = d.columns(&v.features);
             let x: Vec<&[f64]> = cols.iter().map(|c| &c[s..e]).collect();
