@@ -233,9 +233,15 @@ impl FmuModel for QuarterCarFmu {
 
     fn exit_initialization(&mut self) -> Result<Vec<String>, FmuError> {
         let qc = self.build()?;
-        let margin = qc.check_well_posed().map_err(FmuError::from_qc)?;
+        let proof = match qc.certificate() {
+            Some(c) => format!(
+                "well-posedness proven over the model's box: 1 + mu*dF/da >= {:.4} (certified lower bound, {} boxes; smallest value found {:.4})",
+                c.bound, c.boxes, c.worst
+            ),
+            None => "the damper does not depend on the acceleration: the equation is explicit".into(),
+        };
         let note = format!(
-            "damper model from {} ({} local models, inputs [{}]); well-posedness margin min(1 + mu*dF/da) = {margin:.4} over the model's box for m1 = {} kg, m2 = {} kg",
+            "damper model from {} ({} local models, inputs [{}]); {proof} for m1 = {} kg, m2 = {} kg",
             self.src.loaded_from.display(),
             self.src.damper.model.n_models(),
             self.src.damper.features.iter().map(|f| f.to_string()).collect::<Vec<_>>().join(", "),

@@ -9,7 +9,9 @@ use loli_fmu::fmu::{quarter_car::QuarterCarFmu, FmuError, DEFAULT_PARAMS};
 use loli_fmu::registry;
 use loli_model::features::{Base, Feature};
 use loli_model::params::{Damper, ParamsError};
-use loli_model::quarter_car::{QcError, QuarterCar};
+use loli_model::model::{LocalModel, LoliModel};
+use loli_model::quarter_car::{QcError, QuarterCar, CERTIFY_BUDGET, MIN_MARGIN};
+use loli_model::wellposed;
 use lolimot::{Dataset, LolimotParams};
 use serde::Serialize;
 use std::path::Path;
@@ -48,6 +50,71 @@ pub struct TrainingRow {
     pub repetitions: usize,
 }
 
+/// The well-posedness proof's time for one model size.
+#[derive(Debug, Clone, Serialize)]
+pub struct CertifyRow {
+    pub models: usize,
+    pub seconds: f64,
+    pub boxes: usize,
+    pub bound: f64,
+}
+
+/// A LOLIMOT-like partition of the (v, a) box into `m` rectangles (always halving the largest
+/// along its longer side), each with the tangent model of a smooth digressive damper
+/// F = 1500·tanh(v/0.3 m/s) − 3 kg·a: a synthetic damper of any size for timing the proof.
+pub fn synthetic_damper(m: usize) -> LoliModel {
+    let (lo, hi) = ([-1.5, -100.0], [1.5, 100.0]);
+    let mut rects = vec![([0.0, 0.0], [1.0, 1.0])];
+    while rects.len() < m {
+        let k = (0..rects.len())
+            .max_by(|&x, &y| {
+                let area = |r: &([f64; 2], [f64; 2])| (r.1[0] - r.0[0]) * (r.1[1] - r.0[1]);
+                area(&rects[x]).total_cmp(&area(&rects[y])).then(y.cmp(&x))
+            })
+            .unwrap();
+        let (l, h) = rects.swap_remove(k);
+        let j = if h[0] - l[0] >= h[1] - l[1] { 0 } else { 1 };
+        let mid = 0.5 * (l[j] + h[j]);
+        let (mut h1, mut l2) = (h, l);
+        h1[j] = mid;
+        l2[j] = mid;
+        rects.push((l, h1));
+        rects.push((l2, h));
+    }
+    let locals = rects
+        .iter()
+        .map(|(l, h)| {
+            let c = [0.5 * (l[0] + h[0]), 0.5 * (l[1] + h[1])];
+            let v = lo[0] + (hi[0] - lo[0]) * c[0];
+            let a = lo[1] + (hi[1] - lo[1]) * c[1];
+            // Tangent plane at the centre, in scaled coordinates.
+            let (f, dfdv) = (1500.0 * (v / 0.3).tanh(), 1500.0 / 0.3 / (v / 0.3).cosh().powi(2));
+            let dfda = -3.0;
+            let (wv, wa) = (dfdv * (hi[0] - lo[0]), dfda * (hi[1] - lo[1]));
+            LocalModel {
+                centre: c.to_vec(),
+                sigma: vec![(h[0] - l[0]) / 3.0, (h[1] - l[1]) / 3.0],
+                weights: vec![f + dfda * a - wv * c[0] - wa * c[1], wv, wa],
+            }
+        })
+        .collect();
+    LoliModel::new(lo.to_vec(), hi.to_vec(), locals).expect("a valid synthetic model")
+}
+
+/// Time of the well-posedness proof (40 kg wheel, 300 kg body) against the number of models.
+pub fn certify_times(sizes: &[usize]) -> Vec<CertifyRow> {
+    let mu = 1.0 / 40.0 + 1.0 / 300.0;
+    sizes
+        .iter()
+        .map(|&m| {
+            let model = synthetic_damper(m);
+            let t = Instant::now();
+            let c = wellposed::certify(&model, 1, mu, MIN_MARGIN, CERTIFY_BUDGET);
+            CertifyRow { models: m, seconds: t.elapsed().as_secs_f64(), boxes: c.boxes, bound: c.bound }
+        })
+        .collect()
+}
+
 /// The figures of `loli bench` (the JSON the report reads).
 #[derive(Debug, Clone, Serialize)]
 pub struct BenchOutcome {
@@ -57,6 +124,8 @@ pub struct BenchOutcome {
     pub scaling_exponent: f64,
     pub threads: usize,
     pub quarter_car: Option<QuarterCarTiming>,
+    /// the well-posedness proof on synthetic dampers of growing size
+    pub certify: Vec<CertifyRow>,
     #[serde(skip)]
     pub quarter_car_error: Option<String>,
 }
@@ -199,6 +268,7 @@ pub fn run(quick: bool, resources: &Path) -> BenchOutcome {
         training,
         scaling_exponent: scaling_exponent(&points),
         threads: rayon::current_num_threads(),
+        certify: certify_times(if quick { &[21, 100, 1000, 10_000] } else { &[21, 100, 1000, 10_000, 100_000] }),
         quarter_car_error: qc.as_ref().err().map(|e| e.to_string()),
         quarter_car: qc.ok(),
     }
@@ -217,5 +287,37 @@ mod tests {
         noisy[0].1 *= 1.3;
         let two_point = (noisy[3].1 / noisy[0].1).ln() / (noisy[3].0 / noisy[0].0).ln();
         assert!((scaling_exponent(&noisy) - 1.12).abs() < (two_point - 1.12).abs());
+    }
+
+    #[test]
+    fn the_synthetic_damper_is_the_smooth_one_it_stands_for() {
+        let m = super::synthetic_damper(64);
+        assert_eq!(m.n_models(), 64);
+        let mut g = [0.0; 2];
+        for (v, a) in [(0.0, 0.0), (0.2, 30.0), (-0.7, -80.0)] {
+            let f = m.eval_grad(&[v, a], &mut g);
+            let want = 1500.0 * (v / 0.3f64).tanh() - 3.0 * a;
+            assert!((f - want).abs() < 0.02 * 1500.0, "F({v}, {a}) = {f}, want {want}");
+        }
+    }
+
+    #[test]
+    fn the_proof_on_a_200_model_damper_lies_below_every_sampled_margin() {
+        let m = super::synthetic_damper(200);
+        let mu = 1.0 / 40.0 + 1.0 / 300.0;
+        let c = loli_model::wellposed::certify(&m, 1, mu, 0.02, 200_000);
+        let mut sampled = f64::INFINITY;
+        let mut g = [0.0; 2];
+        for i in 0..=300 {
+            for k in 0..=300 {
+                let x = [-1.5 + 3.0 * i as f64 / 300.0, -100.0 + 200.0 * k as f64 / 300.0];
+                m.eval_grad(&x, &mut g);
+                sampled = sampled.min(1.0 + mu * g[1]);
+            }
+        }
+        assert!(c.proven, "{c:?}");
+        assert!(c.bound <= sampled + 1e-12 && c.worst >= c.bound, "bound {} vs sampled {sampled}", c.bound);
+        // Within a tenth of the way to the threshold, as the refinement promises.
+        assert!(c.bound >= c.worst - 0.1 * (c.worst - 0.02) - 1e-3 * (1.0 + c.worst.abs()) - 1e-12, "{c:?}");
     }
 }

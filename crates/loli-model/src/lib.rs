@@ -6,10 +6,12 @@
 //! - [`features`]: the model inputs (v, a, l, energy, `Y:lowpass(8ms)` …), causal and streaming,
 //!   the one implementation shared by training and the FMUs;
 //! - [`newton`]: a safeguarded scalar Newton solver that knows only a residual;
-//! - [`quarter_car`]: the seed's quarter car with the implicit relative acceleration.
+//! - [`quarter_car`]: the seed's quarter car with the implicit relative acceleration;
+//! - [`wellposed`]: a certified bound of its well-posedness margin over the whole model box.
 
 pub mod features;
 pub mod model;
 pub mod newton;
 pub mod params;
 pub mod quarter_car;
+pub mod wellposed;

@@ -12,6 +12,7 @@
 use crate::features::{Base, FeatureState, Raw, Transform};
 use crate::model::MAX_INPUTS;
 use crate::newton::{self, Convergence, NewtonError};
+use crate::wellposed::{self, Certificate};
 use crate::params::Damper;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
@@ -21,8 +22,12 @@ use thiserror::Error;
 pub enum QcError {
     #[error("invalid parameter {name} = {value}: {expected}")]
     Parameter { name: &'static str, value: f64, expected: &'static str },
-    #[error("the implicit acceleration equation is ill-posed for m1 = {m1} kg, m2 = {m2} kg: 1 + μ·∂F/∂a falls to {margin:.4} at v = {v:.4} m/s, a = {a:.2} m/s² (it must stay > {min}); use a heavier wheel or a damper model with a smaller ∂F/∂a")]
-    IllPosed { m1: f64, m2: f64, margin: f64, v: f64, a: f64, min: f64 },
+    #[error("the implicit acceleration equation is ill-posed for m1 = {m1} kg, m2 = {m2} kg: 1 + μ·∂F/∂a falls to {margin:.4} at {at} (it must stay > {min}); use a heavier wheel or a damper model with a smaller ∂F/∂a")]
+    IllPosed { m1: f64, m2: f64, margin: f64, at: String, min: f64 },
+    #[error("the implicit acceleration equation cannot be proven well-posed for m1 = {m1} kg, m2 = {m2} kg: the certified lower bound of 1 + μ·∂F/∂a over the model's box is {bound:.4} after {boxes} boxes (it must be > {min}; the smallest margin found is {worst:.4} at {at})")]
+    Unproven { m1: f64, m2: f64, bound: f64, worst: f64, at: String, boxes: usize, min: f64 },
+    #[error("at t = {t} s the acceleration equation has lost its unique root: ∂R/∂l̈ = 1 + μ·∂F/∂a = {margin:.4} ≤ 0 at the solution (the damper inputs left the certified box)")]
+    NotUnique { t: f64, margin: f64 },
     #[error("at t = {t} s (l = {l:e} m, l̇ = {l_dot:e} m/s, z1 − z0 = {tyre:e} m): {source}")]
     Newton { t: f64, l: f64, l_dot: f64, tyre: f64, source: NewtonError },
     #[error("the state became non-finite at t = {t} s")]
@@ -226,6 +231,7 @@ pub struct QuarterCar {
     road: Road,
     a_index: Option<usize>,
     f_d0: f64,
+    certificate: Option<Certificate>,
     pub conv: Convergence,
     pub state: QcState,
 }
@@ -244,6 +250,8 @@ pub struct AccSolution {
 
 /// Refuse below this well-posedness margin.
 pub const MIN_MARGIN: f64 = 0.02;
+/// Boxes the branch and bound of the well-posedness proof may examine.
+pub const CERTIFY_BUDGET: usize = 200_000;
 
 impl QuarterCar {
     pub fn new(p: QcParams, damper: Damper) -> Result<Self, QcError> {
@@ -278,6 +286,7 @@ impl QuarterCar {
             road,
             a_index,
             f_d0: 0.0,
+            certificate: None,
             conv: Convergence::default(),
             state: QcState {
                 t: 0.0,
@@ -293,7 +302,7 @@ impl QuarterCar {
                 ext: [0.0; 2],
             },
         };
-        qc.check_well_posed()?;
+        qc.certificate = qc.check_well_posed()?;
         qc.f_d0 = qc.damper_force(0.0, 0.0, 0.0, 0.0, &qc.state.clone()).0;
         Ok(qc)
     }
@@ -306,48 +315,32 @@ impl QuarterCar {
         self.f_d0
     }
 
-    /// min over the model's box of 1 + μ·∂F/∂a: a grid over v and a (41 × 41), other inputs at
-    /// 5 levels, plus every local-model centre.
-    pub fn check_well_posed(&self) -> Result<f64, QcError> {
-        let Some(ia) = self.a_index else {
-            return Ok(1.0);
-        };
+    /// The certified well-posedness bound (None when the damper does not depend on l̈).
+    pub fn certificate(&self) -> Option<&Certificate> {
+        self.certificate.as_ref()
+    }
+
+    /// Proves 1 + μ·∂F/∂a > MIN_MARGIN over the damper model's whole box, or refuses.
+    fn check_well_posed(&self) -> Result<Option<Certificate>, QcError> {
+        let Some(ia) = self.a_index else { return Ok(None) };
         let m = &self.damper.model;
-        let d = m.n_inputs();
-        let mu = self.mu();
-        let levels: Vec<usize> = (0..d).map(|j| if j == ia || self.damper.features[j].base == Base::V { 41 } else { 5 }).collect();
-        let total: usize = levels.iter().product::<usize>().min(400_000);
-        let mut worst = (f64::INFINITY, 0.0, 0.0);
-        let iv = self.damper.features.iter().position(|f| f.base == Base::V);
-        let mut x = vec![0.0; d];
-        let mut g = vec![0.0; d];
-        let mut check = |x: &[f64], worst: &mut (f64, f64, f64)| {
-            m.eval_grad(x, &mut g);
-            let margin = 1.0 + mu * g[ia];
-            if margin < worst.0 {
-                *worst = (margin, iv.map_or(0.0, |i| x[i]), x[ia]);
-            }
-        };
-        for k in 0..total {
-            let mut r = k;
-            for j in 0..d {
-                let lv = levels[j];
-                let idx = r % lv;
-                r /= lv;
-                x[j] = m.lo()[j] + (m.hi()[j] - m.lo()[j]) * idx as f64 / (lv - 1) as f64;
-            }
-            check(&x, &mut worst);
+        let c = wellposed::certify(m, ia, self.mu(), MIN_MARGIN, CERTIFY_BUDGET);
+        let at = self
+            .damper
+            .features
+            .iter()
+            .zip(&c.worst_point)
+            .map(|(f, x)| format!("{f} = {x:.4e} {}", f.unit()))
+            .collect::<Vec<_>>()
+            .join(", ");
+        let (m1, m2) = (self.p.m1, self.p.m2);
+        if c.worst <= MIN_MARGIN {
+            return Err(QcError::IllPosed { m1, m2, margin: c.worst, at, min: MIN_MARGIN });
         }
-        for lm in m.locals() {
-            for j in 0..d {
-                x[j] = m.lo()[j] + (m.hi()[j] - m.lo()[j]) * lm.centre[j];
-            }
-            check(&x, &mut worst);
+        if !c.proven {
+            return Err(QcError::Unproven { m1, m2, bound: c.bound, worst: c.worst, at, boxes: c.boxes, min: MIN_MARGIN });
         }
-        if worst.0 < MIN_MARGIN {
-            return Err(QcError::IllPosed { m1: self.p.m1, m2: self.p.m2, margin: worst.0, v: worst.1, a: worst.2, min: MIN_MARGIN });
-        }
-        Ok(worst.0)
+        Ok(Some(c))
     }
 
     /// F_d and ∂F_d/∂a for the given kinematics, with the feature states of `st`.
@@ -394,6 +387,11 @@ impl QuarterCar {
             (x + mu * (f - self.f_d0 + k2l) - tyre, 1.0 + mu * dfa)
         };
         let sol = newton::solve(&mut res, x0, &self.conv).map_err(|source| QcError::Newton { t, l, l_dot, tyre: y[Z1] - z0, source })?;
+        // A unique root needs R' > 0 where Newton stopped: checked at every solve, because
+        // outside the certified box (extrapolation) the proof does not reach.
+        if !(sol.derivative > 0.0) {
+            return Err(QcError::NotUnique { t, margin: sol.derivative });
+        }
         let (f_d, _) = self.damper_force(t, l, l_dot, sol.x, &st_e);
         Ok(AccSolution { l_ddot: sol.x, f_d, margin: sol.derivative, iterations: sol.iterations })
     }
@@ -570,7 +568,7 @@ mod tests {
         // ∂F/∂a = −30 kg: 1 + μ·(−30) < 0 for a 20 kg wheel.
         let e = QuarterCar::new(QcParams { m1: 20.0, ..Default::default() }, linear_damper(1500.0, -30.0)).unwrap_err();
         let msg = e.to_string();
-        assert!(msg.contains("m1 = 20 kg") && msg.contains("ill-posed"), "{msg}");
+        assert!(msg.contains("m1 = 20 kg") && msg.contains("ill-posed") && msg.contains("a = "), "{msg}");
         assert!(QuarterCar::new(QcParams { m1: 40.0, ..Default::default() }, linear_damper(1500.0, -30.0)).is_ok());
     }
 }

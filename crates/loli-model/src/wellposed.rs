@@ -1,0 +1,468 @@
+//! A proof, not a sample: a certified lower bound of the well-posedness margin
+//! m(x) = 1 + μ·∂F/∂a over the whole training box of a LOLI model.
+//!
+//! In scaled coordinates, with normalized validities φ_i, local outputs y_i(z) and
+//! g_i = −(z_a − c_ia)/σ_ia² (so that ∂φ_i/∂z_a = φ_i (g_i − Σ_k φ_k g_k)), the margin is a
+//! weighted mean over pairs of local models,
+//!
+//! m = Σ_i Σ_k φ_i φ_k t_ik,   t_ik = 1 + κ/2 · (w_ia + w_ka + (g_i − g_k)(y_i − y_k)),
+//!
+//! κ = μ/(hi_a − lo_a). On a sub-box every factor has an exact interval (the Gaussians are
+//! monotone per axis, g and y are affine), so the margin is bounded below by the smallest weighted
+//! mean that the weight intervals allow: a fractional knapsack that fills the lightest weights
+//! first onto the lowest t. Branch and bound refines the box with the lowest bound until the bound
+//! meets the worst margin evaluated at a box centre, or finds a point below the threshold.
+//!
+//! Only models whose Gaussian can matter on a box are visited (a k-d tree over the centres finds
+//! them); the rest are lumped, with a global floor of t, into a weight below e^−36 of the largest.
+
+use crate::model::LoliModel;
+use std::cmp::Ordering;
+use std::collections::BinaryHeap;
+
+/// Exponent gap below which a model's validity is lumped with the negligible rest.
+const CUT: f64 = 36.0;
+/// Models per k-d tree leaf.
+const LEAF: usize = 8;
+/// Above this many models that matter on a box, its bound is not worth the O(n²) pairs: the
+/// box is split first.
+const MAX_ACTIVE: usize = 64;
+
+/// The outcome of [`certify`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Certificate {
+    /// a lower bound of the margin that holds at every point of the box
+    pub bound: f64,
+    /// the smallest margin evaluated (at the centre of a refined box)
+    pub worst: f64,
+    /// where `worst` was found, in physical units (one value per model input)
+    pub worst_point: Vec<f64>,
+    /// boxes examined
+    pub boxes: usize,
+    /// `bound` > the threshold: the implicit equation has a unique root over the whole box
+    pub proven: bool,
+}
+
+#[derive(Debug)]
+struct Node {
+    /// bounding box of the centres in this node
+    cmin: Vec<f64>,
+    cmax: Vec<f64>,
+    /// largest width per axis in this node
+    smax: Vec<f64>,
+    /// models perm[start..end]
+    start: usize,
+    end: usize,
+    children: Option<(usize, usize)>,
+}
+
+/// Centres, widths and weights in flat arrays, and a k-d tree over the centres.
+struct Index<'a> {
+    d: usize,
+    m: &'a LoliModel,
+    perm: Vec<usize>,
+    nodes: Vec<Node>,
+}
+
+impl<'a> Index<'a> {
+    fn new(m: &'a LoliModel) -> Self {
+        let d = m.n_inputs();
+        let mut ix = Index { d, m, perm: (0..m.n_models()).collect(), nodes: Vec::new() };
+        ix.build(0, m.n_models());
+        ix
+    }
+
+    fn build(&mut self, start: usize, end: usize) -> usize {
+        let d = self.d;
+        let locals = self.m.locals();
+        let mut cmin = vec![f64::INFINITY; d];
+        let mut cmax = vec![f64::NEG_INFINITY; d];
+        let mut smax = vec![0.0f64; d];
+        for &i in &self.perm[start..end] {
+            for j in 0..d {
+                cmin[j] = cmin[j].min(locals[i].centre[j]);
+                cmax[j] = cmax[j].max(locals[i].centre[j]);
+                smax[j] = smax[j].max(locals[i].sigma[j]);
+            }
+        }
+        let id = self.nodes.len();
+        self.nodes.push(Node { cmin: cmin.clone(), cmax: cmax.clone(), smax, start, end, children: None });
+        if end - start > LEAF {
+            let axis = (0..d).max_by(|&a, &b| (cmax[a] - cmin[a]).total_cmp(&(cmax[b] - cmin[b]))).unwrap_or(0);
+            let mid = (start + end) / 2;
+            self.perm[start..end].select_nth_unstable_by(mid - start, |&a, &b| locals[a].centre[axis].total_cmp(&locals[b].centre[axis]));
+            let l = self.build(start, mid);
+            let r = self.build(mid, end);
+            self.nodes[id].children = Some((l, r));
+        }
+        id
+    }
+
+    /// Upper bound of any model's exponent in node `n` over the box.
+    fn node_hi(&self, n: &Node, zl: &[f64], zh: &[f64]) -> f64 {
+        let mut e = 0.0;
+        for j in 0..self.d {
+            let dist = (n.cmin[j] - zh[j]).max(zl[j] - n.cmax[j]).max(0.0);
+            e += (dist / n.smax[j]).powi(2);
+        }
+        -0.5 * e
+    }
+
+    /// (min, max) of model i's exponent over the box.
+    fn exponents(&self, i: usize, zl: &[f64], zh: &[f64]) -> (f64, f64) {
+        let lm = &self.m.locals()[i];
+        let (mut lo, mut hi) = (0.0, 0.0);
+        for j in 0..self.d {
+            let c = lm.centre[j];
+            let near = (c - zh[j]).max(zl[j] - c).max(0.0);
+            let far = (c - zl[j]).abs().max((zh[j] - c).abs());
+            let s2 = lm.sigma[j] * lm.sigma[j];
+            hi += near * near / s2;
+            lo += far * far / s2;
+        }
+        (-0.5 * lo, -0.5 * hi)
+    }
+
+    /// The largest guaranteed exponent E* = max_i min_box e_i, found with pruning.
+    fn best_floor(&self, zl: &[f64], zh: &[f64]) -> f64 {
+        let mut best = f64::NEG_INFINITY;
+        let mut stack = vec![0usize];
+        while let Some(n) = stack.pop() {
+            let node = &self.nodes[n];
+            if self.node_hi(node, zl, zh) <= best {
+                continue;
+            }
+            match node.children {
+                Some((l, r)) => {
+                    stack.push(l);
+                    stack.push(r);
+                }
+                None => {
+                    for &i in &self.perm[node.start..node.end] {
+                        best = best.max(self.exponents(i, zl, zh).0);
+                    }
+                }
+            }
+        }
+        best
+    }
+
+    /// Models whose exponent can come within CUT of E*, with their exponent intervals; and the
+    /// summed upper validity (relative to e^E*) of all the others.
+    fn active(&self, zl: &[f64], zh: &[f64], e_star: f64) -> (Vec<(usize, f64, f64)>, f64) {
+        let mut out = Vec::new();
+        let mut rest = 0.0;
+        let mut stack = vec![0usize];
+        while let Some(n) = stack.pop() {
+            let node = &self.nodes[n];
+            let hi = self.node_hi(node, zl, zh);
+            if hi < e_star - CUT {
+                rest += (node.end - node.start) as f64 * (hi - e_star).exp();
+                continue;
+            }
+            match node.children {
+                Some((l, r)) => {
+                    stack.push(l);
+                    stack.push(r);
+                }
+                None => {
+                    for &i in &self.perm[node.start..node.end] {
+                        let (lo, hi) = self.exponents(i, zl, zh);
+                        if hi < e_star - CUT {
+                            rest += (hi - e_star).exp();
+                        } else {
+                            out.push((i, lo - e_star, hi - e_star));
+                        }
+                    }
+                }
+            }
+        }
+        (out, rest)
+    }
+}
+
+/// Interval of an affine function w0 + Σ w_j z_j over the box.
+fn affine(w0: f64, w: impl Iterator<Item = f64>, zl: &[f64], zh: &[f64]) -> (f64, f64) {
+    let (mut lo, mut hi) = (w0, w0);
+    for (j, wj) in w.enumerate() {
+        let (a, b) = (wj * zl[j], wj * zh[j]);
+        lo += a.min(b);
+        hi += a.max(b);
+    }
+    (lo, hi)
+}
+
+fn mul(a: (f64, f64), b: (f64, f64)) -> (f64, f64) {
+    let p = [a.0 * b.0, a.0 * b.1, a.1 * b.0, a.1 * b.1];
+    (p.iter().cloned().fold(f64::INFINITY, f64::min), p.iter().cloned().fold(f64::NEG_INFINITY, f64::max))
+}
+
+struct Problem<'a> {
+    ix: Index<'a>,
+    a: usize,
+    kappa: f64,
+    /// lower bound of t over every pair and the whole box (for the lumped negligible models)
+    t_floor: f64,
+}
+
+/// A box with its bound and its centre's margin.
+struct Cell {
+    zl: Vec<f64>,
+    zh: Vec<f64>,
+    bound: f64,
+}
+
+impl PartialEq for Cell {
+    fn eq(&self, o: &Self) -> bool {
+        self.bound == o.bound
+    }
+}
+impl Eq for Cell {}
+impl PartialOrd for Cell {
+    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
+        Some(self.cmp(o))
+    }
+}
+impl Ord for Cell {
+    /// The heap pops the lowest bound first.
+    fn cmp(&self, o: &Self) -> Ordering {
+        o.bound.total_cmp(&self.bound)
+    }
+}
+
+impl Problem<'_> {
+    /// (lower bound over the box, margin at its centre).
+    fn bound(&self, zl: &[f64], zh: &[f64]) -> (f64, f64) {
+        let locals = self.ix.m.locals();
+        let a = self.a;
+        let e_star = self.ix.best_floor(zl, zh);
+        let (act, rest) = self.ix.active(zl, zh, e_star);
+        let zc: Vec<f64> = zl.iter().zip(zh).map(|(l, h)| 0.5 * (l + h)).collect();
+        let centre = self.point_margin(&zc, &act);
+        if act.len() > MAX_ACTIVE {
+            return (f64::NEG_INFINITY, centre);
+        }
+        // Validities relative to the largest possible one, so none overflows (a lower one that
+        // underflows to 0 only makes the bound more cautious).
+        let top = act.iter().map(|&(_, _, hi)| hi).fold(f64::NEG_INFINITY, f64::max);
+        let mu_lo: Vec<f64> = act.iter().map(|&(_, lo, _)| (lo - top).exp()).collect();
+        let mu_hi: Vec<f64> = act.iter().map(|&(_, _, hi)| (hi - top).exp()).collect();
+        let rest = rest * (-top).exp().min(1.0);
+        let s_lo: f64 = mu_lo.iter().sum();
+        let s_hi: f64 = mu_hi.iter().sum::<f64>() + rest;
+        let n = act.len();
+        let phi_lo: Vec<f64> = (0..n).map(|k| mu_lo[k] / (mu_lo[k] + (s_hi - mu_hi[k]))).collect();
+        let phi_hi: Vec<f64> = (0..n).map(|k| (mu_hi[k] / (mu_hi[k] + (s_lo - mu_lo[k]))).min(1.0)).collect();
+        let mut items: Vec<(f64, f64, f64)> = Vec::with_capacity(n * n + 1); // (t_lo, w_lo, w_hi)
+        for p in 0..n {
+            let (ip, wp) = (act[p].0, &locals[act[p].0].weights);
+            items.push((1.0 + self.kappa * wp[a + 1], phi_lo[p] * phi_lo[p], phi_hi[p] * phi_hi[p]));
+            for q in p + 1..n {
+                let wq = &locals[act[q].0].weights;
+                // g_p − g_q is affine in z_a; y_p − y_q is affine in z.
+                let (cp, sp) = (locals[ip].centre[a], locals[ip].sigma[a].powi(2));
+                let (cq, sq) = (locals[act[q].0].centre[a], locals[act[q].0].sigma[a].powi(2));
+                let slope = 1.0 / sq - 1.0 / sp;
+                let off = cp / sp - cq / sq;
+                let dg = { let (u, v) = (slope * zl[a] + off, slope * zh[a] + off); (u.min(v), u.max(v)) };
+                let dy = affine(wp[0] - wq[0], (0..self.ix.d).map(|j| wp[j + 1] - wq[j + 1]), zl, zh);
+                let prod = mul(dg, dy);
+                let t_lo = 1.0 + 0.5 * self.kappa * (wp[a + 1] + wq[a + 1] + prod.0);
+                // The pair (p, q) and (q, p): twice the weight.
+                items.push((t_lo, 2.0 * phi_lo[p] * phi_lo[q], 2.0 * phi_hi[p] * phi_hi[q]));
+            }
+        }
+        let rest_w = if s_lo > 0.0 { (2.0 * rest / s_lo).min(1.0) } else { 1.0 };
+        items.push((self.t_floor, 0.0, rest_w));
+        let mut base = 0.0;
+        let mut left = 1.0;
+        for &(t, wl, _) in &items {
+            base += wl * t;
+            left -= wl;
+        }
+        items.sort_by(|x, y| x.0.total_cmp(&y.0));
+        for &(t, wl, wh) in &items {
+            if left <= 0.0 {
+                break;
+            }
+            let take = (wh - wl).min(left);
+            base += take * t;
+            left -= take;
+        }
+        if left > 0.0 {
+            base += left * items[0].0;
+        }
+        // A NaN anywhere proves nothing.
+        let bound = if base.is_nan() { f64::NEG_INFINITY } else { base.min(centre) };
+        (bound, centre)
+    }
+
+    /// The margin at z from the models `act` that matter around it (the others weigh below
+    /// e^−36 of the largest): O(n) instead of a full evaluation over every model.
+    fn point_margin(&self, z: &[f64], act: &[(usize, f64, f64)]) -> f64 {
+        let locals = self.ix.m.locals();
+        let (d, a) = (self.ix.d, self.a);
+        let e: Vec<f64> = act
+            .iter()
+            .map(|&(i, _, _)| -0.5 * (0..d).map(|j| ((z[j] - locals[i].centre[j]) / locals[i].sigma[j]).powi(2)).sum::<f64>())
+            .collect();
+        let emax = e.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+        let (mut s, mut sw, mut sgy, mut sg, mut sy) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        for (k, &(i, _, _)) in act.iter().enumerate() {
+            let mu = (e[k] - emax).exp();
+            let w = &locals[i].weights;
+            let y = w[0] + (0..d).map(|j| w[j + 1] * z[j]).sum::<f64>();
+            let g = -(z[a] - locals[i].centre[a]) / locals[i].sigma[a].powi(2);
+            s += mu;
+            sw += mu * w[a + 1];
+            sgy += mu * g * y;
+            sg += mu * g;
+            sy += mu * y;
+        }
+        1.0 + self.kappa * (sw / s + sgy / s - (sg / s) * (sy / s))
+    }
+
+    /// The margin at z, with the models that matter there.
+    fn margin_at(&self, z: &[f64]) -> f64 {
+        let e_star = self.ix.best_floor(z, z);
+        let (act, _) = self.ix.active(z, z, e_star);
+        self.point_margin(z, &act)
+    }
+}
+
+/// Proves (or refutes) `1 + mu·∂F/∂x_a ≥ threshold` over the whole training box of `m`.
+/// `budget` caps the boxes examined; an unproven result is not a proof.
+pub fn certify(m: &LoliModel, a: usize, mu: f64, threshold: f64, budget: usize) -> Certificate {
+    let d = m.n_inputs();
+    let kappa = mu / (m.hi()[a] - m.lo()[a]);
+    let locals = m.locals();
+    let gmax = locals.iter().map(|l| 1.0 / l.sigma[a].powi(2)).fold(0.0, f64::max);
+    let ymax = locals
+        .iter()
+        .map(|l| {
+            let up: f64 = l.weights[1..].iter().map(|w| w.max(0.0)).sum();
+            let dn: f64 = l.weights[1..].iter().map(|w| w.min(0.0)).sum();
+            (l.weights[0] + up).abs().max((l.weights[0] + dn).abs())
+        })
+        .fold(0.0, f64::max);
+    let wmin = locals.iter().map(|l| l.weights[a + 1]).fold(f64::INFINITY, f64::min);
+    let t_floor = 1.0 + kappa * wmin - 2.0 * kappa * gmax * ymax;
+    let p = Problem { ix: Index::new(m), a, kappa, t_floor };
+    let to_phys = |z: &[f64]| -> Vec<f64> { (0..d).map(|j| m.lo()[j] + (m.hi()[j] - m.lo()[j]) * z[j]).collect() };
+    let mut heap = BinaryHeap::new();
+    let (zl, zh) = (vec![0.0; d], vec![1.0; d]);
+    let (b, c) = p.bound(&zl, &zh);
+    let mut worst = (c, vec![0.5; d]);
+    // The corners too: extreme accelerations are where a negative ∂F/∂a is largest.
+    for k in 0..(1usize << d.min(8)) {
+        let z: Vec<f64> = (0..d).map(|j| ((k >> j) & 1) as f64).collect();
+        let v = p.margin_at(&z);
+        if v < worst.0 {
+            worst = (v, z);
+        }
+    }
+    heap.push(Cell { zl, zh, bound: b });
+    let mut boxes = 1;
+    let bound = loop {
+        let Some(cell) = heap.pop() else { break worst.0 };
+        // Refine until the bound is within a tenth of the way from the worst value found down to
+        // the threshold (or 1e-3): tight enough to report, without chasing the last digit.
+        let tol = (1e-3 * (1.0 + worst.0.abs())).max(0.1 * (worst.0 - threshold));
+        if worst.0 < threshold || cell.bound >= worst.0 - tol || boxes >= budget {
+            break cell.bound;
+        }
+        let j = (0..d).max_by(|&x, &y| (cell.zh[x] - cell.zl[x]).total_cmp(&(cell.zh[y] - cell.zl[y]))).unwrap_or(0);
+        let mid = 0.5 * (cell.zl[j] + cell.zh[j]);
+        for half in 0..2 {
+            let (mut zl, mut zh) = (cell.zl.clone(), cell.zh.clone());
+            if half == 0 {
+                zh[j] = mid;
+            } else {
+                zl[j] = mid;
+            }
+            let (b, c) = p.bound(&zl, &zh);
+            boxes += 1;
+            if c < worst.0 {
+                worst = (c, zl.iter().zip(&zh).map(|(l, h)| 0.5 * (l + h)).collect());
+            }
+            heap.push(Cell { zl, zh, bound: b.max(cell.bound) });
+        }
+    };
+    let bound = bound.min(worst.0);
+    Certificate { bound, worst: worst.0, worst_point: to_phys(&worst.1), boxes, proven: bound > threshold }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::LocalModel;
+
+    /// The margin on a fine grid (a sampled minimum: the certified bound must lie below it).
+    fn grid_min(m: &LoliModel, a: usize, mu: f64, n: usize) -> f64 {
+        let mut worst = f64::INFINITY;
+        let mut g = [0.0; 2];
+        for i in 0..=n {
+            for k in 0..=n {
+                let x = [
+                    m.lo()[0] + (m.hi()[0] - m.lo()[0]) * i as f64 / n as f64,
+                    m.lo()[1] + (m.hi()[1] - m.lo()[1]) * k as f64 / n as f64,
+                ];
+                m.eval_grad(&x, &mut g);
+                worst = worst.min(1.0 + mu * g[a]);
+            }
+        }
+        worst
+    }
+
+    fn model(sigma_a: f64, slope_a: f64) -> LoliModel {
+        let locals = vec![
+            LocalModel { centre: vec![0.25, 0.5], sigma: vec![0.5 / 3.0, 1.0 / 3.0], weights: vec![100.0, 800.0, -2.0] },
+            LocalModel { centre: vec![0.7625, 0.3125], sigma: vec![0.5 / 3.0, sigma_a], weights: vec![-50.0, 300.0, slope_a] },
+            LocalModel { centre: vec![0.75, 0.8], sigma: vec![0.5 / 3.0, 0.4 / 3.0], weights: vec![30.0, 500.0, -5.0] },
+        ];
+        LoliModel::new(vec![-1.0, -50.0], vec![1.0, 50.0], locals).unwrap()
+    }
+
+    #[test]
+    fn the_bound_holds_and_is_tight_on_a_smooth_model() {
+        let m = model(0.2, -4.0);
+        let mu = 1.0 / 40.0 + 1.0 / 300.0;
+        let c = certify(&m, 1, mu, 0.02, 100_000);
+        let sampled = grid_min(&m, 1, mu, 400);
+        assert!(c.proven, "{c:?}");
+        assert!(c.bound <= sampled + 1e-12, "bound {} above the sampled minimum {sampled}", c.bound);
+        // Refined to within a tenth of the way down to the threshold.
+        assert!(c.bound >= sampled - 0.1 * (sampled - 0.02) - 2e-3, "bound {} far below the sampled minimum {sampled}", c.bound);
+        assert!(c.worst >= sampled - 1e-9 && c.worst <= sampled + 0.01, "{} vs {sampled}", c.worst);
+    }
+
+    #[test]
+    fn a_narrow_model_that_a_grid_misses_is_found() {
+        // σ_a = 0.002 of the box, centred between the lines of a 41×41 grid: the blend's
+        // a-derivative swings hard there, and nowhere near a grid point.
+        let m = model(0.002, -4.0);
+        let mu = 1.0 / 40.0 + 1.0 / 300.0;
+        let coarse = grid_min(&m, 1, mu, 40);
+        let c = certify(&m, 1, mu, 0.02, 100_000);
+        assert!(coarse > 0.02, "the 41×41 grid would accept the model: {coarse}");
+        assert!(!c.proven && c.worst < 0.0, "{c:?}");
+        // The reported point really is ill-posed.
+        let mut g = [0.0; 2];
+        m.eval_grad(&c.worst_point, &mut g);
+        assert!((1.0 + mu * g[1] - c.worst).abs() < 1e-9 * (1.0 + c.worst.abs()));
+    }
+
+    #[test]
+    fn a_linear_damper_has_its_exact_margin() {
+        // F = 1500 v − 10 a: the margin is 1 − 10 μ everywhere.
+        let m = LoliModel::new(
+            vec![-2.0, -200.0],
+            vec![2.0, 200.0],
+            vec![LocalModel { centre: vec![0.5, 0.5], sigma: vec![0.33, 0.33], weights: vec![-3000.0 + 2000.0, 6000.0, -4000.0] }],
+        )
+        .unwrap();
+        let mu = 1.0 / 40.0 + 1.0 / 300.0;
+        let c = certify(&m, 1, mu, 0.02, 1000);
+        assert!((c.bound - (1.0 - 10.0 * mu)).abs() < 1e-12 && c.proven, "{c:?}");
+    }
+}
