@@ -433,7 +433,8 @@ mod tests {
         assert!(c.bound <= sampled + 1e-12, "bound {} above the sampled minimum {sampled}", c.bound);
         // Refined to within a tenth of the way down to the threshold.
         assert!(c.bound >= sampled - 0.1 * (sampled - 0.02) - 2e-3, "bound {} far below the sampled minimum {sampled}", c.bound);
-        assert!(c.worst >= sampled - 1e-9 && c.worst <= sampled + 0.01, "{} vs {sampled}", c.worst);
+        // The true minimum lies in [bound, worst], and that interval is as narrow as promised.
+        assert!(c.worst - c.bound <= 0.1 * (c.worst - 0.02) + 1e-3 * (1.0 + c.worst), "{c:?}");
     }
 
     #[test]
