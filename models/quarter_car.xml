@@ -46,7 +46,7 @@
     <!-- 10 --><ScalarVariable name="vehicle_speed" valueReference="16" causality="parameter" variability="fixed" initial="exact" description="Vehicle speed over the ISO 8608 road and the bump"><Real unit="m/s" start="20"/></ScalarVariable>
     <!-- 11 --><ScalarVariable name="bump_length" valueReference="17" causality="parameter" variability="fixed" initial="exact" description="Length of the cosine bump (road = 3)"><Real unit="m" start="0.5"/></ScalarVariable>
     <!-- 12 --><ScalarVariable name="bump_start" valueReference="18" causality="parameter" variability="fixed" initial="exact" description="Time at which the wheel reaches the bump (road = 3)"><Real unit="s" start="0.5"/></ScalarVariable>
-    <!-- 13 --><ScalarVariable name="internal_step" valueReference="19" causality="parameter" variability="fixed" initial="exact" description="Internal RK4 step; each stage solves the implicit acceleration"><Real unit="s" start="0.0001" min="0"/></ScalarVariable>
+    <!-- 13 --><ScalarVariable name="internal_step" valueReference="19" causality="parameter" variability="fixed" initial="exact" description="Fixed RK4 step (integrator = 1) or the first trial step of the adaptive integrator; each stage solves the implicit acceleration"><Real unit="s" start="0.0001" min="0"/></ScalarVariable>
     <!-- 14 --><ScalarVariable name="damper_length_offset" valueReference="20" causality="parameter" variability="fixed" initial="exact" description="Damper length at static equilibrium in the coordinates of the training data (for models with an input l)"><Real unit="m" start="0"/></ScalarVariable>
     <!-- 15 --><ScalarVariable name="road" valueReference="0" causality="parameter" variability="fixed" initial="exact" description="Road: 0 external input z0, 1 harmonic, 2 ISO 8608 random, 3 cosine bump"><Integer start="1" min="0" max="3"/></ScalarVariable>
     <!-- 16 --><ScalarVariable name="road_class" valueReference="1" causality="parameter" variability="fixed" initial="exact" description="ISO 8608 road class, 1 = A ... 8 = H (road = 2)"><Integer start="3" min="1" max="8"/></ScalarVariable>
@@ -70,6 +70,11 @@
     <!-- 34 --><ScalarVariable name="E_stored" valueReference="115" causality="output" variability="continuous" initial="calculated" description="Kinetic energy plus spring and tyre energy, from static equilibrium"><Real unit="J"/></ScalarVariable>
     <!-- 35 --><ScalarVariable name="newton_iterations" valueReference="100" causality="output" variability="discrete" initial="calculated" description="Largest number of Newton iterations in a stage of the last internal step"><Integer/></ScalarVariable>
     <!-- 36 --><ScalarVariable name="newton_iterations_mean" valueReference="116" causality="output" variability="continuous" initial="calculated" description="Mean Newton iterations per solve so far"><Real/></ScalarVariable>
+    <!-- 37 --><ScalarVariable name="integrator" valueReference="3" causality="parameter" variability="fixed" initial="exact" description="Integrator: 0 adaptive Dormand-Prince 5(4) with error control (rtol, atol), 1 fixed-step RK4 with internal_step (refused beyond its stability limit)"><Integer start="0" min="0" max="1"/></ScalarVariable>
+    <!-- 38 --><ScalarVariable name="rtol" valueReference="21" causality="parameter" variability="fixed" initial="exact" description="Relative tolerance of the adaptive integrator's local error"><Real start="1e-6" min="1e-14" max="0.1"/></ScalarVariable>
+    <!-- 39 --><ScalarVariable name="atol" valueReference="22" causality="parameter" variability="fixed" initial="exact" description="Absolute tolerance of the adaptive integrator's local error (in the states' units)"><Real start="1e-9" min="1e-300"/></ScalarVariable>
+    <!-- 40 --><ScalarVariable name="max_stages" valueReference="4" causality="parameter" variability="fixed" initial="exact" description="Work budget: at most this many integrator stages (each a Newton solve) per fmi2DoStep; beyond it the step is discarded"><Integer start="10000000" min="7"/></ScalarVariable>
+    <!-- 41 --><ScalarVariable name="internal_steps" valueReference="101" causality="output" variability="discrete" initial="calculated" description="Internal integrator steps taken so far"><Integer/></ScalarVariable>
   </ModelVariables>
   <ModelStructure>
     <Outputs>
@@ -91,6 +96,7 @@
       <Unknown index="34"/>
       <Unknown index="35"/>
       <Unknown index="36"/>
+      <Unknown index="41"/>
     </Outputs>
     <InitialUnknowns>
       <Unknown index="19"/>
@@ -111,6 +117,7 @@
       <Unknown index="34"/>
       <Unknown index="35"/>
       <Unknown index="36"/>
+      <Unknown index="41"/>
     </InitialUnknowns>
   </ModelStructure>
 </fmiModelDescription>

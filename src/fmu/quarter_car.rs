@@ -3,7 +3,7 @@
 
 use super::{finite, DamperSource, FmuError, FmuModel};
 use crate::registry::quarter_car::{integer, real, string};
-use loli_model::quarter_car::{QcOutputs, QcParams, QcState, QuarterCar, RoadKind, EDAMP, WROAD};
+use loli_model::quarter_car::{Integrator, QcOutputs, QcParams, QcState, QuarterCar, RoadKind, EDAMP, WROAD};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -92,6 +92,8 @@ impl QuarterCarFmu {
             real::BUMP_START => &mut self.p.bump_start,
             real::INTERNAL_STEP => &mut self.p.internal_step,
             real::DAMPER_LENGTH_OFFSET => &mut self.p.damper_length_offset,
+            real::RTOL => &mut self.p.rtol,
+            real::ATOL => &mut self.p.atol,
             _ => return None,
         })
     }
@@ -193,6 +195,25 @@ impl FmuModel for QuarterCarFmu {
             integer::ROAD => self.road_code = value,
             integer::ROAD_CLASS => self.p.road_class = value,
             integer::ROAD_SEED => self.p.road_seed = value,
+            integer::INTEGRATOR => {
+                self.p.integrator = match value {
+                    0 => Integrator::Adaptive,
+                    1 => Integrator::FixedRk4,
+                    _ => {
+                        return Err(FmuError::Parameter {
+                            name: "integrator",
+                            value: value as i64,
+                            expected: "must be 0 (adaptive) or 1 (fixed RK4)",
+                        })
+                    }
+                }
+            }
+            integer::MAX_STAGES => {
+                if value < 7 {
+                    return Err(FmuError::Parameter { name: "max_stages", value: value as i64, expected: "must be at least 7" });
+                }
+                self.p.max_stages = value as u64;
+            }
             _ => return Err(FmuError::WrongCausality { kind: "Integer", vr, what: "settable" }),
         }
         self.qc = None;
@@ -205,7 +226,13 @@ impl FmuModel for QuarterCarFmu {
             integer::ROAD => Ok(self.road_code),
             integer::ROAD_CLASS => Ok(self.p.road_class),
             integer::ROAD_SEED => Ok(self.p.road_seed),
+            integer::INTEGRATOR => Ok(match self.p.integrator {
+                Integrator::Adaptive => 0,
+                Integrator::FixedRk4 => 1,
+            }),
+            integer::MAX_STAGES => Ok(self.p.max_stages.min(i32::MAX as u64) as i32),
             integer::NEWTON_ITERATIONS => Ok(self.qc()?.state.last_iterations as i32),
+            integer::INTERNAL_STEPS => Ok(self.qc()?.state.total_steps.min(i32::MAX as u64) as i32),
             _ => Err(FmuError::NoVariable { kind: "Integer", vr }),
         }
     }

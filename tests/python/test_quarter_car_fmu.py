@@ -117,7 +117,7 @@ def test_internal_newton_agrees_with_an_independent_python_coupling(fmus):
     h, t_end = 2e-4, 0.6
     py = rk4_python_master(fmus["damper"], t_end, h, 5.0, 0.005)
     res = simulate_fmu(fmus["quarter_car"], stop_time=t_end, output_interval=0.01,
-                       start_values={"internal_step": h, "road_frequency": 5.0}, output=["z1", "z2"])
+                       start_values={"integrator": 1, "internal_step": h, "road_frequency": 5.0}, output=["z1", "z2"])
     idx = np.searchsorted(py[:, 0], res["time"] - 1e-9)
     for col, name in [(1, "z1"), (3, "z2")]:
         scale = np.ptp(py[:, col])
@@ -127,8 +127,10 @@ def test_internal_newton_agrees_with_an_independent_python_coupling(fmus):
 def test_energy_balance_closes_with_the_nonlinear_21_model_damper(fmus):
     params = json.loads(DEFAULT_PARAMS.read_text())
     assert len(params["local_models"]) == 21
+    # The balance closes to the integrator's accuracy: a tight tolerance makes it a test of the
+    # coupling, not of the step size.
     res = simulate_fmu(fmus["quarter_car"], stop_time=3.0, output_interval=0.01,
-                       start_values={"road_frequency": 5.0},
+                       start_values={"road_frequency": 5.0, "rtol": 1e-10, "atol": 1e-13},
                        output=["W_road", "E_stored", "E_damper", "F_d", "l"])
     F0 = res["F_d"][0]  # at rest at t = 0
     W = res["W_road"][-1]
@@ -165,7 +167,8 @@ def test_external_road_input_drives_the_car(fmus):
     z0 = np.where(t > 0.5, 0.01, 0.0)
     sig = np.array(list(zip(t, z0)), dtype=[("time", float), ("z0", float)])
     res = simulate_fmu(fmus["quarter_car"], input=sig, stop_time=2.0, output_interval=0.001,
-                       start_values={"road": 0}, output=["z0_road", "z1", "z2", "W_road", "E_stored", "E_damper", "F_d", "l"])
+                       start_values={"road": 0, "rtol": 1e-10, "atol": 1e-13},
+                       output=["z0_road", "z1", "z2", "W_road", "E_stored", "E_damper", "F_d", "l"])
     assert res["z2"][-1] == pytest.approx(0.01, abs=2e-3), "the body follows a 10 mm step"
     F0 = res["F_d"][0]
     bal = res["W_road"][-1] - (res["E_stored"][-1] + res["E_damper"][-1] - F0 * res["l"][-1])

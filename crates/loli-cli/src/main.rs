@@ -381,10 +381,7 @@ fn cmd_bench(a: BenchArgs) -> Result<()> {
         (None, e) => println!("quarter car: {}", e.as_deref().unwrap_or("not timed")),
     }
     for c in &o.certify {
-        println!(
-            "well-posedness proof, {:>6} models: {:.4} s, {} boxes, certified bound {:.4}",
-            c.models, c.seconds, c.boxes, c.bound
-        );
+        println!("well-posedness proof, {:>6} models: {:.4} s, {} boxes, certified bound {:.4}", c.models, c.seconds, c.boxes, c.bound);
     }
     if let Some(p) = a.json {
         write_json(&p, &o)?;

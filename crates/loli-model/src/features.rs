@@ -263,8 +263,14 @@ impl FeatureState {
 
     /// Feature values at the current instant, written to `out`.
     pub fn values(&self, raw: &Raw, out: &mut [f64]) {
+        self.values_with_energy(raw, self.energy, out)
+    }
+
+    /// The same with the dissipated energy given (an integrator's stage value), so a stage
+    /// needs no copy of the state and its histories.
+    pub fn values_with_energy(&self, raw: &Raw, energy: f64, out: &mut [f64]) {
         for k in 0..self.features.len() {
-            let x = self.base_value(k, raw);
+            let x = if self.features[k].base == Base::Energy { energy } else { self.base_value(k, raw) };
             out[k] = match &self.tstates[k] {
                 TState::Raw => x,
                 TState::Lowpass { y, .. } => y.unwrap_or(x),

@@ -15,7 +15,10 @@ impl<F: FnMut(f64) -> (f64, f64)> Residual for F {
     }
 }
 
-/// When to stop: |Δx| ≤ rtol·(1 + |x|) (or |R| ≤ atol), at most `max_iter` Newton steps.
+/// When to stop: |Δx| ≤ rtol·(1 + |x|), or the step Newton would take next, |R/R'| (the
+/// error of x to first order), is that small and at most half the last one (convergence has set
+/// in), or |R| ≤ atol; at most `max_iter` Newton steps. Either way x is within about
+/// rtol·(1 + |x|) of the root, and the second test saves the evaluation that would only confirm it.
 #[derive(Debug, Clone, Copy)]
 pub struct Convergence {
     pub rtol: f64,
@@ -37,8 +40,10 @@ pub enum Progress {
 }
 
 impl Convergence {
-    pub fn check(&self, x: f64, dx: f64, r: f64) -> Progress {
-        if dx.abs() <= self.rtol * (1.0 + x.abs()) || r.abs() <= self.atol {
+    pub fn check(&self, x: f64, dx: f64, r: f64, dr: f64) -> Progress {
+        let tol = self.rtol * (1.0 + x.abs());
+        let next = if dr != 0.0 { (r / dr).abs() } else { f64::INFINITY };
+        if dx.abs() <= tol || (next <= tol && next <= 0.5 * dx.abs()) || r.abs() <= self.atol {
             Progress::Converged
         } else {
             Progress::Continue
@@ -93,7 +98,7 @@ pub fn solve(r: &mut impl Residual, x0: f64, conv: &Convergence) -> Result<Solut
         if f.abs() < best.1.abs() {
             best = (x, f);
         }
-        if conv.check(x, dx, f) == Progress::Converged {
+        if conv.check(x, dx, f, df) == Progress::Converged {
             return Ok(Solution { x, iterations: it, derivative: df, fallback: false });
         }
     }
@@ -152,7 +157,8 @@ mod tests {
     fn converges_quadratically_on_a_smooth_root() {
         let mut r = |x: f64| (x * x * x - 2.0 * x - 5.0, 3.0 * x * x - 2.0);
         let s = solve(&mut r, 2.0, &Convergence::default()).unwrap();
-        assert_relative_eq!(s.x, 2.0945514815423265, epsilon = 1e-12);
+        let tol = Convergence::default().rtol * (1.0 + s.x.abs());
+        assert!((s.x - 2.0945514815423265).abs() <= tol, "{s:?}");
         assert!(s.iterations <= 5 && !s.fallback);
     }
 

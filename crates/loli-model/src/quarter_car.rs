@@ -12,8 +12,8 @@
 use crate::features::{Base, FeatureState, Raw, Transform};
 use crate::model::MAX_INPUTS;
 use crate::newton::{self, Convergence, NewtonError};
-use crate::wellposed::{self, Certificate};
 use crate::params::Damper;
+use crate::wellposed::{self, Certificate};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 use thiserror::Error;
@@ -32,6 +32,12 @@ pub enum QcError {
     Newton { t: f64, l: f64, l_dot: f64, tyre: f64, source: NewtonError },
     #[error("the state became non-finite at t = {t} s")]
     NonFinite { t: f64 },
+    #[error("doStep from t = {t} s over {h} s needs {stages:.3e} stage evaluations, more than the budget max_stages = {budget}: take a shorter communication step, a larger internal_step or a larger max_stages")]
+    Budget { t: f64, h: f64, stages: f64, budget: u64 },
+    #[error("the adaptive step fell to {step:e} s at t = {t} s without meeting the tolerance")]
+    StepTooSmall { t: f64, step: f64 },
+    #[error("internal_step = {h} s is beyond the fixed RK4 stability limit {limit:.4e} s of the linearized quarter car (damper slopes ∂F/∂v = {c:.1} N·s/m, ∂F/∂a = {md:.2} kg); use a step below the limit or integrator = 0 (adaptive)")]
+    Unstable { h: f64, limit: f64, c: f64, md: f64 },
 }
 
 /// Road models, selected by the integer parameter `road`.
@@ -73,6 +79,12 @@ pub struct QcParams {
     pub internal_step: f64,
     /// damper length at static equilibrium, in the coordinates of the training data
     pub damper_length_offset: f64,
+    pub integrator: Integrator,
+    /// relative and absolute tolerance of the adaptive integrator's local error
+    pub rtol: f64,
+    pub atol: f64,
+    /// stage evaluations one `advance` may spend
+    pub max_stages: u64,
 }
 
 impl Default for QcParams {
@@ -92,6 +104,10 @@ impl Default for QcParams {
             bump_start: 0.5,
             internal_step: 1e-4,
             damper_length_offset: 0.0,
+            integrator: Integrator::Adaptive,
+            rtol: 1e-6,
+            atol: 1e-9,
+            max_stages: 10_000_000,
         }
     }
 }
@@ -204,7 +220,59 @@ pub struct QcState {
     /// external inputs: road z0, control u, temperature T
     pub z0_ext: f64,
     pub ext: [f64; 2],
+    /// the adaptive integrator's next step
+    #[serde(default)]
+    pub h_next: f64,
+    /// internal steps taken
+    #[serde(default)]
+    pub total_steps: u64,
+    /// steepest ∂F/∂l̇ met so far (fixed mode checks its stability limit against it)
+    #[serde(default)]
+    pub max_df_dv: f64,
 }
+
+/// A trial step: the new state, its error estimate (relative to the tolerance; 0 for a fixed
+/// step) and the four stage solutions.
+struct Trial {
+    h: f64,
+    yn: [f64; 6],
+    err: f64,
+    stages: [AccSolution; 7],
+    /// stages used
+    n: usize,
+}
+
+/// A Butcher tableau: nodes, the stage matrix by rows, weights, error weights (empty: none).
+#[derive(Clone, Copy)]
+struct Tableau {
+    c: &'static [f64],
+    a: &'static [&'static [f64]],
+    b: &'static [f64],
+    e: &'static [f64],
+}
+
+const RK4: Tableau = Tableau { c: &RK4_C, a: &RK4_A, b: &RK4_B, e: &[] };
+const DOPRI5: Tableau = Tableau { c: &DP_C, a: &DP_A, b: &DP_B, e: &DP_E };
+
+/// Classical RK4.
+const RK4_C: [f64; 4] = [0.0, 0.5, 0.5, 1.0];
+const RK4_A: [&[f64]; 4] = [&[], &[0.5], &[0.0, 0.5], &[0.0, 0.0, 1.0]];
+const RK4_B: [f64; 4] = [1.0 / 6.0, 1.0 / 3.0, 1.0 / 3.0, 1.0 / 6.0];
+
+/// Dormand–Prince 5(4) (Hairer, Nørsett, Wanner, Solving ODEs I, Table 5.2): the fifth-order
+/// solution, and E = b − b̂ for the error estimate.
+const DP_C: [f64; 7] = [0.0, 1.0 / 5.0, 3.0 / 10.0, 4.0 / 5.0, 8.0 / 9.0, 1.0, 1.0];
+const DP_A: [&[f64]; 7] = [
+    &[],
+    &[1.0 / 5.0],
+    &[3.0 / 40.0, 9.0 / 40.0],
+    &[44.0 / 45.0, -56.0 / 15.0, 32.0 / 9.0],
+    &[19372.0 / 6561.0, -25360.0 / 2187.0, 64448.0 / 6561.0, -212.0 / 729.0],
+    &[9017.0 / 3168.0, -355.0 / 33.0, 46732.0 / 5247.0, 49.0 / 176.0, -5103.0 / 18656.0],
+    &[35.0 / 384.0, 0.0, 500.0 / 1113.0, 125.0 / 192.0, -2187.0 / 6784.0, 11.0 / 84.0],
+];
+const DP_B: [f64; 7] = [35.0 / 384.0, 0.0, 500.0 / 1113.0, 125.0 / 192.0, -2187.0 / 6784.0, 11.0 / 84.0, 0.0];
+const DP_E: [f64; 7] = [71.0 / 57600.0, 0.0, -71.0 / 16695.0, 71.0 / 1920.0, -17253.0 / 339200.0, 22.0 / 525.0, -1.0 / 40.0];
 
 /// Values at the current time (after solving the acceleration there).
 #[derive(Debug, Clone, Copy, Default)]
@@ -230,6 +298,7 @@ pub struct QuarterCar {
     pub damper: Damper,
     road: Road,
     a_index: Option<usize>,
+    v_index: Option<usize>,
     f_d0: f64,
     certificate: Option<Certificate>,
     pub conv: Convergence,
@@ -237,15 +306,40 @@ pub struct QuarterCar {
 }
 
 /// The relative acceleration solved at one instant.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct AccSolution {
     /// l̈ [m/s²]
     pub l_ddot: f64,
     /// damper force there [N]
     pub f_d: f64,
+    /// ∂F/∂l̇ there [N·s/m]
+    pub df_dv: f64,
     /// ∂R/∂l̈ = 1 + μ·∂F/∂a there: the well-posedness margin met
     pub margin: f64,
     pub iterations: usize,
+}
+
+/// The damper force and its slopes at one point.
+#[derive(Debug, Clone, Copy)]
+struct DamperEval {
+    f: f64,
+    df_dv: f64,
+    df_da: f64,
+}
+
+impl DamperEval {
+    fn df_v(&self) -> f64 {
+        self.df_dv
+    }
+}
+
+/// How the quarter car integrates between communication points.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Integrator {
+    /// Dormand–Prince 5(4) with error control (`rtol`, `atol`); `internal_step` is the first try.
+    Adaptive,
+    /// Classical RK4 with the fixed step `internal_step`, refused beyond its stability limit.
+    FixedRk4,
 }
 
 /// Refuse below this well-posedness margin.
@@ -260,24 +354,40 @@ impl QuarterCar {
                 return Err(QcError::Parameter { name, value, expected: "must be a positive number" });
             }
         }
+        if p.integrator == Integrator::Adaptive {
+            if !(p.rtol.is_finite() && p.rtol > 0.0 && p.rtol < 1.0) {
+                return Err(QcError::Parameter { name: "rtol", value: p.rtol, expected: "must be in (0, 1)" });
+            }
+            if !(p.atol.is_finite() && p.atol > 0.0) {
+                return Err(QcError::Parameter { name: "atol", value: p.atol, expected: "must be a positive number" });
+            }
+        }
+        if p.max_stages < 7 {
+            return Err(QcError::Parameter { name: "max_stages", value: p.max_stages as f64, expected: "must be at least 7 (one step)" });
+        }
+        // Only what the chosen road uses is checked.
         if p.road != RoadKind::External && !(p.road_amplitude.is_finite()) {
             return Err(QcError::Parameter { name: "road_amplitude", value: p.road_amplitude, expected: "must be finite" });
         }
         if p.road == RoadKind::Harmonic && !(p.road_frequency.is_finite() && p.road_frequency >= 0.0) {
             return Err(QcError::Parameter { name: "road_frequency", value: p.road_frequency, expected: "must be ≥ 0 Hz" });
         }
-        if matches!(p.road, RoadKind::Iso8608 | RoadKind::Bump) {
-            if !(p.vehicle_speed.is_finite() && p.vehicle_speed > 0.0) {
-                return Err(QcError::Parameter { name: "vehicle_speed", value: p.vehicle_speed, expected: "must be > 0 m/s" });
-            }
-            if !(1..=8).contains(&p.road_class) {
-                return Err(QcError::Parameter { name: "road_class", value: p.road_class as f64, expected: "must be 1 (A) … 8 (H)" });
-            }
+        if matches!(p.road, RoadKind::Iso8608 | RoadKind::Bump) && !(p.vehicle_speed.is_finite() && p.vehicle_speed > 0.0) {
+            return Err(QcError::Parameter { name: "vehicle_speed", value: p.vehicle_speed, expected: "must be > 0 m/s" });
+        }
+        if p.road == RoadKind::Iso8608 && !(1..=8).contains(&p.road_class) {
+            return Err(QcError::Parameter { name: "road_class", value: p.road_class as f64, expected: "must be 1 (A) … 8 (H)" });
+        }
+        if p.road == RoadKind::Bump {
             if !(p.bump_length.is_finite() && p.bump_length > 0.0) {
                 return Err(QcError::Parameter { name: "bump_length", value: p.bump_length, expected: "must be > 0 m" });
             }
+            if !p.bump_start.is_finite() {
+                return Err(QcError::Parameter { name: "bump_start", value: p.bump_start, expected: "must be finite" });
+            }
         }
         let a_index = damper.features.iter().position(|f| f.base == Base::A && f.transform == Transform::Raw);
+        let v_index = damper.features.iter().position(|f| f.base == Base::V && f.transform == Transform::Raw);
         let features = FeatureState::new(&damper.features, damper.fmu_ext.clone());
         let road = Road::new(&p);
         let mut qc = QuarterCar {
@@ -285,6 +395,7 @@ impl QuarterCar {
             damper,
             road,
             a_index,
+            v_index,
             f_d0: 0.0,
             certificate: None,
             conv: Convergence::default(),
@@ -300,10 +411,23 @@ impl QuarterCar {
                 max_iterations: 0,
                 z0_ext: 0.0,
                 ext: [0.0; 2],
+                h_next: 0.0,
+                total_steps: 0,
+                max_df_dv: 0.0,
             },
         };
         qc.certificate = qc.check_well_posed()?;
-        qc.f_d0 = qc.damper_force(0.0, 0.0, 0.0, 0.0, &qc.state.clone()).0;
+        qc.f_d0 = qc.damper_force(0.0, 0.0, 0.0, 0.0, 0.0, &qc.state).f;
+        if qc.p.integrator == Integrator::FixedRk4 {
+            // The steepest damping met at rest and in the proof's worst point: a first estimate
+            // that every step then raises to the steepest slope it meets (and checks again).
+            let c0 = qc.damper_force(0.0, 0.0, 0.0, 0.0, 0.0, &qc.state).df_dv;
+            qc.state.max_df_dv = c0.max(0.0);
+            let limit = qc.rk4_stability_limit(qc.state.max_df_dv, qc.min_df_da());
+            if qc.p.internal_step > limit {
+                return Err(QcError::Unstable { h: qc.p.internal_step, limit, c: qc.state.max_df_dv, md: qc.min_df_da() });
+            }
+        }
         Ok(qc)
     }
 
@@ -344,24 +468,22 @@ impl QuarterCar {
     }
 
     /// F_d and ∂F_d/∂a for the given kinematics, with the feature states of `st`.
-    fn damper_force(&self, t: f64, l: f64, l_dot: f64, x: f64, st: &QcState) -> (f64, f64) {
+    fn damper_force(&self, t: f64, l: f64, l_dot: f64, x: f64, energy: f64, st: &QcState) -> DamperEval {
         let d = self.damper.n_inputs();
         let mut feat = [0.0; MAX_INPUTS];
         let raw = Raw { t, v: l_dot, a: x, l: l + self.p.damper_length_offset, ext: &st.ext };
-        st.features.values(&raw, &mut feat[..d]);
+        st.features.values_with_energy(&raw, energy, &mut feat[..d]);
         let mut g = [0.0; MAX_INPUTS];
         let f = self.damper.model.eval_grad(&feat[..d], &mut g[..d]);
-        (f, self.a_index.map_or(0.0, |i| g[i]))
+        DamperEval { f, df_dv: self.v_index.map_or(0.0, |i| g[i]), df_da: self.a_index.map_or(0.0, |i| g[i]) }
     }
 
     /// The damper model's inputs at the current state, with the solved acceleration `l_ddot`.
     pub fn model_inputs(&self, l_ddot: f64) -> Vec<f64> {
         let s = &self.state;
-        let mut features = s.features.clone();
-        features.set_energy(s.y[EDAMP]);
         let raw = Raw { t: s.t, v: s.y[V2] - s.y[V1], a: l_ddot, l: s.y[Z2] - s.y[Z1] + self.p.damper_length_offset, ext: &s.ext };
         let mut x = vec![0.0; self.damper.n_inputs()];
-        features.values(&raw, &mut x);
+        s.features.values_with_energy(&raw, s.y[EDAMP], &mut x);
         x
     }
 
@@ -380,11 +502,13 @@ impl QuarterCar {
         let mu = self.mu();
         let tyre = self.p.k1 * (y[Z1] - z0) / self.p.m1;
         let k2l = self.p.k2 * l;
-        let mut st_e = st.clone();
-        st_e.features.set_energy(y[EDAMP]);
+        let energy = y[EDAMP];
+        // Newton's last evaluation is at its answer: keep it instead of evaluating again.
+        let mut last = (f64::NAN, DamperEval { f: f64::NAN, df_dv: 0.0, df_da: 0.0 });
         let mut res = |x: f64| {
-            let (f, dfa) = self.damper_force(t, l, l_dot, x, &st_e);
-            (x + mu * (f - self.f_d0 + k2l) - tyre, 1.0 + mu * dfa)
+            let e = self.damper_force(t, l, l_dot, x, energy, st);
+            last = (x, e);
+            (x + mu * (e.f - self.f_d0 + k2l) - tyre, 1.0 + mu * e.df_da)
         };
         let sol = newton::solve(&mut res, x0, &self.conv).map_err(|source| QcError::Newton { t, l, l_dot, tyre: y[Z1] - z0, source })?;
         // A unique root needs R' > 0 where Newton stopped: checked at every solve, because
@@ -392,8 +516,8 @@ impl QuarterCar {
         if !(sol.derivative > 0.0) {
             return Err(QcError::NotUnique { t, margin: sol.derivative });
         }
-        let (f_d, _) = self.damper_force(t, l, l_dot, sol.x, &st_e);
-        Ok(AccSolution { l_ddot: sol.x, f_d, margin: sol.derivative, iterations: sol.iterations })
+        let e = if last.0 == sol.x { last.1 } else { self.damper_force(t, l, l_dot, sol.x, energy, st) };
+        Ok(AccSolution { l_ddot: sol.x, f_d: e.f, df_dv: e.df_v(), margin: sol.derivative, iterations: sol.iterations })
     }
 
     /// State derivatives at (t, y), with the acceleration solution they rest on.
@@ -410,75 +534,199 @@ impl QuarterCar {
         Ok(([y[V1], z1_dd, y[V2], z2_dd, tyre_force * dz0, f * l_dot], acc))
     }
 
-    /// One internal RK4 step of length h.
-    fn rk4(&mut self, h: f64) -> Result<(), QcError> {
-        let st = self.state.clone();
-        let t = st.t;
-        let y = st.y;
-        let stage = |y: &[f64; 6], k: &[f64; 6], c: f64| -> [f64; 6] {
-            let mut o = *y;
-            for i in 0..6 {
-                o[i] += c * k[i];
-            }
-            o
+    /// One trial step of length h from the current state; nothing is changed.
+    fn trial(&self, h: f64) -> Result<Trial, QcError> {
+        let st = &self.state;
+        let (t, y) = (st.t, st.y);
+        let Tableau { c, a, b, e } = match self.p.integrator {
+            Integrator::FixedRk4 => RK4,
+            Integrator::Adaptive => DOPRI5,
         };
-        let (k1, s1) = self.rhs(t, &y, &st, st.x_prev)?;
-        let (k2, s2) = self.rhs(t + 0.5 * h, &stage(&y, &k1, 0.5 * h), &st, s1.l_ddot)?;
-        let (k3, s3) = self.rhs(t + 0.5 * h, &stage(&y, &k2, 0.5 * h), &st, s2.l_ddot)?;
-        let (k4, s4) = self.rhs(t + h, &stage(&y, &k3, h), &st, s3.l_ddot)?;
-        let mut yn = y;
-        for i in 0..6 {
-            yn[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+        let mut k = [[0.0; 6]; 7];
+        let mut stages = [AccSolution::default(); 7];
+        let mut x0 = st.x_prev;
+        for s in 0..c.len() {
+            let mut ys = y;
+            for (r, w) in a[s].iter().enumerate() {
+                for i in 0..6 {
+                    ys[i] += h * w * k[r][i];
+                }
+            }
+            let (ks, sol) = self.rhs(t + c[s] * h, &ys, st, x0)?;
+            k[s] = ks;
+            stages[s] = sol;
+            x0 = sol.l_ddot;
         }
-        if yn.iter().any(|v| !v.is_finite()) {
+        let mut yn = y;
+        for (r, w) in b.iter().enumerate() {
+            for i in 0..6 {
+                yn[i] += h * w * k[r][i];
+            }
+        }
+        // Error-controlled: the embedded pair's difference against atol + rtol·|y|.
+        let mut err: f64 = 0.0;
+        if !e.is_empty() {
+            for i in 0..6 {
+                let d: f64 = e.iter().enumerate().map(|(r, w)| w * k[r][i]).sum::<f64>() * h;
+                let sc = self.p.atol + self.p.rtol * y[i].abs().max(yn[i].abs());
+                err = err.max((d / sc).abs());
+            }
+        }
+        if yn.iter().any(|v| !v.is_finite()) || !err.is_finite() {
             return Err(QcError::NonFinite { t: t + h });
         }
+        Ok(Trial { h, yn, err, stages, n: c.len() })
+    }
+
+    /// Takes an accepted trial: the state moves to t + h.
+    fn accept(&mut self, tr: Trial) {
+        let p_off = self.p.damper_length_offset;
+        let s = &mut self.state;
+        let y = s.y;
+        let s1 = tr.stages[0];
         // Feature states (lags, travel, …) advance with the start-of-step values held; stage 1
         // already has the damper force there.
-        let mut features = st.features.clone();
-        features.set_energy(y[EDAMP]);
-        let raw = Raw { t, v: y[V2] - y[V1], a: s1.l_ddot, l: y[Z2] - y[Z1] + self.p.damper_length_offset, ext: &st.ext };
-        features.advance(&raw, s1.f_d, h);
-        features.set_energy(yn[EDAMP]);
-        let s = &mut self.state;
-        s.t = t + h;
-        s.y = yn;
-        s.features = features;
-        let stages = [s1, s2, s3, s4];
-        s.x_prev = s4.l_ddot;
+        s.features.set_energy(y[EDAMP]);
+        let raw = Raw { t: s.t, v: y[V2] - y[V1], a: s1.l_ddot, l: y[Z2] - y[Z1] + p_off, ext: &s.ext };
+        s.features.advance(&raw, s1.f_d, tr.h);
+        s.features.set_energy(tr.yn[EDAMP]);
+        s.t += tr.h;
+        s.y = tr.yn;
+        let stages = &tr.stages[..tr.n];
+        s.x_prev = stages[tr.n - 1].l_ddot;
         s.min_margin = stages.iter().fold(s.min_margin, |m, st| m.min(st.margin));
         s.last_iterations = stages.iter().map(|st| st.iterations).max().unwrap_or(0);
         s.max_iterations = s.max_iterations.max(s.last_iterations);
         s.total_iterations += stages.iter().map(|st| st.iterations as u64).sum::<u64>();
-        s.total_solves += 4;
+        s.total_solves += tr.n as u64;
+        s.total_steps += 1;
+    }
+
+    /// The largest stable RK4 step of the quarter car linearized with damper slopes
+    /// c = ∂F/∂l̇ and m_d = ∂F/∂l̈: every eigenvalue λ must keep |R(hλ)| ≤ 1.
+    pub fn rk4_stability_limit(&self, c: f64, md: f64) -> f64 {
+        let p = &self.p;
+        let mu = self.mu();
+        let m = p.m1 + p.m2;
+        let den = 1.0 + mu * md;
+        // l̈ = (μ c (v1 − v2) + μ k2 (z1 − z2) + k1/m1 z1) / den, for z0 = 0.
+        let x = [(mu * p.k2 + p.k1 / p.m1) / den, mu * c / den, -mu * p.k2 / den, -mu * c / den];
+        let mut a = nalgebra::Matrix4::<f64>::zeros();
+        a[(0, 1)] = 1.0;
+        a[(2, 3)] = 1.0;
+        for j in 0..4 {
+            a[(1, j)] = -p.m2 / m * x[j];
+            a[(3, j)] = p.m1 / m * x[j];
+        }
+        a[(1, 0)] -= p.k1 / m;
+        a[(3, 0)] -= p.k1 / m;
+        let r = |z: nalgebra::Complex<f64>| (1.0 + z + z * z / 2.0 + z * z * z / 6.0 + z * z * z * z / 24.0).norm();
+        let mut limit = f64::INFINITY;
+        for lam in a.complex_eigenvalues().iter() {
+            if lam.norm() == 0.0 || lam.re > 0.0 {
+                continue;
+            }
+            // The stability region is star-shaped along a ray from 0: bisect for its edge.
+            let (mut lo, mut hi) = (0.0, 4.0 / lam.norm());
+            for _ in 0..60 {
+                let mid = 0.5 * (lo + hi);
+                if r(*lam * mid) <= 1.0 {
+                    lo = mid
+                } else {
+                    hi = mid
+                }
+            }
+            limit = limit.min(lo);
+        }
+        limit
+    }
+
+    /// Advances by `h`: adaptive steps under error control, or fixed RK4 steps of at most
+    /// `internal_step`. At most `max_stages` stage evaluations; on any error the state is
+    /// unchanged.
+    pub fn advance(&mut self, h: f64) -> Result<(), QcError> {
+        let saved = self.state.clone();
+        let result = match self.p.integrator {
+            Integrator::FixedRk4 => self.advance_fixed(h),
+            Integrator::Adaptive => self.advance_adaptive(h),
+        };
+        if result.is_err() {
+            self.state = saved;
+        }
+        result
+    }
+
+    fn advance_fixed(&mut self, h: f64) -> Result<(), QcError> {
+        let t_end = self.state.t + h;
+        let hi = self.p.internal_step;
+        let n = (h / hi - 1e-9).ceil().max(1.0);
+        if 4.0 * n > self.p.max_stages as f64 {
+            return Err(QcError::Budget { t: self.state.t, h, stages: 4.0 * n, budget: self.p.max_stages });
+        }
+        for k in 0..n as usize {
+            let step = if k + 1 == n as usize { t_end - self.state.t } else { hi };
+            if step > 0.0 {
+                let tr = self.trial(step)?;
+                // A slope steeper than any met so far: the stability limit is checked again.
+                // (5 % headroom, so a slowly rising slope costs few eigenvalue solves).
+                let c = tr.stages[..tr.n].iter().map(|s| s.df_dv).fold(0.0, f64::max);
+                if c > self.state.max_df_dv {
+                    self.state.max_df_dv = 1.05 * c;
+                    let limit = self.rk4_stability_limit(self.state.max_df_dv, self.min_df_da());
+                    if hi > limit {
+                        return Err(QcError::Unstable { h: hi, limit, c: self.state.max_df_dv, md: self.min_df_da() });
+                    }
+                }
+                self.accept(tr);
+            }
+        }
+        self.state.t = t_end;
         Ok(())
     }
 
-    /// Advances by `h` with internal steps of at most `internal_step` (the last one partial).
-    /// On error the state is unchanged.
-    pub fn advance(&mut self, h: f64) -> Result<(), QcError> {
-        let saved = self.state.clone();
+    fn advance_adaptive(&mut self, h: f64) -> Result<(), QcError> {
         let t_end = self.state.t + h;
-        let hi = self.p.internal_step;
-        let n = (h / hi - 1e-9).ceil().max(1.0) as usize;
-        let result = (|| {
-            for k in 0..n {
-                let step = if k + 1 == n { t_end - self.state.t } else { hi };
-                if step > 0.0 {
-                    self.rk4(step)?;
+        let mut stages = 0u64;
+        let mut step = if self.state.h_next > 0.0 { self.state.h_next } else { self.p.internal_step };
+        while t_end - self.state.t > 1e-12 * (1.0 + t_end.abs()) {
+            if stages + 7 > self.p.max_stages {
+                return Err(QcError::Budget { t: self.state.t, h, stages: (stages + 7) as f64, budget: self.p.max_stages });
+            }
+            let left = t_end - self.state.t;
+            // Land on the communication point without leaving a sliver for the next step.
+            let hs = if step >= 0.99 * left { left } else { step.min(0.5 * left).max(step.min(left)) };
+            stages += 7;
+            let (err, tr) = match self.trial(hs) {
+                Ok(tr) => (tr.err, Some(tr)),
+                // A Newton failure on a long trial: a shorter one may converge.
+                Err(QcError::Newton { .. }) if hs > 1e-9 => (f64::INFINITY, None),
+                Err(e) => return Err(e),
+            };
+            let factor = if err == 0.0 { 5.0 } else { (0.9 * err.powf(-0.2)).clamp(0.2, 5.0) };
+            match tr {
+                Some(tr) if err <= 1.0 => {
+                    self.accept(tr);
+                    // The next try grows from the step just taken, not from a shortened last one.
+                    step = (if hs < step { step } else { hs }) * factor;
+                }
+                _ => {
+                    step = hs * if err.is_finite() { factor.min(0.9) } else { 0.25 };
+                    if step < 1e-14 * (1.0 + self.state.t.abs()) {
+                        return Err(QcError::StepTooSmall { t: self.state.t, step });
+                    }
                 }
             }
-            Ok(())
-        })();
-        match result {
-            Ok(()) => {
-                self.state.t = t_end;
-                Ok(())
-            }
-            Err(e) => {
-                self.state = saved;
-                Err(e)
-            }
+        }
+        self.state.h_next = step;
+        self.state.t = t_end;
+        Ok(())
+    }
+
+    /// The most negative ∂F/∂a over the model's box, from the proof (the margin's bound).
+    fn min_df_da(&self) -> f64 {
+        match &self.certificate {
+            Some(c) => (c.bound - 1.0) / self.mu(),
+            None => 0.0,
         }
     }
 
@@ -553,7 +801,7 @@ mod tests {
 
     #[test]
     fn energy_balance_closes() {
-        let mut qc = QuarterCar::new(QcParams::default(), linear_damper(1500.0, 5.0)).unwrap();
+        let mut qc = QuarterCar::new(QcParams { rtol: 1e-10, atol: 1e-13, ..Default::default() }, linear_damper(1500.0, 5.0)).unwrap();
         for _ in 0..200 {
             qc.advance(0.01).unwrap();
         }

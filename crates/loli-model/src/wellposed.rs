@@ -264,7 +264,10 @@ impl Problem<'_> {
                 let (cq, sq) = (locals[act[q].0].centre[a], locals[act[q].0].sigma[a].powi(2));
                 let slope = 1.0 / sq - 1.0 / sp;
                 let off = cp / sp - cq / sq;
-                let dg = { let (u, v) = (slope * zl[a] + off, slope * zh[a] + off); (u.min(v), u.max(v)) };
+                let dg = {
+                    let (u, v) = (slope * zl[a] + off, slope * zh[a] + off);
+                    (u.min(v), u.max(v))
+                };
                 let dy = affine(wp[0] - wq[0], (0..self.ix.d).map(|j| wp[j + 1] - wq[j + 1]), zl, zh);
                 let prod = mul(dg, dy);
                 let t_lo = 1.0 + 0.5 * self.kappa * (wp[a + 1] + wq[a + 1] + prod.0);
@@ -403,10 +406,8 @@ mod tests {
         let mut g = [0.0; 2];
         for i in 0..=n {
             for k in 0..=n {
-                let x = [
-                    m.lo()[0] + (m.hi()[0] - m.lo()[0]) * i as f64 / n as f64,
-                    m.lo()[1] + (m.hi()[1] - m.lo()[1]) * k as f64 / n as f64,
-                ];
+                let x =
+                    [m.lo()[0] + (m.hi()[0] - m.lo()[0]) * i as f64 / n as f64, m.lo()[1] + (m.hi()[1] - m.lo()[1]) * k as f64 / n as f64];
                 m.eval_grad(&x, &mut g);
                 worst = worst.min(1.0 + mu * g[a]);
             }
