@@ -261,11 +261,10 @@ fn every_declared_variable_is_served() {
     }
 }
 
-/// A corrupted (hand-edited) serialized state makes the model index past its feature states:
-/// the panic is caught at the C boundary and becomes fmi2Fatal with a logged message, and the
-/// host process lives on.
+/// A corrupted (hand-edited) serialized state — no feature histories, or the inputs swapped —
+/// is refused at fmi2DeSerializeFMUstate with the reason, and the instance keeps working.
 #[test]
-fn a_panic_inside_becomes_fmi2_fatal_with_a_message() {
+fn a_corrupted_state_is_refused_with_the_reason() {
     let c = instantiate("panic", DAMPER, &uri(&resources()));
     init(c);
     unsafe {
@@ -277,19 +276,26 @@ fn a_panic_inside_becomes_fmi2_fatal_with_a_message() {
         fmi2SerializeFMUstate(c, st, buf.as_mut_ptr(), size);
         let bytes: Vec<u8> = buf.iter().map(|b| *b as u8).collect();
         let mut v: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
-        v["model"]["dyn"]["features"]["tstates"] = serde_json::json!([]);
-        let bad = serde_json::to_vec(&v).unwrap();
         let mut st2: fmi2FMUstate = std::ptr::null_mut();
-        assert_eq!(fmi2DeSerializeFMUstate(c, bad.as_ptr() as *const fmi2Byte, bad.len(), &mut st2), fmi2Status_fmi2OK);
-        assert_eq!(fmi2SetFMUstate(c, st2), fmi2Status_fmi2OK);
-        let vr = [loli_fmu::registry::damper::real::F];
-        let mut x = [0.0];
-        assert_eq!(fmi2GetReal(c, vr.as_ptr(), 1, x.as_mut_ptr()), fmi2Status_fmi2Fatal);
-        assert!(messages("panic").contains("fmi2GetReal: internal error (panic)"), "{}", messages("panic"));
-        // Fatal: nothing but free is accepted any more.
-        assert_eq!(fmi2DoStep(c, 0.0, 0.1, 0), fmi2Status_fmi2Error);
+        let mut refused = |edit: &dyn Fn(&mut serde_json::Value), why: &str| {
+            let mut w = v.clone();
+            edit(&mut w);
+            let bad = serde_json::to_vec(&w).unwrap();
+            assert_eq!(fmi2DeSerializeFMUstate(c, bad.as_ptr() as *const fmi2Byte, bad.len(), &mut st2), fmi2Status_fmi2Error);
+            assert!(messages("panic").contains(why), "{why}: {}", messages("panic"));
+            fmi2Reset(c);
+        };
+        refused(&|w| w["model"]["dyn"]["features"]["tstates"] = serde_json::json!([]), "feature histories for 2 inputs");
+        refused(
+            &|w| {
+                let f = w["model"]["dyn"]["features"]["features"].as_array_mut().unwrap();
+                f.swap(0, 1);
+            },
+            "the state is for the inputs [a, v], the damper has [v, a]",
+        );
+        refused(&|w| w["model"]["damper"]["params"]["local_models"][0]["weights"][0] = 1.0.into(), "fingerprint");
+        refused(&|w| w["version"] = 2.into(), "format version 2");
         fmi2FreeFMUstate(c, &mut st);
-        fmi2FreeFMUstate(c, &mut st2);
         fmi2FreeInstance(c);
     }
 }

@@ -54,6 +54,9 @@ pub mod mask {
     pub const GET_OUTPUT_DERIVATIVES: u32 = b(StepComplete) | b(StepFailed) | b(Terminated) | b(Error);
 }
 
+/// The version of the serialized FMU state's layout.
+pub const STATE_VERSION: u32 = 1;
+
 /// How the instance reaches the master's logger: (status, category, message).
 pub type LogFn = Box<dyn Fn(Status, &str, &str) + Send>;
 
@@ -334,7 +337,9 @@ impl Instance {
     }
 
     pub fn do_step(&mut self, t: f64, h: f64) -> Status {
-        let tol = 1e-9 * (1.0 + self.time.abs().max(h.abs()));
+        // Rounding of an accumulated time, never as much as a step: a repeated or skipped
+        // communication point is refused even late in a run with small steps.
+        let tol = (1e-9 * (1.0 + self.time.abs())).min(1e-3 * h.abs());
         if !(t.is_finite() && h.is_finite()) {
             return self.fail(Status::Error, &format!("fmi2DoStep: communication point {t} or step {h} is not finite"));
         }
@@ -408,6 +413,7 @@ impl Instance {
     pub fn serialize(&self, s: &Snapshot) -> Vec<u8> {
         serde_json::to_vec(&serde_json::json!({
             "format": "loli-fmu-state",
+            "version": STATE_VERSION,
             "guid": self.guid,
             "state": s.state,
             "time": s.time,
@@ -427,6 +433,9 @@ impl Instance {
         };
         if v["format"] != "loli-fmu-state" || v["guid"] != self.guid {
             return err(self, "the serialized state belongs to another FMU (format or GUID differ)".into());
+        }
+        if v["version"] != STATE_VERSION {
+            return err(self, format!("the serialized state has format version {}, this FMU reads version {STATE_VERSION}", v["version"]));
         }
         let mut model = self.model.boxed_clone();
         if let Err(e) = model.deserialize(&v["model"]) {

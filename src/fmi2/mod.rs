@@ -48,10 +48,15 @@ fn panic_message(p: Box<dyn std::any::Any + Send>) -> String {
 }
 
 unsafe fn cstr<'a>(p: fmi2String) -> Option<&'a str> {
+    unsafe { text(p) }.ok()
+}
+
+/// A C string as UTF-8, or what is wrong with it (for the message).
+unsafe fn text<'a>(p: fmi2String) -> Result<&'a str, &'static str> {
     if p.is_null() {
-        None
+        Err("is NULL")
     } else {
-        unsafe { CStr::from_ptr(p) }.to_str().ok()
+        unsafe { CStr::from_ptr(p) }.to_str().map_err(|_| "is not valid UTF-8")
     }
 }
 
@@ -63,6 +68,10 @@ fn entry(c: fmi2Component, function: &str, allowed: u32, body: impl FnOnce(&mut 
     let ptr = c as *mut Instance;
     let result = catch_unwind(AssertUnwindSafe(|| {
         let inst = unsafe { &mut *ptr };
+        // Fatal is final: nothing but fmi2FreeInstance may touch the instance again.
+        if inst.state == State::Fatal {
+            return Status::Fatal;
+        }
         if !inst.allowed(function, allowed) {
             return Status::Error;
         }
@@ -132,10 +141,14 @@ pub unsafe extern "C" fn fmi2Instantiate(
     let Some(logf) = functions.logger else {
         return std::ptr::null_mut();
     };
-    let name = unsafe { cstr(instanceName) }.unwrap_or("").to_string();
+    let name_text = unsafe { text(instanceName) };
+    let name = name_text.unwrap_or("").to_string();
     let logger = Logger { f: logf, env: functions.componentEnvironment, name: CString::new(name.clone()).unwrap_or_default() };
     let result = catch_unwind(AssertUnwindSafe(|| -> Result<Box<Instance>, String> {
-        if instanceName.is_null() || name.is_empty() {
+        if let Err(why) = name_text {
+            return Err(format!("fmi2Instantiate: instanceName {why}"));
+        }
+        if name.is_empty() {
             return Err("fmi2Instantiate: instanceName must be a non-empty string".into());
         }
         if fmuType != fmi2Type_fmi2CoSimulation {
@@ -565,6 +578,86 @@ pub unsafe extern "C" fn fmi2GetBooleanStatus(c: fmi2Component, s: fmi2StatusKin
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn fmi2GetStringStatus(c: fmi2Component, _s: fmi2StatusKind, _value: *mut fmi2String) -> fmi2Status {
     entry(c, "fmi2GetStringStatus", mask::GET_STATUS, |_| Status::Discard)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fmu::{FmuError, FmuModel};
+    use std::sync::{Arc, Mutex};
+
+    /// A model whose every call panics.
+    #[derive(Clone)]
+    struct Panics;
+    impl FmuModel for Panics {
+        fn set_real(&mut self, _: u32, _: f64) -> Result<(), FmuError> {
+            panic!("set_real")
+        }
+        fn get_real(&mut self, _: u32) -> Result<f64, FmuError> {
+            panic!("the model's own bug")
+        }
+        fn set_string(&mut self, _: u32, _: &str) -> Result<(), FmuError> {
+            panic!("set_string")
+        }
+        fn get_string(&mut self, _: u32) -> Result<String, FmuError> {
+            panic!("get_string")
+        }
+        fn setup(&mut self, _: f64) {}
+        fn exit_initialization(&mut self) -> Result<Vec<String>, FmuError> {
+            Ok(vec![])
+        }
+        fn do_step(&mut self, _: f64, _: f64) -> Result<(), FmuError> {
+            panic!("do_step")
+        }
+        fn partial(&mut self, _: u32, _: u32) -> Result<f64, FmuError> {
+            panic!("partial")
+        }
+        fn take_warnings(&mut self) -> Vec<String> {
+            vec![]
+        }
+        fn boxed_clone(&self) -> Box<dyn FmuModel> {
+            Box::new(self.clone())
+        }
+        fn serialize(&self) -> serde_json::Value {
+            serde_json::Value::Null
+        }
+        fn deserialize(&mut self, _: &serde_json::Value) -> Result<(), FmuError> {
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn a_panic_becomes_fatal_with_a_message_and_fatal_is_final() {
+        let log = Arc::new(Mutex::new(Vec::<String>::new()));
+        let sink = log.clone();
+        let info = registry::MODELS[0];
+        let inst = Box::new(Instance::new(
+            "p".into(),
+            info.guid,
+            info.variables,
+            Box::new(Panics),
+            Box::new(move |_, _, m| sink.lock().unwrap().push(m.to_string())),
+            true,
+        ));
+        let c = Box::into_raw(inst) as fmi2Component;
+        unsafe {
+            assert_eq!(fmi2SetupExperiment(c, 0, 0.0, 0.0, 0, 0.0), fmi2Status_fmi2OK);
+            assert_eq!(fmi2EnterInitializationMode(c), fmi2Status_fmi2OK);
+            assert_eq!(fmi2ExitInitializationMode(c), fmi2Status_fmi2OK);
+            let (vr, mut x) = ([registry::damper::real::F], [0.0]);
+            assert_eq!(fmi2GetReal(c, vr.as_ptr(), 1, x.as_mut_ptr()), fmi2Status_fmi2Fatal);
+            assert!(log.lock().unwrap().iter().any(|m| m.contains("fmi2GetReal: internal error (panic): the model's own bug")));
+            // After Fatal every call but fmi2FreeInstance returns Fatal, and Reset revives nothing.
+            let before = log.lock().unwrap().len();
+            assert_eq!(fmi2DoStep(c, 0.0, 0.1, 0), fmi2Status_fmi2Fatal);
+            assert_eq!(fmi2Reset(c), fmi2Status_fmi2Fatal);
+            assert_eq!(fmi2GetReal(c, vr.as_ptr(), 1, x.as_mut_ptr()), fmi2Status_fmi2Fatal);
+            assert_eq!(fmi2Terminate(c), fmi2Status_fmi2Fatal);
+            assert_eq!((*(c as *mut Instance)).state, State::Fatal);
+            assert_eq!(log.lock().unwrap().len(), before, "nothing more is done or logged");
+            fmi2FreeInstance(c);
+        }
+    }
 }
 
 // Compile-time proof that every export has the type the FMI 2.0 header declares.

@@ -155,9 +155,12 @@ impl FmuModel for DamperFmu {
             return Err(FmuError::NoVariable { kind: "String", vr });
         }
         let src = DamperSource::load(&self.resources, value)?;
-        let inputs = self.d.inputs;
+        // A new damper keeps the inputs and the time set so far (fmpy sets parameterFile after
+        // fmi2SetupExperiment).
+        let (inputs, t) = (self.d.inputs, self.d.t);
         *self = Self::with(self.resources.clone(), src);
         self.d.inputs = inputs;
+        self.d.t = t;
         Ok(())
     }
 
@@ -184,7 +187,12 @@ impl FmuModel for DamperFmu {
         let force = self.evaluate()?.force;
         let [v, a, l, ..] = self.d.inputs;
         let ext = self.d.ext();
-        self.d.features.advance(&Raw { t, v, a, l, ext: &ext }, force, h);
+        let mut features = self.d.features.clone();
+        features.advance(&Raw { t, v, a, l, ext: &ext }, force, h);
+        if !features.all_finite() {
+            return Err(FmuError::NonFiniteState { t: t + h, what: "the damper's feature state (e.g. the dissipated energy)" });
+        }
+        self.d.features = features;
         self.d.t = t + h;
         self.cache = None;
         Ok(())
@@ -227,9 +235,15 @@ impl FmuModel for DamperFmu {
     }
 
     fn deserialize(&mut self, v: &serde_json::Value) -> Result<(), FmuError> {
-        let d: DamperState =
-            serde_json::from_value(v["dyn"].clone()).map_err(|e| FmuError::Serialized { what: "damper state", msg: e.to_string() })?;
-        *self = Self::with(self.resources.clone(), DamperSource::from_json(&v["damper"])?);
+        let bad = |msg: String| FmuError::Serialized { what: "damper state", msg };
+        let d: DamperState = serde_json::from_value(v["dyn"].clone()).map_err(|e| bad(e.to_string()))?;
+        let fresh = Self::with(self.resources.clone(), DamperSource::from_json(&v["damper"])?);
+        let damper = &fresh.src.damper;
+        d.features.check(&damper.features, &damper.fmu_ext).map_err(bad)?;
+        if !(d.t.is_finite() && d.inputs.iter().all(|x| x.is_finite())) {
+            return Err(bad("the time or an input is not finite".into()));
+        }
+        *self = fresh;
         self.d = d;
         Ok(())
     }

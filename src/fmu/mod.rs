@@ -36,6 +36,8 @@ pub enum FmuError {
     NonFiniteForce { inputs: Vec<f64> },
     #[error("outputs are not finite at t = {t}")]
     NonFiniteOutputs { t: f64 },
+    #[error("the step to t = {t} s would make {what} non-finite; the state is kept")]
+    NonFiniteState { t: f64, what: &'static str },
     #[error("serialized {what}: {msg}")]
     Serialized { what: &'static str, msg: String },
     #[error("directional derivative: {0}")]
@@ -163,7 +165,12 @@ impl DamperSource {
     }
 
     pub fn to_json(&self) -> serde_json::Value {
-        serde_json::json!({"parameter_file": self.parameter_file, "loaded_from": self.loaded_from, "params": self.damper.file})
+        serde_json::json!({
+            "parameter_file": self.parameter_file,
+            "loaded_from": self.loaded_from,
+            "fingerprint": self.damper.file.fingerprint().to_string(),
+            "params": self.damper.file,
+        })
     }
 
     pub fn from_json(v: &serde_json::Value) -> Result<Self, FmuError> {
@@ -172,6 +179,13 @@ impl DamperSource {
         let loaded_from: PathBuf = serde_json::from_value(v["loaded_from"].clone()).map_err(bad)?;
         let parameter_file: String = serde_json::from_value(v["parameter_file"].clone()).map_err(bad)?;
         let damper = file.to_damper(&loaded_from).map_err(|e| FmuError::Serialized { what: "damper", msg: e.to_string() })?;
+        // The parameter file travels with the state; its fingerprint proves it is the one the
+        // state was made with.
+        let want = v["fingerprint"].as_str().unwrap_or("");
+        if want != file.fingerprint().to_string() {
+            let msg = format!("the damper's fingerprint {want:?} does not match its parameters ({})", file.fingerprint());
+            return Err(FmuError::Serialized { what: "damper", msg });
+        }
         Ok(DamperSource { parameter_file, loaded_from, damper })
     }
 }

@@ -324,6 +324,11 @@ impl FmuModel for QuarterCarFmu {
             None => None,
             Some(st) => {
                 let mut qc = self.build()?;
+                let invalid = |msg: String| FmuError::Serialized { what: "quarter-car state", msg };
+                st.features.check(&qc.damper.features, &qc.damper.fmu_ext).map_err(invalid)?;
+                if !(st.t.is_finite() && st.y.iter().chain(&st.ext).all(|x| x.is_finite()) && st.z0_ext.is_finite()) {
+                    return Err(invalid("the time, a state or an input is not finite".into()));
+                }
                 qc.state = st;
                 Some(qc)
             }

@@ -91,6 +91,11 @@ impl DataArgs {
         Ok(Differentiator { window_s: self.window_ms * 1e-3, ..Default::default() })
     }
     fn load(&self, path: &Path) -> Result<Prepared> {
+        finite_flag("--length-scale", self.length_scale)?;
+        finite_flag("--force-scale", self.force_scale)?;
+        if let Some(fs) = self.fs {
+            finite_flag("--fs", fs)?;
+        }
         let r = record::read_csv(path, &self.map())?;
         for n in &r.notes {
             eprintln!("note: {}: {n}", path.display());
@@ -170,6 +175,8 @@ enum TermArg {
 
 impl ModelArgs {
     fn params(&self) -> Result<lolimot::ValidLolimotParams> {
+        finite_flag("--k-sigma", self.k_sigma)?;
+        finite_flag("--ridge", self.ridge)?;
         let t = match self.termination {
             TermArg::MaxModels => Termination::MaxModels,
             TermArg::Aicc => Termination::Aicc,
@@ -274,6 +281,17 @@ fn main() {
     }
 }
 
+/// The largest rig record `loli rig` writes (about 2 GB of CSV).
+const MAX_RIG_SAMPLES: f64 = 5e7;
+
+/// Whether two paths name one existing file (through links and relative parts).
+fn same_file(a: &Path, b: &Path) -> bool {
+    match (std::fs::canonicalize(a), std::fs::canonicalize(b)) {
+        (Ok(x), Ok(y)) => x == y,
+        _ => false,
+    }
+}
+
 /// Refuses a NaN or infinite numeric flag (clap parses "nan" and "inf" as numbers).
 fn finite_flag(flag: &str, v: f64) -> Result<f64> {
     if v.is_finite() {
@@ -343,6 +361,8 @@ fn cmd_study(a: StudyArgs) -> Result<()> {
 fn cmd_loop(a: LoopArgs) -> Result<()> {
     let data = a.data_args.load(&a.data)?;
     let validate = a.validate.as_ref().map(|p| a.data_args.load(p)).transpose()?;
+    finite_flag("--min-gain", a.min_gain)?;
+    finite_flag("--min-drop", a.min_drop)?;
     let opts = idloop::LoopOptions { models: a.models, min_gain: a.min_gain, min_drop: a.min_drop, ..Default::default() };
     let o = idloop::run(&data, validate.as_ref(), &opts)?;
     let json = report::loop_report::write(&o, &data, validate.as_ref(), &opts, provenance(&a.data, ""), &a.report)?;
@@ -410,6 +430,13 @@ fn cmd_rig(a: RigArgs) -> Result<()> {
     if !(a.duration.is_finite() && a.duration > 0.0) {
         bail!("--duration {} must be a positive time in s", a.duration);
     }
+    finite_flag("--v-rms", a.v_rms)?;
+    // The record lives in memory (ten internal substeps a sample): size it before allocating.
+    let duration = if matches!(a.excitation, ExcitationArg::Training) { 40.0 } else { a.duration };
+    let samples = duration * a.fs;
+    if samples > MAX_RIG_SAMPLES {
+        bail!("--duration {duration} s at --fs {} Hz is {samples:.3e} samples; at most {MAX_RIG_SAMPLES:e} are written", a.fs);
+    }
     let cfg = RigConfig { fs: a.fs, effects: fx, seed: a.seed, ..Default::default() };
     let ex = match a.excitation {
         ExcitationArg::Training => Excitation::Training,
@@ -432,6 +459,14 @@ fn cmd_rig(a: RigArgs) -> Result<()> {
 fn cmd_train(a: TrainArgs) -> Result<()> {
     let features: Vec<Feature> = pipeline::parse_inputs(&a.inputs)?;
     let params = a.model.params()?;
+    if matches!(a.model.termination, TermArg::Validation) && a.validate.is_none() {
+        bail!("--termination validation needs a validation record: give --validate FILE");
+    }
+    for input in [Some(&a.data), a.validate.as_ref()].into_iter().flatten() {
+        if same_file(input, &a.out) {
+            bail!("-o {} is the data file {}: it would be overwritten", a.out.display(), input.display());
+        }
+    }
     let data = a.data_args.load(&a.data)?;
     data.check_features(&features)?;
     let split = match &a.validate {

@@ -17,6 +17,8 @@ pub enum PipelineError {
     Input(#[from] FeatureError),
     #[error("--inputs: give at least one input, e.g. v,a")]
     NoInputs,
+    #[error("{source_file}: the length column spans only {range:e} m: the damper did not move, so there is nothing to identify (check --length and --length-scale)")]
+    NoMotion { source_file: String, range: f64 },
     #[error("{source_file}: no numeric column '{column}' for the measured {what} (numeric extra columns are [{available}]); choose one with --{what}")]
     MissingKinematic { source_file: String, column: String, what: &'static str, available: String },
 }
@@ -44,6 +46,11 @@ pub struct Prepared {
 
 impl Prepared {
     pub fn new(r: &Record, diff: &Differentiator) -> Result<Self, PipelineError> {
+        // Below a nanometre of travel a rig has measured nothing but its noise floor.
+        let (lo, hi) = r.l.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| (a.min(x), b.max(x)));
+        if !(hi - lo > 1e-9) {
+            return Err(PipelineError::NoMotion { source_file: r.path.display().to_string(), range: hi - lo });
+        }
         let (v, a) = diff
             .derivatives(&r.l, r.fs)
             .map_err(|source| PipelineError::Differentiation { source_file: r.path.display().to_string(), source })?;

@@ -237,6 +237,51 @@ impl FeatureState {
         FeatureState { features: features.to_vec(), ext_index, tstates, energy: 0.0, last_sign: 0.0, l_rev: None, prev_a: None, jerk: 0.0 }
     }
 
+    /// Checks a state restored from outside (a saved FMU state) against the features it must
+    /// serve: the same features in the same order, the same resolver, a history per transform,
+    /// and only finite numbers.
+    pub fn check(&self, features: &[Feature], ext_index: &[Option<usize>]) -> Result<(), String> {
+        if self.features != features {
+            let names = |f: &[Feature]| f.iter().map(|f| f.to_string()).collect::<Vec<_>>().join(", ");
+            return Err(format!("the state is for the inputs [{}], the damper has [{}]", names(&self.features), names(features)));
+        }
+        if self.ext_index != ext_index {
+            return Err("the state maps the external inputs differently from the damper".into());
+        }
+        if self.tstates.len() != features.len() {
+            return Err(format!("the state has {} feature histories for {} inputs", self.tstates.len(), features.len()));
+        }
+        for (k, (ts, f)) in self.tstates.iter().zip(features).enumerate() {
+            let ok = match (ts, f.transform) {
+                (TState::Raw, Transform::Raw) => true,
+                (TState::Delay { tau, hist }, Transform::Delay(t)) => *tau == t && hist.iter().all(|(a, b)| a.is_finite() && b.is_finite()),
+                (TState::Lowpass { tau, y }, Transform::Lowpass(t)) => *tau == t && y.is_none_or(f64::is_finite),
+                _ => false,
+            };
+            if !ok {
+                return Err(format!("the history of input {k} ('{f}') does not fit its transform or is not finite"));
+            }
+        }
+        if !self.all_finite() {
+            return Err("the state holds a non-finite number".into());
+        }
+        Ok(())
+    }
+
+    /// Every number of the state is finite (what a saved state can hold: JSON has no infinity).
+    pub fn all_finite(&self) -> bool {
+        let hist_ok = self.tstates.iter().all(|ts| match ts {
+            TState::Raw => true,
+            TState::Delay { hist, .. } => hist.iter().all(|(a, b)| a.is_finite() && b.is_finite()),
+            TState::Lowpass { y, .. } => y.is_none_or(f64::is_finite),
+        });
+        hist_ok
+            && self.energy.is_finite()
+            && self.jerk.is_finite()
+            && self.l_rev.is_none_or(f64::is_finite)
+            && self.prev_a.is_none_or(|(a, b)| a.is_finite() && b.is_finite())
+    }
+
     /// Dissipated energy so far [J].
     pub fn energy(&self) -> f64 {
         self.energy

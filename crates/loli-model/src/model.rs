@@ -17,6 +17,10 @@ use thiserror::Error;
 
 /// Inputs beyond this are refused; it lets evaluation run on the stack without allocation.
 pub const MAX_INPUTS: usize = 8;
+/// Validity widths, in scaled coordinates, that a parameter file may hold: narrower ones make
+/// 1/σ² overflow, wider ones a constant validity that ignores its input.
+pub const MIN_SIGMA: f64 = 1e-9;
+pub const MAX_SIGMA: f64 = 1e6;
 
 #[derive(Debug, Error, PartialEq)]
 pub enum ModelError {
@@ -26,8 +30,10 @@ pub enum ModelError {
     TooManyInputs(usize),
     #[error("the model has no local models")]
     NoLocalModels,
-    #[error("input {input}: the scaling box [{lo}, {hi}] is empty or not finite")]
+    #[error("input {input}: the scaling box [{lo}, {hi}] is empty, not finite, or too wide to scale (hi − lo must be finite and > 0)")]
     BadBox { input: usize, lo: f64, hi: f64 },
+    #[error("local model {model}: sigma[{input}] = {sigma:e} is outside [{MIN_SIGMA:e}, {MAX_SIGMA:e}] of the box: its validity would underflow or be flat")]
+    BadSigma { model: usize, input: usize, sigma: f64 },
     #[error("local model {model}: {what} has {got} values, expected {expected}")]
     Shape { model: usize, what: &'static str, got: usize, expected: usize },
     #[error("local model {model}: {what} must be finite{extra}")]
@@ -68,7 +74,7 @@ impl LoliModel {
             return Err(ModelError::Shape { model: 0, what: "box upper bound", got: hi.len(), expected: d });
         }
         for j in 0..d {
-            if !(lo[j].is_finite() && hi[j].is_finite() && hi[j] > lo[j]) {
+            if !(lo[j].is_finite() && hi[j].is_finite() && hi[j] > lo[j] && (hi[j] - lo[j]).is_finite()) {
                 return Err(ModelError::BadBox { input: j, lo: lo[j], hi: hi[j] });
             }
         }
@@ -90,6 +96,9 @@ impl LoliModel {
             }
             if m.sigma.iter().any(|v| !(v.is_finite() && *v > 0.0)) {
                 return Err(ModelError::NotFinite { model: i, what: "sigma", extra: " and > 0" });
+            }
+            if let Some((j, &s)) = m.sigma.iter().enumerate().find(|(_, s)| !(MIN_SIGMA..=MAX_SIGMA).contains(*s)) {
+                return Err(ModelError::BadSigma { model: i, input: j, sigma: s });
             }
             c.extend_from_slice(&m.centre);
             inv_s2.extend(m.sigma.iter().map(|s| 1.0 / (s * s)));

@@ -151,7 +151,6 @@ pub fn solve(r: &mut impl Residual, x0: f64, conv: &Convergence) -> Result<Solut
 #[cfg(test)]
 mod tests {
     use super::*;
-    use approx::assert_relative_eq;
 
     #[test]
     fn converges_quadratically_on_a_smooth_root() {

@@ -43,7 +43,7 @@ pub enum ParamsError {
     #[error("{path}: format is '{got}', expected '{FORMAT}'")]
     Format { path: PathBuf, got: String },
     #[error("{path}: format version {got} is not supported (this build reads version {VERSION})")]
-    Version { path: PathBuf, got: u32 },
+    Version { path: PathBuf, got: String },
     #[error("{path}: {msg}")]
     Invalid { path: PathBuf, msg: String },
 }
@@ -134,6 +134,8 @@ impl ParamsFile {
     }
 
     pub fn parse(text: &str, path: &Path) -> Result<Self, ParamsError> {
+        // Editors on Windows write a byte-order mark; it is not part of the JSON.
+        let text = text.strip_prefix('\u{feff}').unwrap_or(text);
         // Check the header first so a future version gets a version message, not a shape one.
         let v: serde_json::Value = serde_json::from_str(text).map_err(|e| ParamsError::Json { path: path.into(), msg: e.to_string() })?;
         match v.get("format").and_then(|f| f.as_str()) {
@@ -141,9 +143,12 @@ impl ParamsFile {
             Some(other) => return Err(ParamsError::Format { path: path.into(), got: other.into() }),
             None => return Err(ParamsError::Json { path: path.into(), msg: "missing string field 'format'".into() }),
         }
-        match v.get("version").and_then(|f| f.as_u64()) {
-            Some(x) if x == VERSION as u64 => {}
-            Some(x) => return Err(ParamsError::Version { path: path.into(), got: x as u32 }),
+        match v.get("version") {
+            Some(x) if x.as_u64() == Some(VERSION as u64) => {}
+            Some(x) if x.is_u64() || x.is_i64() => return Err(ParamsError::Version { path: path.into(), got: x.to_string() }),
+            Some(x) => {
+                return Err(ParamsError::Json { path: path.into(), msg: format!("field 'version' is {x}, expected the integer {VERSION}") })
+            }
             None => return Err(ParamsError::Json { path: path.into(), msg: "missing integer field 'version'".into() }),
         }
         serde_json::from_value(v).map_err(|e| ParamsError::Json { path: path.into(), msg: e.to_string() })
@@ -152,6 +157,12 @@ impl ParamsFile {
     pub fn load(path: &Path) -> Result<Self, ParamsError> {
         let text = std::fs::read_to_string(path).map_err(|source| ParamsError::Io { path: path.into(), source })?;
         Self::parse(&text, path)
+    }
+
+    /// A 64-bit FNV-1a hash of the file's canonical text: which damper a run used, and whether a
+    /// saved state belongs to it.
+    pub fn fingerprint(&self) -> u64 {
+        self.to_json().bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ b as u64).wrapping_mul(0x0100_0000_01b3))
     }
 
     /// The file's text, as written by the trainer (pretty JSON, floats round-trip exactly).
@@ -265,6 +276,16 @@ mod tests {
         v["local_models"][0]["weights"] = serde_json::json!([1.0, 2.0]);
         let e = ParamsFile::parse(&v.to_string(), p).unwrap().to_damper(p).unwrap_err().to_string();
         assert!(e.contains("bad.json") && e.contains("weights has 2 values, expected 3"), "{e}");
+
+        let mut v = serde_json::to_value(sample()).unwrap();
+        v["version"] = serde_json::json!(4_294_967_297u64);
+        let e = ParamsFile::parse(&v.to_string(), p).unwrap_err().to_string();
+        assert!(e.contains("version 4294967297 is not supported"), "{e}");
+        v["version"] = "1".into();
+        let e = ParamsFile::parse(&v.to_string(), p).unwrap_err().to_string();
+        assert!(e.contains("field 'version' is \"1\", expected the integer 1"), "{e}");
+        let with_bom = format!("\u{feff}{}", sample().to_json());
+        assert_eq!(ParamsFile::parse(&with_bom, p).unwrap(), sample());
 
         let e = ParamsFile::parse("{\"format\": \"loli-damper\", \"vers", p).unwrap_err().to_string();
         assert!(e.contains("not a valid LOLI parameter file"), "{e}");
