@@ -275,7 +275,7 @@ fn a_corrupted_state_is_refused_with_the_reason() {
         let mut buf = vec![0 as fmi2Byte; size];
         fmi2SerializeFMUstate(c, st, buf.as_mut_ptr(), size);
         let bytes: Vec<u8> = buf.iter().map(|b| *b as u8).collect();
-        let mut v: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
+        let v: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
         let mut st2: fmi2FMUstate = std::ptr::null_mut();
         let mut refused = |edit: &dyn Fn(&mut serde_json::Value), why: &str| {
             let mut w = v.clone();
