@@ -154,9 +154,9 @@ pub unsafe extern "C" fn fmi2Instantiate(
         if fmuType != fmi2Type_fmi2CoSimulation {
             return Err("fmi2Instantiate: this FMU supports co-simulation only (fmuType must be fmi2CoSimulation)".into());
         }
-        let guid = unsafe { cstr(fmuGUID) }.ok_or("fmi2Instantiate: fmuGUID is NULL")?;
-        let loc =
-            unsafe { cstr(fmuResourceLocation) }.ok_or("fmi2Instantiate: fmuResourceLocation is NULL; the FMU needs its resources")?;
+        let guid = unsafe { text(fmuGUID) }.map_err(|why| format!("fmi2Instantiate: fmuGUID {why}"))?;
+        let loc = unsafe { text(fmuResourceLocation) }
+            .map_err(|why| format!("fmi2Instantiate: fmuResourceLocation {why}; the FMU needs its resources"))?;
         let resources: PathBuf = if loc.starts_with("file:") {
             uri_to_path(loc).ok_or_else(|| format!("fmi2Instantiate: cannot use the resource location '{loc}' (expected a file: URI)"))?
         } else {

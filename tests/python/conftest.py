@@ -78,6 +78,17 @@ def slave(fmu_path, capture=None, name="instance"):
     return fmu, vrs
 
 
+def step(fmu, t, h):
+    """fmi2DoStep's status (fmpy raises on anything worse than a warning)."""
+    from fmpy.fmi1 import FMICallException
+
+    try:
+        fmu.doStep(t, h)
+        return 0
+    except FMICallException as e:
+        return e.status
+
+
 def simulate_logged(fmu_path, log, **kwargs):
     """simulate_fmu with a capturing logger that stays valid (see `slave`)."""
     from fmpy import simulate_fmu

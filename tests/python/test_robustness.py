@@ -1,0 +1,358 @@
+"""A hostile user or a careless master: each case ends in a correct result or a clear error, never a
+hang or a quiet wrong number. Cases that could hang or crash run in a subprocess with a timeout."""
+import ctypes
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import extract, read_model_description, simulate_fmu
+from fmpy.fmi1 import FMICallException
+
+from conftest import LogCapture, simulate_logged, slave, step
+from loli_ref import linear_damper_file
+
+HERE = Path(__file__).resolve().parent
+
+# Runs one quarter-car scenario in a fresh process and prints what happened, as JSON.
+WORKER = r"""
+import json, sys
+sys.path.insert(0, sys.argv[1])
+from conftest import LogCapture, slave
+fmu_path, spec = sys.argv[2], json.loads(sys.argv[3])
+from conftest import step
+log = LogCapture()
+fmu, vr = slave(fmu_path, log)
+out = {"statuses": [], "values": {}}
+try:
+    fmu.setupExperiment(startTime=spec.get("start", 0.0))
+    for name, v in spec.get("ints", {}).items():
+        fmu.setInteger([vr[name]], [v])
+    for name, v in spec.get("reals", {}).items():
+        fmu.setReal([vr[name]], [v])
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    t = spec.get("start", 0.0)
+    for h in spec["steps"]:
+        s = step(fmu, t, h)
+        out["statuses"].append(s)
+        if s != 0:
+            break
+        t += h
+    if not out["statuses"] or out["statuses"][-1] == 0:
+        out["values"] = dict(zip(["z1", "z2", "F_d"], fmu.getReal([vr["z1"], vr["z2"], vr["F_d"]])))
+except Exception as e:
+    out["exception"] = str(e)
+out["log"] = log.text()
+print(json.dumps(out))
+"""
+
+
+def scenario(fmu_path, spec, timeout=60):
+    r = subprocess.run([sys.executable, "-c", WORKER, str(HERE), fmu_path, json.dumps(spec)], capture_output=True,
+                       text=True, timeout=timeout)
+    assert r.returncode == 0, r.stderr
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+# --- doStep never runs away -------------------------------------------------------------------
+
+@pytest.mark.parametrize("step", [1e-300, 1e-9])
+def test_a_tiny_fixed_step_is_refused_within_the_work_budget(fmus, step):
+    out = scenario(fmus["quarter_car"], {"ints": {"integrator": 1}, "reals": {"internal_step": step}, "steps": [0.01]})
+    assert out["statuses"] == [3], out
+    assert "max_stages" in out["log"] and "stage evaluations" in out["log"], out["log"]
+
+
+def test_a_huge_communication_step_is_discarded_within_the_work_budget(fmus):
+    out = scenario(fmus["quarter_car"], {"ints": {"max_stages": 100000}, "steps": [1e6]})
+    assert out["statuses"] == [3] and "max_stages = 100000" in out["log"], out
+
+
+def test_a_fixed_step_beyond_the_stability_limit_is_refused_with_the_limit(fmus):
+    out = scenario(fmus["quarter_car"], {"ints": {"integrator": 1}, "reals": {"internal_step": 0.05}, "steps": [0.05] * 5})
+    assert "exception" in out and "stability limit" in out["log"], out
+    limit = float(out["log"].split("stability limit ")[1].split(" s")[0])
+    assert 1e-3 < limit < 0.05
+
+
+def test_a_coarse_first_step_is_harmless_in_the_adaptive_mode(fmus):
+    out = scenario(fmus["quarter_car"], {"reals": {"internal_step": 0.05}, "steps": [0.05] * 40})
+    assert set(out["statuses"]) == {0}, out
+    assert abs(out["values"]["z1"]) < 0.02 and abs(out["values"]["z2"]) < 0.02, out
+
+
+# --- well-posedness is proven ----------------------------------------------------------------
+
+def narrow_damper(path):
+    """Three local models; one has a = width 0.002 of the box, centred between the lines of any
+    41-point grid: its blend derivative makes 1 + mu*dF/da negative in a thin band."""
+    d = {
+        "format": "loli-damper", "version": 1,
+        "inputs": [{"name": "v", "unit": "m/s", "lo": -1.0, "hi": 1.0}, {"name": "a", "unit": "m/s2", "lo": -50.0, "hi": 50.0}],
+        "output": {"name": "F", "unit": "N"}, "k_sigma": 1 / 3,
+        "local_models": [
+            {"centre": [0.25, 0.5], "sigma": [0.5 / 3, 1 / 3], "weights": [100.0, 800.0, -2.0]},
+            {"centre": [0.7625, 0.3125], "sigma": [0.5 / 3, 0.002], "weights": [-50.0, 300.0, -4.0]},
+            {"centre": [0.75, 0.8], "sigma": [0.5 / 3, 0.4 / 3], "weights": [30.0, 500.0, -5.0]},
+        ],
+    }
+    path.write_text(json.dumps(d))
+    return path
+
+
+def test_a_narrow_local_model_is_refused_with_the_point(fmus, tmp_path):
+    p = narrow_damper(tmp_path / "narrow.json")
+    log = LogCapture()
+    with pytest.raises(FMICallException):
+        simulate_logged(fmus["quarter_car"], log, stop_time=0.1, start_values={"parameterFile": str(p)})
+    text = log.text()
+    assert "ill-posed for m1 = 40 kg, m2 = 300 kg" in text and "v = " in text and "a = " in text, text
+    margin = float(text.split("falls to ")[1].split(" at")[0])
+    assert margin < 0
+
+
+def test_the_log_states_the_certified_bound(fmus):
+    log = LogCapture()
+    res = simulate_logged(fmus["quarter_car"], log, stop_time=0.2, output=["wellposedness_margin"])
+    text = log.text()
+    assert "well-posedness proven" in text, text
+    bound = float(text.split(">= ")[1].split(" ")[0])
+    assert 0.02 < bound <= res["wellposedness_margin"].min() + 1e-12
+
+
+# --- saved states, start time, parameters ----------------------------------------------------
+
+def test_an_infinite_energy_is_refused_and_the_state_still_round_trips(fmus):
+    log = LogCapture()
+    fmu, vr = slave(fmus["damper"], log)
+    fmu.setupExperiment(startTime=0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    fmu.setReal([vr["v"], vr["a"]], [1e200, 0.0])
+    assert step(fmu, 0.0, 0.01) == 3
+    assert "non-finite" in log.text()
+    fmu.reset()
+    fmu.setupExperiment(startTime=0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    fmu.setReal([vr["v"]], [0.3])
+    fmu.doStep(0.0, 0.01)
+    blob = fmu.serializeFMUstate(fmu.getFMUstate())
+    saved = json.loads(bytes(blob).decode().rstrip())
+    assert np.isfinite(saved["model"]["dyn"]["features"]["energy"])
+    fmu.setFMUstate(fmu.deSerializeFMUstate(blob))
+    assert np.isfinite(fmu.getReal([vr["energy"]])[0])
+    fmu.freeInstance()
+
+
+def test_start_time_survives_a_later_parameter_file(fmus, tmp_path):
+    # F = 50 + 100 N/s * time: at t = 5 s the force is 550 N whatever the order of set-up calls.
+    d = json.loads(linear_damper_file(tmp_path / "lin.json", 0.0, 0.0).read_text())
+    d["inputs"][1] = {"name": "time", "unit": "s", "lo": 0.0, "hi": 10.0}
+    d["local_models"][0]["weights"] = [50.0, 0.0, 1000.0]
+    p = tmp_path / "time.json"
+    p.write_text(json.dumps(d))
+    fmu, vr = slave(fmus["damper"])
+    fmu.setupExperiment(startTime=5.0)
+    fmu.setString([vr["parameterFile"]], [str(p)])
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    assert fmu.getReal([vr["F"]])[0] == pytest.approx(550.0, rel=1e-12)
+    fmu.freeInstance()
+
+
+@pytest.mark.parametrize("edit, expect", [
+    (lambda d: d["local_models"][0].__setitem__("sigma", [1e-200, 1 / 3]), "sigma[0] = 1e-200"),
+    (lambda d: d["inputs"][0].update(lo=-1e308, hi=1e308), "too wide to scale"),
+    (lambda d: d.__setitem__("version", 2 ** 32 + 1), "version 4294967297 is not supported"),
+    (lambda d: d.__setitem__("version", "1"), "field 'version' is \"1\", expected the integer 1"),
+])
+def test_unusable_parameter_files_are_refused_at_load_naming_the_field(fmus, tmp_path, edit, expect):
+    d = json.loads(linear_damper_file(tmp_path / "lin.json", 1500.0, -5.0).read_text())
+    edit(d)
+    p = tmp_path / "bad.json"
+    p.write_text(json.dumps(d))
+    log = LogCapture()
+    with pytest.raises(FMICallException):
+        simulate_logged(fmus["damper"], log, stop_time=0.1, start_values={"parameterFile": str(p)})
+    assert expect in log.text(), log.text()
+
+
+def test_a_byte_order_mark_is_accepted(fmus, tmp_path):
+    p = linear_damper_file(tmp_path / "lin.json", 1500.0, -5.0)
+    bom = tmp_path / "bom.json"
+    bom.write_bytes(b"\xef\xbb\xbf" + p.read_bytes())
+    sig = np.array([(0.0, 0.2, 0.0), (1.0, 0.2, 0.0)], dtype=[("time", float), ("v", float), ("a", float)])
+    res = simulate_fmu(fmus["damper"], input=sig, stop_time=0.1, start_values={"parameterFile": str(bom)}, output=["F"])
+    assert res["F"][-1] == pytest.approx(300.0, rel=1e-12)
+
+
+@pytest.mark.parametrize("road, values", [(3, {"road_class": 0}), (2, {"bump_length": 0.0})])
+def test_parameters_the_road_does_not_use_are_not_checked(fmus, road, values):
+    res = simulate_fmu(fmus["quarter_car"], stop_time=1.0, start_values={"road": road, **values}, output=["z2"])
+    assert np.all(np.isfinite(res["z2"])) and np.ptp(res["z2"]) > 0
+
+
+def test_a_repeated_communication_point_is_refused_late_in_a_run(fmus):
+    log = LogCapture()
+    fmu, vr = slave(fmus["quarter_car"], log)
+    fmu.setupExperiment(startTime=1000.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    assert step(fmu, 1000.0, 1e-6) == 0
+    assert step(fmu, 1000.0, 1e-6) == 3, "the same point again"
+    assert "currentCommunicationPoint = 1000" in log.text()
+    fmu.freeInstance()
+
+
+def test_a_nan_parameter_is_named(fmus):
+    log = LogCapture()
+    fmu, vr = slave(fmus["quarter_car"], log)
+    with pytest.raises(FMICallException):
+        fmu.setReal([vr["m1"]], [float("nan")])
+    assert "parameter m1 = NaN" in log.text(), log.text()
+    fmu.freeInstance()
+
+
+def test_a_far_box_warning_prints_a_short_number(fmus):
+    log = LogCapture()
+    fmu, vr = slave(fmus["damper"], log)
+    fmu.setupExperiment(startTime=0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    fmu.setReal([vr["v"]], [1e200])
+    fmu.getReal([vr["F"]])
+    w = [m for m in log.text().splitlines() if "outside the training box" in m]
+    assert w and "1e200" in w[0] and len(w[0]) < 300, w
+    fmu.freeInstance()
+
+
+def test_non_utf8_names_are_told_apart_from_null(fmus):
+    md = read_model_description(fmus["damper"])
+    d = extract(fmus["damper"])
+    lib = ctypes.CDLL(str(Path(d) / "binaries" / "linux64" / "damper.so"))
+    messages = []
+    LOGGER = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_char_p)
+
+    @LOGGER
+    def logger(env, name, status, category, message):
+        messages.append(message.decode(errors="replace"))
+
+    class Callbacks(ctypes.Structure):
+        _fields_ = [("logger", LOGGER), ("allocateMemory", ctypes.c_void_p), ("freeMemory", ctypes.c_void_p),
+                    ("stepFinished", ctypes.c_void_p), ("componentEnvironment", ctypes.c_void_p)]
+
+    cb = Callbacks(logger, None, None, None, None)
+    lib.fmi2Instantiate.restype = ctypes.c_void_p
+    lib.fmi2Instantiate.argtypes = [ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_char_p,
+                                    ctypes.POINTER(Callbacks), ctypes.c_int, ctypes.c_int]
+    uri = (Path(d) / "resources").as_uri().encode()
+    assert lib.fmi2Instantiate(b"\xff\xfe", 1, md.guid.encode(), uri, ctypes.byref(cb), 0, 0) is None
+    assert lib.fmi2Instantiate(b"ok", 1, md.guid.encode(), b"file:///\xff", ctypes.byref(cb), 0, 0) is None
+    assert "instanceName is not valid UTF-8" in messages[0], messages
+    assert "fmuResourceLocation is not valid UTF-8" in messages[1], messages
+
+
+# --- the CLI ---------------------------------------------------------------------------------
+
+def run(loli, *args):
+    return subprocess.run([loli, *args], capture_output=True, text=True, timeout=120)
+
+
+@pytest.fixture(scope="module")
+def rig_csv(loli, tmp_path_factory):
+    p = tmp_path_factory.mktemp("rig") / "rig.csv"
+    assert run(loli, "rig", "--excitation", "random", "--duration", "5", "-o", str(p)).returncode == 0
+    return p
+
+
+def test_the_cli_refuses_what_it_cannot_stand_behind(loli, rig_csv, tmp_path):
+    out = str(tmp_path / "p.json")
+    cases = [
+        (["train", "--data", str(rig_csv), "--inputs", "a", "-o", out], "must include the velocity 'v'"),
+        (["train", "--data", str(rig_csv), "--termination", "validation", "-o", out], "needs a validation record"),
+        (["train", "--data", str(rig_csv), "-o", str(rig_csv)], "it would be overwritten"),
+        (["rig", "--fs", "1e9", "-o", str(tmp_path / "x.csv")], "samples; at most"),
+        (["rig", "--excitation", "random", "--duration", "1e12", "-o", str(tmp_path / "x.csv")], "samples; at most"),
+        (["rig", "--v-rms", "nan", "-o", str(tmp_path / "x.csv")], "--v-rms NaN must be a finite number"),
+        (["train", "--data", str(rig_csv), "--k-sigma", "inf", "-o", out], "--k-sigma inf must be a finite number"),
+    ]
+    for args, expect in cases:
+        r = run(loli, *args)
+        assert r.returncode == 1 and expect in r.stderr, (args, r.stderr)
+    assert not Path(out).exists() and not (tmp_path / "x.csv").exists()
+    assert rig_csv.read_text().startswith("time_s,length_m,force_N")
+
+
+def test_a_motionless_record_is_refused(loli, tmp_path):
+    t = np.arange(2000) / 1000.0
+    p = tmp_path / "still.csv"
+    np.savetxt(p, np.column_stack([t, np.full_like(t, 0.05), np.sin(t)]), delimiter=",", header="time_s,length_m,force_N",
+               comments="")
+    r = run(loli, "train", "--data", str(p), "-o", str(tmp_path / "p.json"))
+    assert r.returncode == 1 and "did not move" in r.stderr, r.stderr
+
+
+# --- a bounded fuzz of the quarter car -------------------------------------------------------
+
+FUZZ = r"""
+import json, sys, math, random
+sys.path.insert(0, sys.argv[1])
+from conftest import LogCapture, slave, step
+rng = random.Random(int(sys.argv[3]))
+fmu_path = sys.argv[2]
+report = []
+for case in range(int(sys.argv[4])):
+    log = LogCapture()
+    fmu, vr = slave(fmu_path, log, name=f"fuzz{case}")
+    spec = {
+        "m1": 10 ** rng.uniform(-1, 3), "m2": 10 ** rng.uniform(0, 3.5), "internal_step": 10 ** rng.uniform(-12, 0),
+        "road_frequency": rng.choice([0.0, 2.0, 10 ** rng.uniform(-2, 3)]), "road_amplitude": rng.choice([0.0, 0.005, 10 ** rng.uniform(-6, 0)]),
+        "integrator": rng.choice([0, 1]), "road": rng.choice([0, 1, 2, 3]), "max_stages": rng.choice([7, 1000, 200000]),
+        "rtol": 10 ** rng.uniform(-12, -2),
+    }
+    steps = [10 ** rng.uniform(-7, 2) for _ in range(rng.randint(1, 6))]
+    outcome = {"spec": spec, "steps": steps, "statuses": []}
+    try:
+        fmu.setupExperiment(startTime=0.0)
+        fmu.setInteger([vr["integrator"], vr["road"], vr["max_stages"]], [spec["integrator"], spec["road"], spec["max_stages"]])
+        fmu.setReal([vr[k] for k in ["m1", "m2", "internal_step", "road_frequency", "road_amplitude", "rtol"]],
+                    [spec[k] for k in ["m1", "m2", "internal_step", "road_frequency", "road_amplitude", "rtol"]])
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        t = 0.0
+        for h in steps:
+            s = step(fmu, t, h)
+            outcome["statuses"].append(s)
+            if s != 0:
+                break
+            t += h
+            vals = fmu.getReal([vr["z1"], vr["z2"], vr["F_d"], vr["wellposedness_margin"]])
+            if not all(math.isfinite(v) for v in vals):
+                outcome["nonfinite_ok"] = vals
+            if vals[3] <= 0:
+                outcome["bad_margin"] = vals[3]
+    except Exception as e:
+        outcome["exception"] = str(e)
+    outcome["logged"] = bool(log.messages)
+    fmu.freeInstance()
+    report.append(outcome)
+print(json.dumps(report))
+"""
+
+
+def test_a_bounded_fuzz_ends_every_case_in_a_result_or_a_logged_error(fmus):
+    r = subprocess.run([sys.executable, "-c", FUZZ, str(HERE), fmus["quarter_car"], "7", "120"], capture_output=True,
+                       text=True, timeout=110)
+    assert r.returncode == 0, r.stderr[-2000:]
+    report = json.loads(r.stdout.strip().splitlines()[-1])
+    assert len(report) == 120
+    for c in report:
+        assert "nonfinite_ok" not in c and "bad_margin" not in c, c
+        failed = "exception" in c or any(s != 0 for s in c["statuses"])
+        assert not failed or c["logged"], f"a failure without a message: {c}"
+    ok = sum(1 for c in report if "exception" not in c and all(s == 0 for s in c["statuses"]))
+    assert 10 < ok < 120, ok  # both paths are exercised
