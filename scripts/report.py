@@ -70,8 +70,32 @@ def main():
                      f"by the medians, {nb['min_seconds'] / be['training_min_seconds_50k']:.1f}× by the fastest runs (which the machine's other load disturbs least).")
         q = be.get("quarter_car")
         if q:
-            L += ["", f"Quarter car ({q['local_models']}-model damper): {q['internal_steps_per_second']:.3g} Newton-solved internal steps per second "
-                  f"(4 RK4 stages each), Newton iterations per solve mean {q['newton_mean']:.2f}, max {q['newton_max']}."]
+            L += ["", f"Quarter car through the FMI layer ({q['local_models']}-model damper, adaptive integrator, 1 ms communication "
+                  f"steps): {q['internal_steps_per_second']:.3g} internal steps per second, Newton iterations per solve mean "
+                  f"{q['newton_mean']:.2f}, max {q['newton_max']}."]
+        f = be.get("integrators")
+        if f:
+            L += ["", f"### Quarter-car integrators ({f['simulated_seconds']:g} s, {f['communication_step'] * 1e3:g} ms communication steps; "
+                  "z1 error against fixed RK4 at 1e-5 s)", "",
+                  "| road | integrator | z1 error (rel.) | internal steps | seconds | real-time factor | steps/s | energy balance |",
+                  "|---|---|---|---|---|---|---|---|"]
+            for r in f["rows"]:
+                L.append(f"| {r['road_frequency']:g} Hz | {r['mode']} | {r['z1_error']:.1e} | {r['internal_steps']} | {r['seconds']:.4f} | "
+                         f"{r['real_time_factor']:.0f} | {r['internal_steps_per_second']:.3g} | {r['energy_balance']:.1e} |")
+            for hz in sorted({r["road_frequency"] for r in f["rows"]}):
+                fx = [r for r in f["rows"] if r["road_frequency"] == hz and r["mode"].startswith("fixed")][0]
+                ad = [r for r in f["rows"] if r["road_frequency"] == hz and r["mode"].startswith("adaptive")][0]
+                L.append(f"\n{hz:g} Hz: the adaptive default is **{fx['seconds'] / ad['seconds']:.1f}×** faster than fixed RK4 at 1e-4 s, "
+                         f"with z1 within {ad['z1_error']:.1e} of the reference.")
+            L += ["", f"One damper evaluation with its gradient takes {f['eval_seconds'] * 1e9:.0f} ns, so fixed RK4 (4 stages × 2 Newton "
+                  f"evaluations) is bounded by {f['fixed_eval_bound_steps_per_second']:.3g} steps/s; a feature that remembers 2 s "
+                  f"(`v:delay(2s)`) changes the run time by ×{f['delay_feature_time_ratio']:.2f}."]
+        c = be.get("certify")
+        if c:
+            L += ["", "### Well-posedness proof against the number of local models (synthetic LOLIMOT-like dampers, 40 kg / 300 kg)", "",
+                  "| local models | seconds | boxes | certified bound of 1 + μ·∂F/∂a |", "|---|---|---|---|"]
+            for r in c:
+                L.append(f"| {r['models']} | {r['seconds']:.4f} | {r['boxes']} | {r['bound']:.4f} |")
         L.append("")
     text = "\n".join(L) + "\n"
     tmp = out / ".report.md.tmp"

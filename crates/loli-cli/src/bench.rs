@@ -10,7 +10,7 @@ use loli_fmu::registry;
 use loli_model::features::{Base, Feature};
 use loli_model::model::{LocalModel, LoliModel};
 use loli_model::params::{Damper, ParamsError};
-use loli_model::quarter_car::{QcError, QuarterCar, CERTIFY_BUDGET, MIN_MARGIN};
+use loli_model::quarter_car::{Integrator, QcError, QcParams, QuarterCar, CERTIFY_BUDGET, EDAMP, MIN_MARGIN, WROAD, Z1, Z2};
 use loli_model::wellposed;
 use lolimot::{Dataset, LolimotParams};
 use serde::Serialize;
@@ -115,6 +115,125 @@ pub fn certify_times(sizes: &[usize]) -> Vec<CertifyRow> {
         .collect()
 }
 
+/// One integrator setting on one road, against a reference run with a tiny fixed step.
+#[derive(Debug, Clone, Serialize)]
+pub struct IntegratorRow {
+    pub road_frequency: f64,
+    pub mode: String,
+    /// max |z1 − z1_ref| / max |z1_ref| over the run
+    pub z1_error: f64,
+    pub internal_steps: u64,
+    pub seconds: f64,
+    /// simulated seconds per wall-clock second
+    pub real_time_factor: f64,
+    pub internal_steps_per_second: f64,
+    /// relative closure of W_road = ΔE_stored + E_damper − F_d0·Δl
+    pub energy_balance: f64,
+}
+
+/// The quarter car's integrators: accuracy, speed, and the fixed mode against its evaluation bound.
+#[derive(Debug, Clone, Serialize)]
+pub struct IntegratorFigures {
+    pub communication_step: f64,
+    pub simulated_seconds: f64,
+    pub rows: Vec<IntegratorRow>,
+    /// one damper evaluation with its gradient [s]
+    pub eval_seconds: f64,
+    /// 1 / (4 stages × 2 Newton evaluations × eval_seconds): what fixed RK4 could reach at best
+    pub fixed_eval_bound_steps_per_second: f64,
+    /// a 2 s-delay feature against none, same run: the time ratio
+    pub delay_feature_time_ratio: f64,
+}
+
+fn timed_run(p: QcParams, d: &Damper, secs: f64, h: f64) -> Result<(Vec<f64>, f64, f64, u64), QcError> {
+    let mut qc = QuarterCar::new(p, d.clone())?;
+    let n = (secs / h).round() as usize;
+    let mut z = Vec::with_capacity(n);
+    let t0 = Instant::now();
+    for _ in 0..n {
+        qc.advance(h)?;
+        z.push(qc.state.y[Z1]);
+    }
+    let el = t0.elapsed().as_secs_f64();
+    let s = &qc.state;
+    let w = s.y[WROAD];
+    let bal = (w - qc.stored_energy() - (s.y[EDAMP] - qc.f_d0() * (s.y[Z2] - s.y[Z1]))) / w;
+    Ok((z, el, bal, s.total_steps))
+}
+
+/// Fixed RK4 at 1e-4 s (the former default) and the adaptive default, for the seed's 2 Hz and
+/// 5 Hz roads, against fixed RK4 at 1e-5 s; 1 ms communication steps as a master takes them.
+pub fn integrator_figures(resources: &Path, secs: f64) -> Result<IntegratorFigures, BenchError> {
+    let d = Damper::load(&resources.join(DEFAULT_PARAMS))?;
+    let h = 1e-3;
+    let mut rows = Vec::new();
+    for f in [2.0, 5.0] {
+        let base = QcParams { road_frequency: f, ..Default::default() };
+        let fixed = |step: f64| QcParams { integrator: Integrator::FixedRk4, internal_step: step, ..base.clone() };
+        let (zr, ..) = timed_run(fixed(1e-5), &d, secs, h)?;
+        let scale = zr.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        for (mode, p) in [("fixed RK4, 1e-4 s".to_string(), fixed(1e-4)), ("adaptive DOPRI5, rtol 1e-6".to_string(), base.clone())] {
+            let (z, el, bal, n) = timed_run(p, &d, secs, h)?;
+            let err = z.iter().zip(&zr).fold(0.0f64, |m, (a, b)| m.max((a - b).abs())) / scale;
+            rows.push(IntegratorRow {
+                road_frequency: f,
+                mode,
+                z1_error: err,
+                internal_steps: n,
+                seconds: el,
+                real_time_factor: secs / el,
+                internal_steps_per_second: n as f64 / el,
+                energy_balance: bal,
+            });
+        }
+    }
+    // One evaluation with its gradient, at points spread over the box.
+    let pts: Vec<[f64; 2]> = (0..1000)
+        .map(|k| {
+            let s = k as f64 / 1000.0;
+            let m = &d.model;
+            [m.lo()[0] + (m.hi()[0] - m.lo()[0]) * s, m.lo()[1] + (m.hi()[1] - m.lo()[1]) * (1.0 - s)]
+        })
+        .collect();
+    let mut g = [0.0; 2];
+    let reps = 200;
+    let t0 = Instant::now();
+    let mut acc = 0.0;
+    for _ in 0..reps {
+        for x in &pts {
+            acc += d.model.eval_grad(x, &mut g);
+        }
+    }
+    std::hint::black_box(acc);
+    let eval = t0.elapsed().as_secs_f64() / (reps * pts.len()) as f64;
+    // The same run with a feature that remembers 2 s: its history must not slow a stage.
+    let delayed = with_delay_feature(&d);
+    let p = QcParams { integrator: Integrator::FixedRk4, ..Default::default() };
+    let (_, plain, ..) = timed_run(p.clone(), &d, 2.0 * secs.max(1.0), h)?;
+    let (_, with_delay, ..) = timed_run(p, &delayed, 2.0 * secs.max(1.0), h)?;
+    Ok(IntegratorFigures {
+        communication_step: h,
+        simulated_seconds: secs,
+        rows,
+        eval_seconds: eval,
+        fixed_eval_bound_steps_per_second: 1.0 / (8.0 * eval),
+        delay_feature_time_ratio: with_delay / plain,
+    })
+}
+
+/// The damper with a third input `v:delay(2s)` whose weight is zero: the same force, a 2 s history.
+fn with_delay_feature(d: &Damper) -> Damper {
+    let mut file = d.file.clone();
+    let v = file.inputs[0].clone();
+    file.inputs.push(loli_model::params::InputSpec { name: "v:delay(2s)".into(), ..v });
+    for m in &mut file.local_models {
+        m.centre.push(0.5);
+        m.sigma.push(1.0);
+        m.weights.push(0.0);
+    }
+    file.to_damper(Path::new("delay")).expect("a valid damper")
+}
+
 /// The figures of `loli bench` (the JSON the report reads).
 #[derive(Debug, Clone, Serialize)]
 pub struct BenchOutcome {
@@ -126,6 +245,7 @@ pub struct BenchOutcome {
     pub quarter_car: Option<QuarterCarTiming>,
     /// the well-posedness proof on synthetic dampers of growing size
     pub certify: Vec<CertifyRow>,
+    pub integrators: Option<IntegratorFigures>,
     #[serde(skip)]
     pub quarter_car_error: Option<String>,
 }
@@ -203,7 +323,8 @@ pub fn scaling_exponent(points: &[(f64, f64)]) -> f64 {
     sxy / sxx
 }
 
-/// Quarter car through the FMI instance, `seconds` of the default road.
+/// Quarter car through the FMI instance (the default, adaptive integrator, 1 ms communication
+/// steps), `seconds` of the default road.
 pub fn time_quarter_car(resources: &Path, seconds: f64) -> Result<QuarterCarTiming, BenchError> {
     let model = QuarterCarFmu::new(resources)?;
     let mut inst = Instance::new(
@@ -230,7 +351,9 @@ pub fn time_quarter_car(resources: &Path, seconds: f64) -> Result<QuarterCarTimi
     let el = t0.elapsed().as_secs_f64();
     let mut mean = [0.0];
     inst.get_real(&[registry::quarter_car::real::NEWTON_ITERATIONS_MEAN], &mut mean);
-    let internal = seconds / 1e-4; // default internal step
+    let mut steps = [0];
+    inst.get_integer(&[registry::quarter_car::integer::INTERNAL_STEPS], &mut steps);
+    let internal = steps[0] as f64;
     let damper = Damper::load(&resources.join(DEFAULT_PARAMS))?;
     let local_models = damper.model.n_models();
     let mut qc = QuarterCar::new(Default::default(), damper)?;
@@ -269,6 +392,7 @@ pub fn run(quick: bool, resources: &Path) -> BenchOutcome {
         scaling_exponent: scaling_exponent(&points),
         threads: rayon::current_num_threads(),
         certify: certify_times(if quick { &[21, 100, 1000, 10_000] } else { &[21, 100, 1000, 10_000, 100_000] }),
+        integrators: integrator_figures(resources, if quick { 2.0 } else { 5.0 }).ok(),
         quarter_car_error: qc.as_ref().err().map(|e| e.to_string()),
         quarter_car: qc.ok(),
     }

@@ -395,13 +395,27 @@ fn cmd_bench(a: BenchArgs) -> Result<()> {
     println!("  time ∝ N^{:.2} (least squares over all sizes)", o.scaling_exponent);
     match (&o.quarter_car, &o.quarter_car_error) {
         (Some(q), _) => println!(
-            "quarter car ({}-model damper): {:.3e} Newton-solved internal steps/s (each 4 RK4 stages), Newton iterations mean {:.2}, max {}",
+            "quarter car ({}-model damper, through the FMI layer): {:.3e} internal steps/s (adaptive, 1 ms communication steps), Newton iterations mean {:.2}, max {}",
             q.local_models, q.internal_steps_per_second, q.newton_mean, q.newton_max
         ),
         (None, e) => println!("quarter car: {}", e.as_deref().unwrap_or("not timed")),
     }
     for c in &o.certify {
         println!("well-posedness proof, {:>6} models: {:.4} s, {} boxes, certified bound {:.4}", c.models, c.seconds, c.boxes, c.bound);
+    }
+    if let Some(f) = &o.integrators {
+        for r in &f.rows {
+            println!(
+                "quarter car {} Hz, {}: z1 error {:.1e}, {} steps, {:.4} s, real-time factor {:.0}, energy balance {:.1e}",
+                r.road_frequency, r.mode, r.z1_error, r.internal_steps, r.seconds, r.real_time_factor, r.energy_balance
+            );
+        }
+        println!(
+            "damper evaluation {:.0} ns -> fixed-RK4 bound {:.2e} steps/s; a 2 s delay feature costs x{:.2}",
+            f.eval_seconds * 1e9,
+            f.fixed_eval_bound_steps_per_second,
+            f.delay_feature_time_ratio
+        );
     }
     if let Some(p) = a.json {
         write_json(&p, &o)?;
