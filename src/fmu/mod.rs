@@ -104,8 +104,14 @@ pub fn load_damper(resources: &Path, parameter_file: &str) -> Result<(Damper, Pa
     Damper::load(&path).map(|d| (d, path))
 }
 
-/// `file:///a%20b/c/`, `file:/a/c`, `file://localhost/a` → `/a b/c`, `/a/c`, `/a`.
+/// `file:///a%20b/c/`, `file:/a/c`, `file://localhost/a` → `/a b/c`, `/a/c`, `/a`; on Windows
+/// `file:///C:/x` (and `file:/C:/x`, `file://localhost/C:/x`, `C%3A`) → `C:/x`.
 pub fn uri_to_path(uri: &str) -> Option<PathBuf> {
+    uri_to_path_for(uri, cfg!(windows))
+}
+
+/// [`uri_to_path`] for Windows paths (`windows`) or POSIX ones, testable on either.
+pub fn uri_to_path_for(uri: &str, windows: bool) -> Option<PathBuf> {
     let rest = uri.strip_prefix("file:")?;
     let rest = if let Some(r) = rest.strip_prefix("//") {
         // authority: empty or localhost
@@ -135,7 +141,15 @@ pub fn uri_to_path(uri: &str) -> Option<PathBuf> {
         }
     }
     let s = String::from_utf8(out).ok()?;
-    let trimmed = if s.len() > 1 { s.trim_end_matches('/') } else { &s };
+    // A drive letter: the URI's path is `/C:/…`, the file system's `C:/…`.
+    let b = s.as_bytes();
+    let s = if windows && b.len() >= 3 && b[0] == b'/' && b[1].is_ascii_alphabetic() && (b[2] == b':' || b[2] == b'|') {
+        format!("{}:{}", &s[1..2], &s[3..])
+    } else {
+        s
+    };
+    let keep = if windows { 3 } else { 1 }; // `/` and `C:/` stay as they are
+    let trimmed = if s.len() > keep { s.trim_end_matches('/') } else { &s };
     Some(PathBuf::from(trimmed))
 }
 
@@ -214,6 +228,18 @@ mod tests {
         ] {
             assert_eq!(uri_to_path(uri).unwrap(), PathBuf::from(path), "{uri}");
         }
+        for (uri, path) in [
+            ("file:///C:/fmu/resources", "C:/fmu/resources"),
+            ("file:/C:/fmu/resources/", "C:/fmu/resources"),
+            ("file://localhost/c:/my%20fmu", "c:/my fmu"),
+            ("file:///C%3A/fmu", "C:/fmu"),
+            ("file:///D|/fmu", "D:/fmu"),
+            ("file:///Z:/", "Z:/"),
+        ] {
+            assert_eq!(uri_to_path_for(uri, true).unwrap(), PathBuf::from(path), "{uri}");
+        }
+        // On POSIX a leading drive-like segment is an ordinary directory name.
+        assert_eq!(uri_to_path_for("file:///C:/x", false).unwrap(), PathBuf::from("/C:/x"));
         assert!(uri_to_path("http://x/y").is_none());
         assert!(uri_to_path("file://remote/y").is_none());
         assert!(uri_to_path("file:///bad%zz").is_none());

@@ -229,6 +229,9 @@ pub struct QcState {
     /// steepest ∂F/∂l̇ met so far (fixed mode checks its stability limit against it)
     #[serde(default)]
     pub max_df_dv: f64,
+    /// d l̈/dt over the last step: Newton's predictor
+    #[serde(default)]
+    pub x_rate: f64,
 }
 
 /// A trial step: the new state, its error estimate (relative to the tolerance; 0 for a fixed
@@ -414,6 +417,7 @@ impl QuarterCar {
                 h_next: 0.0,
                 total_steps: 0,
                 max_df_dv: 0.0,
+                x_rate: 0.0,
             },
         };
         qc.certificate = qc.check_well_posed()?;
@@ -544,7 +548,6 @@ impl QuarterCar {
         };
         let mut k = [[0.0; 6]; 7];
         let mut stages = [AccSolution::default(); 7];
-        let mut x0 = st.x_prev;
         for s in 0..c.len() {
             let mut ys = y;
             for (r, w) in a[s].iter().enumerate() {
@@ -552,10 +555,12 @@ impl QuarterCar {
                     ys[i] += h * w * k[r][i];
                 }
             }
+            // Newton starts from l̈ extrapolated along its last rate of change: on long steps
+            // that saves an iteration a stage.
+            let x0 = st.x_prev + st.x_rate * c[s] * h;
             let (ks, sol) = self.rhs(t + c[s] * h, &ys, st, x0)?;
             k[s] = ks;
             stages[s] = sol;
-            x0 = sol.l_ddot;
         }
         let mut yn = y;
         for (r, w) in b.iter().enumerate() {
@@ -594,6 +599,7 @@ impl QuarterCar {
         s.y = tr.yn;
         let stages = &tr.stages[..tr.n];
         s.x_prev = stages[tr.n - 1].l_ddot;
+        s.x_rate = (stages[tr.n - 1].l_ddot - stages[0].l_ddot) / tr.h;
         s.min_margin = stages.iter().fold(s.min_margin, |m, st| m.min(st.margin));
         s.last_iterations = stages.iter().map(|st| st.iterations).max().unwrap_or(0);
         s.max_iterations = s.max_iterations.max(s.last_iterations);
