@@ -444,4 +444,27 @@ mod tests {
         // Within a tenth of the way to the threshold, as the refinement promises.
         assert!(c.bound >= c.worst - 0.1 * (c.worst - 0.02) - 1e-3 * (1.0 + c.worst.abs()) - 1e-12, "{c:?}");
     }
+
+    #[test]
+    fn a_long_delay_feature_with_zero_weight_changes_nothing() {
+        // The same quarter car with and without a 2 s history: the trajectories agree to rounding
+        // (the extra validity factor is common to all models); the history is carried, never
+        // copied into a stage, and the benchmark times it.
+        let res = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../resources");
+        let d = Damper::load(&res.join(DEFAULT_PARAMS)).unwrap();
+        let delayed = super::with_delay_feature(&d);
+        assert_eq!(delayed.features.last().unwrap().to_string(), "v:delay(2000ms)");
+        for integrator in [Integrator::Adaptive, Integrator::FixedRk4] {
+            let p = QcParams { integrator, ..Default::default() };
+            let mut a = QuarterCar::new(p.clone(), d.clone()).unwrap();
+            let mut b = QuarterCar::new(p, delayed.clone()).unwrap();
+            for _ in 0..300 {
+                a.advance(1e-3).unwrap();
+                b.advance(1e-3).unwrap();
+            }
+            for (x, y) in a.state.y.iter().zip(&b.state.y) {
+                assert!((x - y).abs() <= 1e-12 * x.abs().max(1e-9), "{integrator:?}: {:?} vs {:?}", a.state.y, b.state.y);
+            }
+        }
+    }
 }
