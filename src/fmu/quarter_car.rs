@@ -130,7 +130,7 @@ impl FmuModel for QuarterCarFmu {
                     self.inputs.temp = v
                 }
                 if let Some(qc) = &mut self.qc {
-                    qc.state.ext = [self.inputs.u, self.inputs.temp];
+                    qc.set_ext([self.inputs.u, self.inputs.temp]);
                 }
             }
             _ => {

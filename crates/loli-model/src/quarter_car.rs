@@ -232,6 +232,17 @@ pub struct QcState {
     /// d l̈/dt over the last step: Newton's predictor
     #[serde(default)]
     pub x_rate: f64,
+    /// the last adaptive step's final stage, which is the next step's first ("first same as
+    /// last") while nothing but the integrator changes the state
+    #[serde(default)]
+    pub fsal: Option<Fsal>,
+}
+
+/// A stage kept for the next step: its derivatives and its acceleration solution.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Fsal {
+    k: [f64; 6],
+    sol: AccSolution,
 }
 
 /// A trial step: the new state, its error estimate (relative to the tolerance; 0 for a fixed
@@ -243,6 +254,10 @@ struct Trial {
     stages: [AccSolution; 7],
     /// stages used
     n: usize,
+    /// the last stage's derivatives (at t + h, the new state, for DOPRI5)
+    k_last: [f64; 6],
+    /// the first stage came from the previous step
+    reused: bool,
 }
 
 /// A Butcher tableau: nodes, the stage matrix by rows, weights, error weights (empty: none).
@@ -302,6 +317,8 @@ pub struct QuarterCar {
     road: Road,
     a_index: Option<usize>,
     v_index: Option<usize>,
+    /// the feature states hold nothing a step changes besides (t, y): FSAL is exact
+    fsal_ok: bool,
     f_d0: f64,
     certificate: Option<Certificate>,
     pub conv: Convergence,
@@ -309,7 +326,7 @@ pub struct QuarterCar {
 }
 
 /// The relative acceleration solved at one instant.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct AccSolution {
     /// l̈ [m/s²]
     pub l_ddot: f64,
@@ -391,6 +408,7 @@ impl QuarterCar {
         }
         let a_index = damper.features.iter().position(|f| f.base == Base::A && f.transform == Transform::Raw);
         let v_index = damper.features.iter().position(|f| f.base == Base::V && f.transform == Transform::Raw);
+        let fsal_ok = damper.features.iter().all(|f| f.transform == Transform::Raw && !matches!(f.base, Base::Travel | Base::Jerk));
         let features = FeatureState::new(&damper.features, damper.fmu_ext.clone());
         let road = Road::new(&p);
         let mut qc = QuarterCar {
@@ -399,6 +417,7 @@ impl QuarterCar {
             road,
             a_index,
             v_index,
+            fsal_ok,
             f_d0: 0.0,
             certificate: None,
             conv: Convergence::default(),
@@ -418,6 +437,7 @@ impl QuarterCar {
                 total_steps: 0,
                 max_df_dv: 0.0,
                 x_rate: 0.0,
+                fsal: None,
             },
         };
         qc.certificate = qc.check_well_posed()?;
@@ -558,7 +578,10 @@ impl QuarterCar {
             // Newton starts from l̈ extrapolated along its last rate of change: on long steps
             // that saves an iteration a stage.
             let x0 = st.x_prev + st.x_rate * c[s] * h;
-            let (ks, sol) = self.rhs(t + c[s] * h, &ys, st, x0)?;
+            let (ks, sol) = match (&st.fsal, s) {
+                (Some(f), 0) if !e.is_empty() => (f.k, f.sol),
+                _ => self.rhs(t + c[s] * h, &ys, st, x0)?,
+            };
             k[s] = ks;
             stages[s] = sol;
         }
@@ -580,7 +603,8 @@ impl QuarterCar {
         if yn.iter().any(|v| !v.is_finite()) || !err.is_finite() {
             return Err(QcError::NonFinite { t: t + h });
         }
-        Ok(Trial { h, yn, err, stages, n: c.len() })
+        let reused = matches!(&st.fsal, Some(_) if !e.is_empty());
+        Ok(Trial { h, yn, err, stages, n: c.len(), k_last: k[c.len() - 1], reused })
     }
 
     /// Takes an accepted trial: the state moves to t + h.
@@ -604,7 +628,8 @@ impl QuarterCar {
         s.last_iterations = stages.iter().map(|st| st.iterations).max().unwrap_or(0);
         s.max_iterations = s.max_iterations.max(s.last_iterations);
         s.total_iterations += stages.iter().map(|st| st.iterations as u64).sum::<u64>();
-        s.total_solves += tr.n as u64;
+        s.total_solves += tr.n as u64 - tr.reused as u64;
+        s.fsal = (self.fsal_ok && self.p.integrator == Integrator::Adaptive).then(|| Fsal { k: tr.k_last, sol: tr.stages[tr.n - 1] });
         s.total_steps += 1;
     }
 
@@ -738,6 +763,7 @@ impl QuarterCar {
 
     /// Sets the external road; the jump's work on the tyre spring enters the road work.
     pub fn set_z0(&mut self, z0: f64) {
+        self.state.fsal = None;
         let k1 = self.p.k1;
         let z1 = self.state.y[Z1];
         let old = self.state.z0_ext;
@@ -745,6 +771,14 @@ impl QuarterCar {
             self.state.y[WROAD] += 0.5 * k1 * ((z1 - z0).powi(2) - (z1 - old).powi(2));
         }
         self.state.z0_ext = z0;
+    }
+
+    /// Sets the external control and temperature inputs u, T.
+    pub fn set_ext(&mut self, ext: [f64; 2]) {
+        if ext != self.state.ext {
+            self.state.fsal = None;
+        }
+        self.state.ext = ext;
     }
 
     pub fn outputs(&self) -> Result<QcOutputs, QcError> {
@@ -815,6 +849,26 @@ mod tests {
         let e = qc.state.y[EDAMP] - qc.f_d0() * (qc.state.y[Z2] - qc.state.y[Z1]);
         let bal = w - qc.stored_energy() - e;
         assert!(bal.abs() < 1e-6 * w.abs(), "imbalance {bal} of road work {w}");
+    }
+
+    #[test]
+    fn reusing_the_last_stage_changes_nothing_but_the_work() {
+        let damper = linear_damper(1500.0, -5.0);
+        let mut with = QuarterCar::new(QcParams::default(), damper.clone()).unwrap();
+        let mut without = QuarterCar::new(QcParams::default(), damper).unwrap();
+        without.fsal_ok = false;
+        for _ in 0..500 {
+            with.advance(1e-3).unwrap();
+            without.advance(1e-3).unwrap();
+        }
+        for (a, b) in with.state.y.iter().zip(&without.state.y) {
+            assert!((a - b).abs() <= 1e-9 * (1e-3 + a.abs()), "{:?} vs {:?}", with.state.y, without.state.y);
+        }
+        assert_eq!(with.state.total_steps, without.state.total_steps);
+        assert_eq!(with.state.total_solves, without.state.total_solves - with.state.total_steps + 1);
+        // An external input that changes between steps drops the kept stage.
+        with.set_ext([1.0, 20.0]);
+        assert!(with.state.fsal.is_none());
     }
 
     #[test]
