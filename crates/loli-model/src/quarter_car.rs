@@ -603,7 +603,7 @@ impl QuarterCar {
         if yn.iter().any(|v| !v.is_finite()) || !err.is_finite() {
             return Err(QcError::NonFinite { t: t + h });
         }
-        let reused = matches!(&st.fsal, Some(_) if !e.is_empty());
+        let reused = st.fsal.is_some() && !e.is_empty();
         Ok(Trial { h, yn, err, stages, n: c.len(), k_last: k[c.len() - 1], reused })
     }
 
