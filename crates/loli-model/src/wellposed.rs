@@ -123,13 +123,13 @@ impl<'a> Index<'a> {
         (-0.5 * lo, -0.5 * hi)
     }
 
-    /// The largest guaranteed exponent E* = max_i min_box e_i, found with pruning.
-    fn best_floor(&self, zl: &[f64], zh: &[f64]) -> f64 {
-        let mut best = f64::NEG_INFINITY;
+    /// Depth-first over the tree: `prune(node bound)` skips a node (it is told the node's
+    /// upper exponent bound and its size), `leaf(model)` sees every model of the rest.
+    fn walk(&self, zl: &[f64], zh: &[f64], mut prune: impl FnMut(f64, usize) -> bool, mut leaf: impl FnMut(usize)) {
         let mut stack = vec![0usize];
         while let Some(n) = stack.pop() {
             let node = &self.nodes[n];
-            if self.node_hi(node, zl, zh) <= best {
+            if prune(self.node_hi(node, zl, zh), node.end - node.start) {
                 continue;
             }
             match node.children {
@@ -137,47 +137,39 @@ impl<'a> Index<'a> {
                     stack.push(l);
                     stack.push(r);
                 }
-                None => {
-                    for &i in &self.perm[node.start..node.end] {
-                        best = best.max(self.exponents(i, zl, zh).0);
-                    }
-                }
+                None => self.perm[node.start..node.end].iter().for_each(|&i| leaf(i)),
             }
         }
-        best
+    }
+
+    /// The largest guaranteed exponent E* = max_i min_box e_i, found with pruning.
+    fn best_floor(&self, zl: &[f64], zh: &[f64]) -> f64 {
+        let best = std::cell::Cell::new(f64::NEG_INFINITY);
+        self.walk(zl, zh, |hi, _| hi <= best.get(), |i| best.set(best.get().max(self.exponents(i, zl, zh).0)));
+        best.get()
     }
 
     /// Models whose exponent can come within CUT of E*, with their exponent intervals; and the
     /// summed upper validity (relative to e^E*) of all the others.
     fn active(&self, zl: &[f64], zh: &[f64], e_star: f64) -> (Vec<(usize, f64, f64)>, f64) {
         let mut out = Vec::new();
-        let mut rest = 0.0;
-        let mut stack = vec![0usize];
-        while let Some(n) = stack.pop() {
-            let node = &self.nodes[n];
-            let hi = self.node_hi(node, zl, zh);
+        let rest = std::cell::Cell::new(0.0);
+        let prune = |hi: f64, count: usize| {
+            let far = hi < e_star - CUT;
+            if far {
+                rest.set(rest.get() + count as f64 * (hi - e_star).exp());
+            }
+            far
+        };
+        self.walk(zl, zh, prune, |i| {
+            let (lo, hi) = self.exponents(i, zl, zh);
             if hi < e_star - CUT {
-                rest += (node.end - node.start) as f64 * (hi - e_star).exp();
-                continue;
+                rest.set(rest.get() + (hi - e_star).exp());
+            } else {
+                out.push((i, lo - e_star, hi - e_star));
             }
-            match node.children {
-                Some((l, r)) => {
-                    stack.push(l);
-                    stack.push(r);
-                }
-                None => {
-                    for &i in &self.perm[node.start..node.end] {
-                        let (lo, hi) = self.exponents(i, zl, zh);
-                        if hi < e_star - CUT {
-                            rest += (hi - e_star).exp();
-                        } else {
-                            out.push((i, lo - e_star, hi - e_star));
-                        }
-                    }
-                }
-            }
-        }
-        (out, rest)
+        });
+        (out, rest.get())
     }
 }
 
