@@ -5,6 +5,8 @@ import resource
 import signal
 import subprocess
 
+import pytest
+
 
 def run(loli, *args):
     return subprocess.run([loli, *args], capture_output=True, text=True)
@@ -64,3 +66,33 @@ def test_train_summary_json_has_the_contract(loli, tmp_path):
     s = json.loads((tmp_path / "s.json").read_text())
     assert s["inputs"] == ["v", "a"] and s["models"] == 5 and s["nrmse_validation"] is None
     assert 0 < s["nrmse_train"] < 0.2 and s["seconds"] > 0
+
+
+def test_eval_gives_the_force_the_damper_fmu_gives(loli, fmus, tmp_path):
+    """`loli eval` streams the features as the FMU does: its predicted force equals damper.fmu's
+    through fmpy on the same inputs, and its NRMSE is that of those forces."""
+    import numpy as np
+    from fmpy import simulate_fmu
+
+    csv = tmp_path / "rig.csv"
+    assert run(loli, "rig", "--excitation", "random", "--duration", "3", "--seed", "9", "-o", str(csv)).returncode == 0
+    out = tmp_path / "pred.csv"
+    from conftest import DEFAULT_PARAMS
+
+    r = run(loli, "eval", "--params", str(DEFAULT_PARAMS), "--data", str(csv), "--csv", str(out),
+            "--json", str(tmp_path / "e.json"), "--plot", str(tmp_path / "plots"))
+    assert r.returncode == 0, r.stderr
+    e = json.loads((tmp_path / "e.json").read_text())
+    d = np.genfromtxt(out, delimiter=",", names=True)
+    assert e["samples"] == len(d) == 3001 and e["inputs"] == ["v", "a"]
+    sig = np.array(list(zip(d["time_s"], d["v_m_per_s"], d["a_m_per_s2"])), dtype=[("time", float), ("v", float), ("a", float)])
+    res = simulate_fmu(fmus["damper"], input=sig, stop_time=d["time_s"][-1], output_interval=1e-3, output=["F"])
+    # fmpy records the outputs after each step, computed from the inputs set at its start: its
+    # row k + 1 holds F at the inputs of sample k.
+    assert res["F"][0] == pytest.approx(d["force_model_N"][0], rel=1e-12)
+    np.testing.assert_allclose(res["F"][1:], d["force_model_N"][:-1], rtol=1e-12, atol=1e-9)
+    F = d["force_N"]
+    want = np.sqrt(np.mean((F - d["force_model_N"]) ** 2) / np.var(F))
+    assert e["nrmse"] == pytest.approx(want, rel=1e-9) and e["nrmse"] < 0.2
+    assert (tmp_path / "plots" / "force_time.png").stat().st_size > 1000
+    assert (tmp_path / "plots" / "force_velocity.png").stat().st_size > 1000

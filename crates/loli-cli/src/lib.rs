@@ -4,6 +4,7 @@
 #![deny(unsafe_code)]
 
 pub mod bench;
+pub mod eval;
 pub mod idloop;
 pub mod pack;
 pub mod pipeline;

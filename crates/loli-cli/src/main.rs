@@ -33,6 +33,28 @@ enum Cmd {
     Pack(PackArgs),
     /// Benchmarks: LOLIMOT training time against N, quarter-car steps per second
     Bench(BenchArgs),
+    /// Apply a parameter file to a record: NRMSE, predicted force, plots
+    Eval(EvalArgs),
+}
+
+#[derive(Args)]
+struct EvalArgs {
+    /// the damper parameter file
+    #[arg(long)]
+    params: PathBuf,
+    #[arg(long)]
+    data: PathBuf,
+    #[command(flatten)]
+    data_args: DataArgs,
+    /// summary JSON: nrmse, samples, inputs, samples outside the training box
+    #[arg(long)]
+    json: Option<PathBuf>,
+    /// the predicted force as CSV (time, v, a, measured and model force)
+    #[arg(long)]
+    csv: Option<PathBuf>,
+    /// folder for force-time and force-velocity plots
+    #[arg(long)]
+    plot: Option<PathBuf>,
 }
 
 /// How to read a rig file (the same on every data-reading command).
@@ -337,6 +359,25 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Cmd::Bench(a) => cmd_bench(a),
+        Cmd::Eval(a) => {
+            let damper = loli_model::params::Damper::load(&a.params)?;
+            let data = a.data_args.load(&a.data)?;
+            let o = loli_cli::eval::run(&damper, &data)?;
+            report::write_eval(&o, &data, a.csv.as_deref(), a.plot.as_deref())?;
+            if let Some(j) = &a.json {
+                write_json(j, &o)?;
+            }
+            println!(
+                "F({}) with {} local models on {}: NRMSE {:.4} over {} samples ({} outside the training box)",
+                o.inputs.join(", "),
+                o.local_models,
+                o.data,
+                o.nrmse,
+                o.samples,
+                o.outside_box
+            );
+            Ok(())
+        }
     }
 }
 

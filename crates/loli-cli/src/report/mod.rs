@@ -72,6 +72,46 @@ pub fn write_csv(path: &Path, t: &[f64], l: &[f64], f: &[f64], extra: &[(&str, &
     write_atomic(path, s.as_bytes())
 }
 
+/// `loli eval`'s files: the predicted force as CSV, force–time and force–velocity plots.
+pub fn write_eval(
+    o: &crate::eval::EvalOutcome,
+    d: &crate::pipeline::Prepared,
+    csv: Option<&Path>,
+    plots: Option<&Path>,
+) -> Result<(), ReportError> {
+    if let Some(p) = csv {
+        let mut s = String::with_capacity(d.len() * 64);
+        s.push_str("time_s,v_m_per_s,a_m_per_s2,force_N,force_model_N\n");
+        for k in 0..d.len() {
+            // The inputs to the last digit, so the FMU can be fed exactly what the model saw.
+            let _ = writeln!(s, "{:.6},{:.17e},{:.17e},{:.9e},{:.17e}", d.t[k], d.v[k], d.a[k], d.f[k], o.predicted[k]);
+        }
+        write_atomic(p, s.as_bytes())?;
+    }
+    if let Some(dir) = plots {
+        std::fs::create_dir_all(dir).map_err(|source| ReportError::Write { path: dir.to_path_buf(), source })?;
+        let len = ((2.0 * d.fs) as usize).min(d.len());
+        let meas: plot::Points = (0..len).map(|k| (d.t[k], d.f[k])).collect();
+        let model: plot::Points = (0..len).map(|k| (d.t[k], o.predicted[k])).collect();
+        let fv_meas: plot::Points = (0..len).map(|k| (d.v[k], d.f[k])).collect();
+        let fv_model: plot::Points = (0..len).map(|k| (d.v[k], o.predicted[k])).collect();
+        fn series<'a>(a: &'a plot::Points, b: &'a plot::Points, dots: bool) -> Vec<plot::Series<'a>> {
+            vec![
+                plot::Series { name: "measured".into(), points: a.as_slice(), dots },
+                plot::Series { name: "model".into(), points: b.as_slice(), dots },
+            ]
+        }
+        let title = format!("Force, first 2 s (NRMSE over the record {:.4})", o.nrmse);
+        plot::panels(&dir.join("force_time.png"), 900, &[(&title, "time [s]", "F [N]", series(&meas, &model, false))])?;
+        plot::panels(
+            &dir.join("force_velocity.png"),
+            900,
+            &[("Force-velocity, first 2 s", "v [m/s]", "F [N]", series(&fv_meas, &fv_model, true))],
+        )?;
+    }
+    Ok(())
+}
+
 /// Now, UTC, as ISO 8601, for provenance.
 pub fn now_iso8601() -> String {
     let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs() as i64).unwrap_or(0);
