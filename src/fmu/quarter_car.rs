@@ -76,6 +76,8 @@ impl QuarterCarFmu {
             return Err(FmuError::NonFiniteOutputs { t: self.qc()?.state.t });
         }
         self.cache = Some(o);
+        // Once per new point, not once per variable read.
+        self.check_box();
         Ok(o)
     }
 
@@ -159,7 +161,6 @@ impl FmuModel for QuarterCarFmu {
             _ => {}
         }
         let o = self.outputs()?;
-        self.check_box();
         let qc = self.qc()?;
         let s = &qc.state;
         Ok(match vr {

@@ -78,6 +78,15 @@ def slave(fmu_path, capture=None, name="instance"):
     return fmu, vrs
 
 
+def initialized(fmu_path, capture=None, start=0.0):
+    """An fmpy FMU2Slave set up at `start`, through initialization, ready to step."""
+    fmu, vrs = slave(fmu_path, capture)
+    fmu.setupExperiment(startTime=start)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    return fmu, vrs
+
+
 def step(fmu, t, h):
     """fmi2DoStep's status (fmpy raises on anything worse than a warning)."""
     from fmpy.fmi1 import FMICallException

@@ -11,7 +11,7 @@ import pytest
 from fmpy import extract, read_model_description, simulate_fmu
 from fmpy.fmi1 import FMICallException
 
-from conftest import LogCapture, simulate_logged, slave, step
+from conftest import LogCapture, initialized, simulate_logged, slave, step
 from loli_ref import linear_damper_file
 
 HERE = Path(__file__).resolve().parent
@@ -127,10 +127,7 @@ def test_the_log_states_the_certified_bound(fmus):
 
 def test_an_infinite_energy_is_refused_and_the_state_still_round_trips(fmus):
     log = LogCapture()
-    fmu, vr = slave(fmus["damper"], log)
-    fmu.setupExperiment(startTime=0)
-    fmu.enterInitializationMode()
-    fmu.exitInitializationMode()
+    fmu, vr = initialized(fmus["damper"], log)
     fmu.setReal([vr["v"], vr["a"]], [1e200, 0.0])
     assert step(fmu, 0.0, 0.01) == 3
     assert "non-finite" in log.text()
@@ -198,10 +195,7 @@ def test_parameters_the_road_does_not_use_are_not_checked(fmus, road, values):
 
 def test_a_repeated_communication_point_is_refused_late_in_a_run(fmus):
     log = LogCapture()
-    fmu, vr = slave(fmus["quarter_car"], log)
-    fmu.setupExperiment(startTime=1000.0)
-    fmu.enterInitializationMode()
-    fmu.exitInitializationMode()
+    fmu, vr = initialized(fmus["quarter_car"], log, start=1000.0)
     assert step(fmu, 1000.0, 1e-6) == 0
     assert step(fmu, 1000.0, 1e-6) == 3, "the same point again"
     assert "currentCommunicationPoint = 1000" in log.text()
@@ -219,10 +213,7 @@ def test_a_nan_parameter_is_named(fmus):
 
 def test_a_far_box_warning_prints_a_short_number(fmus):
     log = LogCapture()
-    fmu, vr = slave(fmus["damper"], log)
-    fmu.setupExperiment(startTime=0)
-    fmu.enterInitializationMode()
-    fmu.exitInitializationMode()
+    fmu, vr = initialized(fmus["damper"], log)
     fmu.setReal([vr["v"]], [1e200])
     fmu.getReal([vr["F"]])
     w = [m for m in log.text().splitlines() if "outside the training box" in m]

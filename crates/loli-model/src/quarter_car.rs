@@ -347,12 +347,6 @@ struct DamperEval {
     df_da: f64,
 }
 
-impl DamperEval {
-    fn df_v(&self) -> f64 {
-        self.df_dv
-    }
-}
-
 /// How the quarter car integrates between communication points.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Integrator {
@@ -541,7 +535,7 @@ impl QuarterCar {
             return Err(QcError::NotUnique { t, margin: sol.derivative });
         }
         let e = if last.0 == sol.x { last.1 } else { self.damper_force(t, l, l_dot, sol.x, energy, st) };
-        Ok(AccSolution { l_ddot: sol.x, f_d: e.f, df_dv: e.df_v(), margin: sol.derivative, iterations: sol.iterations })
+        Ok(AccSolution { l_ddot: sol.x, f_d: e.f, df_dv: e.df_dv, margin: sol.derivative, iterations: sol.iterations })
     }
 
     /// State derivatives at (t, y), with the acceleration solution they rest on.
