@@ -41,13 +41,31 @@ fn main() {
         let doc = roxmltree::Document::parse(&text).unwrap_or_else(|e| panic!("{file}: {e}"));
         let root = doc.root_element();
         let guid = root.attribute("guid").unwrap_or_else(|| panic!("{file}: no guid"));
-        let cs = root.children().find(|n| n.has_tag_name("CoSimulation")).unwrap_or_else(|| panic!("{file}: no CoSimulation element"));
-        let mid = cs.attribute("modelIdentifier").unwrap();
-        assert_eq!(mid, module, "{file}: modelIdentifier");
+        // Both interfaces come from the one binary: they name it alike.
+        for element in ["CoSimulation", "ModelExchange"] {
+            let e = root.children().find(|n| n.has_tag_name(element)).unwrap_or_else(|| panic!("{file}: no {element} element"));
+            assert_eq!(e.attribute("modelIdentifier"), Some(module), "{file}: {element} modelIdentifier");
+        }
+        let mid = module;
+        // The continuous states in the order of <Derivatives>: (state vr, derivative vr).
+        let all: Vec<_> = root.descendants().filter(|n| n.has_tag_name("ScalarVariable")).collect();
+        let mut states = String::new();
+        if let Some(ders) = root.descendants().find(|n| n.has_tag_name("Derivatives")) {
+            for u in ders.children().filter(|n| n.has_tag_name("Unknown")) {
+                let i: usize = u.attribute("index").unwrap().parse().unwrap();
+                let der = all[i - 1];
+                let real =
+                    der.children().find(|n| n.has_tag_name("Real")).unwrap_or_else(|| panic!("{file}: derivative {i} is not a Real"));
+                let s: usize =
+                    real.attribute("derivative").unwrap_or_else(|| panic!("{file}: derivative {i} names no state")).parse().unwrap();
+                let vr = |n: roxmltree::Node| n.attribute("valueReference").unwrap().to_string();
+                write!(states, "({}, {}), ", vr(all[s - 1]), vr(der)).unwrap();
+            }
+        }
         let xml_path = Path::new(&manifest).join(file);
         writeln!(
             registry,
-            "    ModelInfo {{ id: {module}::MODEL_IDENTIFIER, guid: {module}::GUID, xml: include_str!({:?}), variables: {module}::VARIABLES }},",
+            "    ModelInfo {{ id: {module}::MODEL_IDENTIFIER, guid: {module}::GUID, xml: include_str!({:?}), variables: {module}::VARIABLES, states: {module}::STATES }},",
             xml_path.display().to_string()
         )
         .unwrap();
@@ -59,12 +77,40 @@ fn main() {
         let mut by_kind: std::collections::BTreeMap<&str, Vec<(String, u32)>> = Default::default();
         let mut table = String::new();
         let mut seen = std::collections::HashSet::new();
+        // Declared types: an Enumeration's range is its items', a Real's min/max its type's unless the variable has its own.
+        let mut types: std::collections::HashMap<&str, (Option<String>, Option<String>)> = Default::default();
+        for st in root.descendants().filter(|n| n.has_tag_name("SimpleType")) {
+            let tname = st.attribute("name").unwrap();
+            let ty = st.children().find(|n| n.is_element()).unwrap_or_else(|| panic!("{file}: type {tname} is empty"));
+            let range = if ty.has_tag_name("Enumeration") {
+                let values: Vec<i64> =
+                    ty.children().filter(|n| n.has_tag_name("Item")).map(|i| i.attribute("value").unwrap().parse().unwrap()).collect();
+                assert!(!values.is_empty(), "{file}: enumeration {tname} has no items");
+                (values.iter().min().map(|v| v.to_string()), values.iter().max().map(|v| v.to_string()))
+            } else {
+                (ty.attribute("min").map(String::from), ty.attribute("max").map(String::from))
+            };
+            types.insert(tname, range);
+        }
         for sv in vars.children().filter(|n| n.has_tag_name("ScalarVariable")) {
             let name = sv.attribute("name").unwrap();
             let vr: u32 = sv.attribute("valueReference").unwrap().parse().unwrap();
             let causality = sv.attribute("causality").unwrap_or("local");
             let ty = sv.children().find(|n| n.is_element()).unwrap_or_else(|| panic!("{file}: {name} has no type"));
-            let kind = ty.tag_name().name();
+            // An Enumeration is read and written as an Integer.
+            let kind = match ty.tag_name().name() {
+                "Enumeration" => "Integer",
+                k => k,
+            };
+            let declared = ty.attribute("declaredType").map(|d| types.get(d).unwrap_or_else(|| panic!("{file}: {name}: no type {d}")));
+            let bound = |attr: &str, pick: fn(&(Option<String>, Option<String>)) -> &Option<String>| -> String {
+                let b = ty.attribute(attr).map(String::from).or_else(|| declared.and_then(|d| pick(d).clone()));
+                match b {
+                    Some(b) => format!("Some({:?})", b.parse::<f64>().unwrap_or_else(|_| panic!("{file}: {name}: {attr} = {b}"))),
+                    None => "None".into(),
+                }
+            };
+            let (min, max) = (bound("min", |d| &d.0), bound("max", |d| &d.1));
             assert!(seen.insert((kind.to_string(), vr)), "{file}: duplicate {kind} value reference {vr}");
             let start = ty.attribute("start");
             by_kind.entry(kind).or_default().push((const_name(name), vr));
@@ -77,7 +123,7 @@ fn main() {
             };
             writeln!(
                 table,
-                "        Variable {{ name: {name:?}, vr: {vr}, kind: Kind::{kind}, causality: Causality::{caus}, start: {start:?} }},"
+                "        Variable {{ name: {name:?}, vr: {vr}, kind: Kind::{kind}, causality: Causality::{caus}, start: {start:?}, min: {min}, max: {max} }},"
             )
             .unwrap();
         }
@@ -89,6 +135,8 @@ fn main() {
             writeln!(out, "    }}").unwrap();
         }
         writeln!(out, "    pub const VARIABLES: &[Variable] = &[\n{table}    ];").unwrap();
+        writeln!(out, "    /// Model Exchange's continuous states: (state, derivative) Real value references.").unwrap();
+        writeln!(out, "    pub const STATES: &[(u32, u32)] = &[{states}];").unwrap();
         writeln!(out, "}}").unwrap();
     }
     out.push_str(&registry);

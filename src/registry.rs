@@ -18,13 +18,16 @@ pub enum Causality {
     Local,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Variable {
     pub name: &'static str,
     pub vr: u32,
     pub kind: Kind,
     pub causality: Causality,
     pub start: Option<&'static str>,
+    /// The declared range (an Enumeration's: its items'), enforced when the variable is set.
+    pub min: Option<f64>,
+    pub max: Option<f64>,
 }
 
 /// One FMU: its identifier (the binary's and the `.fmu`'s name), GUID, model description and
@@ -35,6 +38,8 @@ pub struct ModelInfo {
     pub guid: &'static str,
     pub xml: &'static str,
     pub variables: &'static [Variable],
+    /// Model Exchange's continuous states: (state, derivative) Real value references.
+    pub states: &'static [(u32, u32)],
 }
 
 include!(concat!(env!("OUT_DIR"), "/model_descriptions.rs"));
@@ -42,6 +47,11 @@ include!(concat!(env!("OUT_DIR"), "/model_descriptions.rs"));
 /// The model a GUID names.
 pub fn by_guid(guid: &str) -> Option<&'static ModelInfo> {
     MODELS.iter().find(|m| m.guid == guid)
+}
+
+/// A Real variable's name, for messages.
+pub fn name_of(vars: &[Variable], vr: u32) -> &'static str {
+    vars.iter().find(|v| v.kind == Kind::Real && v.vr == vr).map_or("?", |v| v.name)
 }
 
 pub fn find(vars: &[Variable], kind: Kind, vr: u32) -> Option<&Variable> {

@@ -1,5 +1,6 @@
-//! The FMI 2.0 co-simulation instance: the state machine, causality checks, status codes and
-//! logging, common to every model (Reference-FMUs' `fmi2Functions.c`, in safe Rust).
+//! The FMI 2.0 instance, co-simulation or Model Exchange: the state machine, causality and
+//! range checks, status codes and logging, common to every model (Reference-FMUs'
+//! `fmi2Functions.c`, in safe Rust).
 
 use crate::fmu::{FmuError, FmuModel};
 use crate::registry::{Causality, Kind, Variable};
@@ -23,6 +24,9 @@ pub enum State {
     Terminated,
     Error,
     Fatal,
+    /// Model Exchange
+    EventMode,
+    ContinuousTimeMode,
 }
 
 impl State {
@@ -37,14 +41,23 @@ pub mod mask {
     const fn b(s: super::State) -> u32 {
         1 << (s as u32)
     }
-    pub const SET_DEBUG_LOGGING: u32 = b(Instantiated) | b(InitializationMode) | b(StepComplete) | b(StepFailed) | b(Terminated) | b(Error);
+    const ME: u32 = b(EventMode) | b(ContinuousTimeMode);
+    pub const SET_DEBUG_LOGGING: u32 =
+        b(Instantiated) | b(InitializationMode) | b(StepComplete) | b(StepFailed) | b(Terminated) | b(Error) | ME;
     pub const SETUP_EXPERIMENT: u32 = b(Instantiated);
     pub const ENTER_INITIALIZATION_MODE: u32 = b(Instantiated);
     pub const EXIT_INITIALIZATION_MODE: u32 = b(InitializationMode);
-    pub const TERMINATE: u32 = b(StepComplete) | b(StepFailed);
+    pub const TERMINATE: u32 = b(StepComplete) | b(StepFailed) | ME;
     pub const RESET: u32 = SET_DEBUG_LOGGING;
-    pub const GET: u32 = b(InitializationMode) | b(StepComplete) | b(StepFailed) | b(Terminated) | b(Error);
-    pub const SET: u32 = b(Instantiated) | b(InitializationMode) | b(StepComplete);
+    pub const GET: u32 = b(InitializationMode) | b(StepComplete) | b(StepFailed) | b(Terminated) | b(Error) | ME;
+    pub const SET: u32 = b(Instantiated) | b(InitializationMode) | b(StepComplete) | ME;
+    pub const ENTER_EVENT_MODE: u32 = ME;
+    pub const NEW_DISCRETE_STATES: u32 = b(EventMode);
+    pub const ENTER_CONTINUOUS_TIME_MODE: u32 = b(EventMode);
+    pub const COMPLETED_INTEGRATOR_STEP: u32 = b(ContinuousTimeMode);
+    pub const SET_TIME: u32 = ME;
+    pub const SET_CONTINUOUS_STATES: u32 = ME;
+    pub const GET_ME: u32 = b(InitializationMode) | b(Terminated) | b(Error) | ME;
     pub const FMU_STATE: u32 = SET_DEBUG_LOGGING;
     pub const DIRECTIONAL_DERIVATIVE: u32 = GET;
     pub const DO_STEP: u32 = b(StepComplete);
@@ -70,6 +83,9 @@ pub struct Instance {
     initial: Box<dyn FmuModel>,
     guid: &'static str,
     vars: &'static [Variable],
+    /// Model Exchange's (state, derivative) value references; `me`: instantiated for it.
+    states: &'static [(u32, u32)],
+    me: bool,
     pub time: f64,
     start_time: f64,
     stop_time: Option<f64>,
@@ -91,12 +107,16 @@ pub struct Snapshot {
 impl Instance {
     pub fn new(
         name: String,
-        guid: &'static str,
-        vars: &'static [Variable],
-        model: Box<dyn FmuModel>,
+        info: &crate::registry::ModelInfo,
+        me: bool,
+        mut model: Box<dyn FmuModel>,
         log: LogFn,
         logging_on: bool,
     ) -> Self {
+        if me {
+            model.set_model_exchange();
+        }
+        let (guid, vars, states) = (info.guid, info.variables, info.states);
         let initial = model.boxed_clone();
         Instance {
             name,
@@ -108,6 +128,8 @@ impl Instance {
             initial,
             guid,
             vars,
+            states,
+            me,
             time: 0.0,
             start_time: 0.0,
             stop_time: None,
@@ -196,7 +218,7 @@ impl Instance {
                 for n in notes {
                     self.log(Status::Ok, "logEvents", &n);
                 }
-                self.state = State::StepComplete;
+                self.state = if self.me { State::EventMode } else { State::StepComplete };
                 self.flush_warnings()
             }
             Err(e) => self.fail(Status::Error, &format!("fmi2ExitInitializationMode: {e}")),
@@ -223,7 +245,7 @@ impl Instance {
     }
 
     /// Checks that `vr` of `kind` may be set now.
-    fn settable(&mut self, function: &str, kind: Kind, vr: u32) -> Result<(), Status> {
+    fn settable(&mut self, function: &str, kind: Kind, vr: u32) -> Result<&'static Variable, Status> {
         let Some(v) = self.var(kind, vr) else {
             let msg = format!("{function}: no {kind:?} variable with value reference {vr}");
             return Err(self.fail(Status::Error, &msg));
@@ -237,6 +259,18 @@ impl Instance {
         };
         if !ok {
             let msg = format!("{function}: variable {} ({:?}) cannot be set in state {:?}", v.name, v.causality, self.state);
+            return Err(self.fail(Status::Error, &msg));
+        }
+        Ok(v)
+    }
+
+    /// Refuses a value outside the variable's declared range, naming both.
+    fn in_range(&mut self, function: &str, v: &Variable, x: f64) -> Result<(), Status> {
+        let low = v.min.is_some_and(|m| x < m);
+        let high = v.max.is_some_and(|m| x > m);
+        if low || high {
+            let (which, bound) = if low { ("minimum", v.min) } else { ("maximum", v.max) };
+            let msg = format!("{function}: {} = {x} is beyond its {which} {} (modelDescription.xml)", v.name, bound.unwrap_or_default());
             return Err(self.fail(Status::Error, &msg));
         }
         Ok(())
@@ -269,8 +303,13 @@ impl Instance {
 
     pub fn set_real(&mut self, vrs: &[u32], vals: &[f64]) -> Status {
         for (vr, x) in vrs.iter().zip(vals) {
-            if let Err(s) = self.settable("fmi2SetReal", Kind::Real, *vr) {
-                return s;
+            match self.settable("fmi2SetReal", Kind::Real, *vr) {
+                Ok(v) => {
+                    if let Err(s) = self.in_range("fmi2SetReal", v, *x) {
+                        return s;
+                    }
+                }
+                Err(s) => return s,
             }
             if let Err(e) = self.model.set_real(*vr, *x) {
                 return self.fail(Status::Error, &format!("fmi2SetReal: {e}"));
@@ -294,8 +333,13 @@ impl Instance {
 
     pub fn set_integer(&mut self, vrs: &[u32], vals: &[i32]) -> Status {
         for (vr, x) in vrs.iter().zip(vals) {
-            if let Err(s) = self.settable("fmi2SetInteger", Kind::Integer, *vr) {
-                return s;
+            match self.settable("fmi2SetInteger", Kind::Integer, *vr) {
+                Ok(v) => {
+                    if let Err(s) = self.in_range("fmi2SetInteger", v, *x as f64) {
+                        return s;
+                    }
+                }
+                Err(s) => return s,
             }
             if let Err(e) = self.model.set_integer(*vr, *x) {
                 return self.fail(Status::Error, &format!("fmi2SetInteger: {e}"));
@@ -369,6 +413,73 @@ impl Instance {
             }
             Err(e) => self.fail(Status::Error, &format!("fmi2DoStep: {e}")),
         }
+    }
+
+    /// Model Exchange: `fmi2SetTime`.
+    pub fn set_time(&mut self, t: f64) -> Status {
+        if !t.is_finite() {
+            return self.fail(Status::Error, &format!("fmi2SetTime: time {t} is not finite"));
+        }
+        self.time = t;
+        self.model.set_time(t);
+        Status::Ok
+    }
+
+    fn state_count(&mut self, function: &str, n: usize) -> Result<(), Status> {
+        if n != self.states.len() {
+            let msg = format!("{function}: nx = {n}, but this model has {} continuous states", self.states.len());
+            return Err(self.fail(Status::Error, &msg));
+        }
+        Ok(())
+    }
+
+    pub fn set_continuous_states(&mut self, x: &[f64]) -> Status {
+        if let Err(s) = self.state_count("fmi2SetContinuousStates", x.len()) {
+            return s;
+        }
+        match self.model.set_states(x) {
+            Ok(()) => Status::Ok,
+            Err(e) => self.fail(Status::Error, &format!("fmi2SetContinuousStates: {e}")),
+        }
+    }
+
+    /// The states (`derivatives` false) or their derivatives, read as the model's variables.
+    pub fn get_states(&mut self, function: &str, derivatives: bool, out: &mut [f64]) -> Status {
+        if let Err(s) = self.state_count(function, out.len()) {
+            return s;
+        }
+        for (o, &(x, dx)) in out.iter_mut().zip(self.states) {
+            let vr = if derivatives { dx } else { x };
+            match self.model.get_real(vr) {
+                Ok(v) if v.is_finite() => *o = v,
+                Ok(v) => {
+                    let name = crate::registry::name_of(self.vars, vr);
+                    return self.fail(Status::Error, &format!("{function}: {name} = {v} is not finite"));
+                }
+                // A failed Newton solve: the master may retry with a shorter step.
+                Err(FmuError::Discard(m)) => {
+                    self.log(Status::Discard, "logStatusError", &format!("{function}: {m}"));
+                    return Status::Discard;
+                }
+                Err(e) => return self.fail(Status::Error, &format!("{function}: {e}")),
+            }
+        }
+        self.flush_warnings()
+    }
+
+    pub fn completed_integrator_step(&mut self) -> Status {
+        match self.model.completed_step() {
+            Ok(()) => self.flush_warnings(),
+            Err(FmuError::Discard(m)) => {
+                self.log(Status::Discard, "logStatusError", &format!("fmi2CompletedIntegratorStep: {m}"));
+                Status::Discard
+            }
+            Err(e) => self.fail(Status::Error, &format!("fmi2CompletedIntegratorStep: {e}")),
+        }
+    }
+
+    pub fn state_len(&self) -> usize {
+        self.states.len()
     }
 
     pub fn directional_derivative(&mut self, unknowns: &[u32], knowns: &[u32], dv_known: &[f64], out: &mut [f64]) -> Status {

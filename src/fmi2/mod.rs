@@ -1,4 +1,4 @@
-//! The FMI 2.0 co-simulation C API of both FMUs, exported from this cdylib.
+//! The FMI 2.0 C API of both FMUs, co-simulation and Model Exchange, exported from this cdylib.
 //!
 //! Every `unsafe` line of the project is in this file. Each export checks its pointers once,
 //! turns them into slices and strings, and hands over to the safe [`instance::Instance`]; the
@@ -151,9 +151,11 @@ pub unsafe extern "C" fn fmi2Instantiate(
         if name.is_empty() {
             return Err("fmi2Instantiate: instanceName must be a non-empty string".into());
         }
-        if fmuType != fmi2Type_fmi2CoSimulation {
-            return Err("fmi2Instantiate: this FMU supports co-simulation only (fmuType must be fmi2CoSimulation)".into());
-        }
+        let me = match fmuType {
+            t if t == fmi2Type_fmi2CoSimulation => false,
+            t if t == fmi2Type_fmi2ModelExchange => true,
+            t => return Err(format!("fmi2Instantiate: fmuType {t} is neither fmi2ModelExchange (0) nor fmi2CoSimulation (1)")),
+        };
         let guid = unsafe { text(fmuGUID) }.map_err(|why| format!("fmi2Instantiate: fmuGUID {why}"))?;
         let loc = unsafe { text(fmuResourceLocation) }
             .map_err(|why| format!("fmi2Instantiate: fmuResourceLocation {why}; the FMU needs its resources"))?;
@@ -169,7 +171,7 @@ pub unsafe extern "C" fn fmi2Instantiate(
         let model = crate::fmu::instantiate(info.id, &resources).map_err(|e| format!("fmi2Instantiate: {e}"))?;
         let log_logger = Logger { f: logger.f, env: logger.env, name: logger.name.clone() };
         let log: LogFn = Box::new(move |s, c, m| log_logger.call(s, c, m));
-        Ok(Box::new(Instance::new(name.clone(), info.guid, info.variables, model, log, loggingOn != 0)))
+        Ok(Box::new(Instance::new(name.clone(), info, me, model, log, loggingOn != 0)))
     }));
     match result {
         Ok(Ok(inst)) => Box::into_raw(inst) as fmi2Component,
@@ -580,6 +582,117 @@ pub unsafe extern "C" fn fmi2GetStringStatus(c: fmi2Component, _s: fmi2StatusKin
     entry(c, "fmi2GetStringStatus", mask::GET_STATUS, |_| Status::Discard)
 }
 
+// Model Exchange.
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi2EnterEventMode(c: fmi2Component) -> fmi2Status {
+    entry(c, "fmi2EnterEventMode", mask::ENTER_EVENT_MODE, |i| {
+        i.state = State::EventMode;
+        Status::Ok
+    })
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi2NewDiscreteStates(c: fmi2Component, info: *mut fmi2EventInfo) -> fmi2Status {
+    entry(c, "fmi2NewDiscreteStates", mask::NEW_DISCRETE_STATES, |inst| {
+        if info.is_null() {
+            return null_arg(inst, "fmi2NewDiscreteStates");
+        }
+        // No state events and no time events: the feature states change at completed steps.
+        let e = unsafe { &mut *info };
+        e.newDiscreteStatesNeeded = 0;
+        e.terminateSimulation = 0;
+        e.nominalsOfContinuousStatesChanged = 0;
+        e.valuesOfContinuousStatesChanged = 0;
+        e.nextEventTimeDefined = 0;
+        e.nextEventTime = 0.0;
+        Status::Ok
+    })
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi2EnterContinuousTimeMode(c: fmi2Component) -> fmi2Status {
+    entry(c, "fmi2EnterContinuousTimeMode", mask::ENTER_CONTINUOUS_TIME_MODE, |i| {
+        i.state = State::ContinuousTimeMode;
+        Status::Ok
+    })
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi2CompletedIntegratorStep(
+    c: fmi2Component,
+    _noSetFMUStatePriorToCurrentPoint: fmi2Boolean,
+    enterEventMode: *mut fmi2Boolean,
+    terminateSimulation: *mut fmi2Boolean,
+) -> fmi2Status {
+    entry(c, "fmi2CompletedIntegratorStep", mask::COMPLETED_INTEGRATOR_STEP, |inst| {
+        if enterEventMode.is_null() || terminateSimulation.is_null() {
+            return null_arg(inst, "fmi2CompletedIntegratorStep");
+        }
+        unsafe {
+            *enterEventMode = 0;
+            *terminateSimulation = 0;
+        }
+        inst.completed_integrator_step()
+    })
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi2SetTime(c: fmi2Component, time: fmi2Real) -> fmi2Status {
+    entry(c, "fmi2SetTime", mask::SET_TIME, |i| i.set_time(time))
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi2SetContinuousStates(c: fmi2Component, x: *const fmi2Real, nx: usize) -> fmi2Status {
+    entry(c, "fmi2SetContinuousStates", mask::SET_CONTINUOUS_STATES, |inst| match unsafe { slice(x, nx) } {
+        Some(x) => inst.set_continuous_states(x),
+        None => null_arg(inst, "fmi2SetContinuousStates"),
+    })
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi2GetDerivatives(c: fmi2Component, derivatives: *mut fmi2Real, nx: usize) -> fmi2Status {
+    entry(c, "fmi2GetDerivatives", mask::GET_ME, |inst| match unsafe { slice_mut(derivatives, nx) } {
+        Some(o) => inst.get_states("fmi2GetDerivatives", true, o),
+        None => null_arg(inst, "fmi2GetDerivatives"),
+    })
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi2GetEventIndicators(c: fmi2Component, _eventIndicators: *mut fmi2Real, ni: usize) -> fmi2Status {
+    entry(c, "fmi2GetEventIndicators", mask::GET_ME, |inst| {
+        if ni != 0 {
+            return inst.fail(Status::Error, &format!("fmi2GetEventIndicators: ni = {ni}, but this model has no event indicators"));
+        }
+        Status::Ok
+    })
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi2GetContinuousStates(c: fmi2Component, x: *mut fmi2Real, nx: usize) -> fmi2Status {
+    entry(c, "fmi2GetContinuousStates", mask::GET_ME, |inst| match unsafe { slice_mut(x, nx) } {
+        Some(o) => inst.get_states("fmi2GetContinuousStates", false, o),
+        None => null_arg(inst, "fmi2GetContinuousStates"),
+    })
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi2GetNominalsOfContinuousStates(c: fmi2Component, x_nominal: *mut fmi2Real, nx: usize) -> fmi2Status {
+    entry(c, "fmi2GetNominalsOfContinuousStates", mask::GET_ME, |inst| {
+        if nx != inst.state_len() {
+            let msg = format!("fmi2GetNominalsOfContinuousStates: nx = {nx}, but this model has {} continuous states", inst.state_len());
+            return inst.fail(Status::Error, &msg);
+        }
+        match unsafe { slice_mut(x_nominal, nx) } {
+            Some(o) => {
+                o.fill(1.0);
+                Status::Ok
+            }
+            None => null_arg(inst, "fmi2GetNominalsOfContinuousStates"),
+        }
+    })
+}
+
 // Compile-time proof that every export has the type the FMI 2.0 header declares.
 const _: fmi2GetTypesPlatformTYPE = Some(fmi2GetTypesPlatform);
 const _: fmi2GetVersionTYPE = Some(fmi2GetVersion);
@@ -615,6 +728,16 @@ const _: fmi2GetRealStatusTYPE = Some(fmi2GetRealStatus);
 const _: fmi2GetIntegerStatusTYPE = Some(fmi2GetIntegerStatus);
 const _: fmi2GetBooleanStatusTYPE = Some(fmi2GetBooleanStatus);
 const _: fmi2GetStringStatusTYPE = Some(fmi2GetStringStatus);
+const _: fmi2EnterEventModeTYPE = Some(fmi2EnterEventMode);
+const _: fmi2NewDiscreteStatesTYPE = Some(fmi2NewDiscreteStates);
+const _: fmi2EnterContinuousTimeModeTYPE = Some(fmi2EnterContinuousTimeMode);
+const _: fmi2CompletedIntegratorStepTYPE = Some(fmi2CompletedIntegratorStep);
+const _: fmi2SetTimeTYPE = Some(fmi2SetTime);
+const _: fmi2SetContinuousStatesTYPE = Some(fmi2SetContinuousStates);
+const _: fmi2GetDerivativesTYPE = Some(fmi2GetDerivatives);
+const _: fmi2GetEventIndicatorsTYPE = Some(fmi2GetEventIndicators);
+const _: fmi2GetContinuousStatesTYPE = Some(fmi2GetContinuousStates);
+const _: fmi2GetNominalsOfContinuousStatesTYPE = Some(fmi2GetNominalsOfContinuousStates);
 
 #[cfg(test)]
 mod tests {
@@ -648,6 +771,16 @@ mod tests {
         fn partial(&mut self, _: u32, _: u32) -> Result<f64, FmuError> {
             panic!("partial")
         }
+        fn set_model_exchange(&mut self) {}
+        fn set_time(&mut self, _: f64) {
+            panic!("set_time")
+        }
+        fn set_states(&mut self, _: &[f64]) -> Result<(), FmuError> {
+            panic!("set_states")
+        }
+        fn completed_step(&mut self) -> Result<(), FmuError> {
+            panic!("completed_step")
+        }
         fn take_warnings(&mut self) -> Vec<String> {
             vec![]
         }
@@ -669,8 +802,8 @@ mod tests {
         let info = registry::MODELS[0];
         let inst = Box::new(Instance::new(
             "p".into(),
-            info.guid,
-            info.variables,
+            &info,
+            false,
             Box::new(Panics),
             Box::new(move |_, _, m| sink.lock().unwrap().push(m.to_string())),
             true,

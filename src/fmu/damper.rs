@@ -2,7 +2,7 @@
 //! with the exact partials dF/dv, dF/da and the dissipated energy.
 
 use super::{finite, DamperSource, FmuError, FmuModel};
-use crate::registry::damper::{real, string};
+use crate::registry::damper::{integer, real, string};
 use loli_model::features::{Base, FeatureState, Raw, Transform};
 use loli_model::model::MAX_INPUTS;
 
@@ -41,6 +41,14 @@ impl DamperState {
     }
 }
 
+/// Model Exchange: the last completed point, from which the feature states advance.
+#[derive(Clone, Serialize, Deserialize)]
+struct Anchor {
+    t: f64,
+    inputs: [f64; 5],
+    force: f64,
+}
+
 /// F and its gradient over the model inputs, at the current inputs and state.
 #[derive(Clone, Copy)]
 struct Evaluation {
@@ -58,11 +66,13 @@ pub struct DamperFmu {
     /// A master reads F, dF_dv and dF_da together: one evaluation serves all three.
     cache: Option<Evaluation>,
     warnings: Vec<String>,
+    me: bool,
+    anchor: Option<Anchor>,
 }
 
 impl DamperFmu {
     pub fn new(resources: &Path) -> Result<Self, FmuError> {
-        Ok(Self::with(resources.to_path_buf(), DamperSource::load(resources, "")?))
+        Ok(Self::with(resources.to_path_buf(), DamperSource::load(resources, "", 1)?))
     }
 
     fn with(resources: PathBuf, src: DamperSource) -> Self {
@@ -78,7 +88,27 @@ impl DamperFmu {
             d: DamperState { t: 0.0, inputs: [0.0, 0.0, 0.0, 0.0, 20.0], features, warned_box: false },
             cache: None,
             warnings: Vec::new(),
+            me: false,
+            anchor: None,
         }
+    }
+
+    /// Swaps the damper, keeping the inputs, the time and the interface set so far (fmpy sets
+    /// parameterFile after fmi2SetupExperiment).
+    fn reload(&mut self, parameter_file: &str, choice: i32) -> Result<(), FmuError> {
+        let src = DamperSource::load(&self.resources, parameter_file, choice)?;
+        let (inputs, t, me) = (self.d.inputs, self.d.t, self.me);
+        *self = Self::with(self.resources.clone(), src);
+        self.d.inputs = inputs;
+        self.d.t = t;
+        self.me = me;
+        Ok(())
+    }
+
+    fn anchor_here(&mut self) -> Result<(), FmuError> {
+        let force = self.evaluate()?.force;
+        self.anchor = Some(Anchor { t: self.d.t, inputs: self.d.inputs, force });
+        Ok(())
     }
 
     fn evaluate(&mut self) -> Result<Evaluation, FmuError> {
@@ -146,7 +176,26 @@ impl FmuModel for DamperFmu {
             real::DF_DV => self.iv.map_or(Ok(0.0), |i| Ok(self.evaluate()?.gradient[i])),
             real::DF_DA => self.ia.map_or(Ok(0.0), |i| Ok(self.evaluate()?.gradient[i])),
             real::ENERGY => Ok(self.d.features.energy()),
+            real::POWER => Ok(self.evaluate()?.force * self.d.inputs[0]),
             _ => Err(FmuError::NoVariable { kind: "Real", vr }),
+        }
+    }
+
+    fn set_integer(&mut self, vr: u32, value: i32) -> Result<(), FmuError> {
+        match vr {
+            integer::DAMPER => {
+                let file = self.src.parameter_file.clone();
+                self.reload(&file, value)
+            }
+            _ => Err(FmuError::WrongCausality { kind: "Integer", vr, what: "settable" }),
+        }
+    }
+
+    fn get_integer(&mut self, vr: u32) -> Result<i32, FmuError> {
+        match vr {
+            integer::DAMPER => Ok(self.src.choice),
+            integer::DAMPER_FINGERPRINT => Ok(self.src.damper.file.fingerprint31()),
+            _ => Err(FmuError::NoVariable { kind: "Integer", vr }),
         }
     }
 
@@ -154,14 +203,8 @@ impl FmuModel for DamperFmu {
         if vr != string::PARAMETER_FILE {
             return Err(FmuError::NoVariable { kind: "String", vr });
         }
-        let src = DamperSource::load(&self.resources, value)?;
-        // A new damper keeps the inputs and the time set so far (fmpy sets parameterFile after
-        // fmi2SetupExperiment).
-        let (inputs, t) = (self.d.inputs, self.d.t);
-        *self = Self::with(self.resources.clone(), src);
-        self.d.inputs = inputs;
-        self.d.t = t;
-        Ok(())
+        let choice = self.src.choice;
+        self.reload(value, choice)
     }
 
     fn get_string(&mut self, vr: u32) -> Result<String, FmuError> {
@@ -174,13 +217,10 @@ impl FmuModel for DamperFmu {
     }
 
     fn exit_initialization(&mut self) -> Result<Vec<String>, FmuError> {
-        let m = &self.src.damper.model;
-        Ok(vec![format!(
-            "damper model from {}: inputs [{}], {} local models",
-            self.src.loaded_from.display(),
-            self.src.damper.features.iter().map(|f| f.to_string()).collect::<Vec<_>>().join(", "),
-            m.n_models()
-        )])
+        if self.me {
+            self.anchor_here()?;
+        }
+        Ok(vec![self.src.describe()])
     }
 
     fn do_step(&mut self, t: f64, h: f64) -> Result<(), FmuError> {
@@ -198,10 +238,48 @@ impl FmuModel for DamperFmu {
         Ok(())
     }
 
+    fn set_model_exchange(&mut self) {
+        self.me = true;
+    }
+
+    fn set_time(&mut self, t: f64) {
+        self.d.t = t;
+        self.cache = None;
+    }
+
+    fn set_states(&mut self, x: &[f64]) -> Result<(), FmuError> {
+        let e = finite("state energy", x[0])?;
+        self.d.features.set_energy(e);
+        self.cache = None;
+        Ok(())
+    }
+
+    fn completed_step(&mut self) -> Result<(), FmuError> {
+        let energy = self.d.features.energy();
+        if let Some(a) = self.anchor.take() {
+            let h = self.d.t - a.t;
+            if h > 0.0 {
+                let [v, acc, l, u, temp] = a.inputs;
+                let mut features = self.d.features.clone();
+                features.advance(&Raw { t: a.t, v, a: acc, l, ext: &[u, temp] }, a.force, h);
+                // The energy is the master's continuous state, not the held-value sum.
+                features.set_energy(energy);
+                if !features.all_finite() {
+                    return Err(FmuError::NonFiniteState { t: self.d.t, what: "the damper's feature state" });
+                }
+                self.d.features = features;
+            }
+        }
+        self.cache = None;
+        self.anchor_here()
+    }
+
     fn partial(&mut self, unknown: u32, known: u32) -> Result<f64, FmuError> {
         let k = input_index(known).ok_or_else(|| FmuError::Derivative(format!("value reference {known} is not an input")))?;
         match unknown {
             real::F => self.d_f_d_input(k),
+            // d(F v)/dx = v dF/dx (+ F for x = v)
+            real::POWER => Ok(self.d.inputs[0] * self.d_f_d_input(k)? + if k == 0 { self.evaluate()?.force } else { 0.0 }),
             real::ENERGY => Ok(0.0),
             real::DF_DV | real::DF_DA => {
                 // Second derivatives by central differences of the exact gradient.
@@ -231,7 +309,7 @@ impl FmuModel for DamperFmu {
     }
 
     fn serialize(&self) -> serde_json::Value {
-        serde_json::json!({"damper": self.src.to_json(), "dyn": self.d})
+        serde_json::json!({"damper": self.src.to_json(), "dyn": self.d, "me": self.me, "anchor": self.anchor})
     }
 
     fn deserialize(&mut self, v: &serde_json::Value) -> Result<(), FmuError> {
@@ -243,8 +321,12 @@ impl FmuModel for DamperFmu {
         if !(d.t.is_finite() && d.inputs.iter().all(|x| x.is_finite())) {
             return Err(bad("the time or an input is not finite".into()));
         }
+        let anchor: Option<Anchor> = serde_json::from_value(v["anchor"].clone()).map_err(|e| bad(e.to_string()))?;
+        let me = self.me;
         *self = fresh;
         self.d = d;
+        self.me = me;
+        self.anchor = anchor;
         Ok(())
     }
 }

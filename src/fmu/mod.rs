@@ -71,6 +71,17 @@ pub trait FmuModel: Send {
     /// Freezes the parameters; returns informational notes for the log.
     fn exit_initialization(&mut self) -> Result<Vec<String>, FmuError>;
     fn do_step(&mut self, t: f64, h: f64) -> Result<(), FmuError>;
+    /// Model Exchange from here on (chosen at instantiation): the master owns the continuous
+    /// states and the time.
+    fn set_model_exchange(&mut self);
+    /// Model Exchange: the independent variable.
+    fn set_time(&mut self, t: f64);
+    /// Model Exchange: the continuous states, in the order of the registry's `STATES`.
+    fn set_states(&mut self, x: &[f64]) -> Result<(), FmuError>;
+    /// Model Exchange: the master accepted its step to the current time and states. The
+    /// damper's memory features (lags, travel) are discrete states: they advance here over the
+    /// step, with the start-of-step values held, as co-simulation advances them at its steps.
+    fn completed_step(&mut self) -> Result<(), FmuError>;
     /// ∂unknown/∂known at the current point.
     fn partial(&mut self, unknown: u32, known: u32) -> Result<f64, FmuError>;
     /// Warnings produced since the last call (each reported once per instance).
@@ -92,10 +103,20 @@ pub fn instantiate(id: &str, resources: &Path) -> Result<Box<dyn FmuModel>, FmuE
 /// The packed default parameter file of both FMUs.
 pub const DEFAULT_PARAMS: &str = "damper.json";
 
-/// Loads the damper named by the `parameterFile` value, or the packed default when empty.
-pub fn load_damper(resources: &Path, parameter_file: &str) -> Result<(Damper, PathBuf), ParamsError> {
+/// The resource file of the packed damper that the Enumeration `damper` = `choice` selects:
+/// 1 is the default `damper.json`, k ≥ 2 is `damper<k>.json`.
+pub fn packed_params(choice: i32) -> String {
+    if choice == 1 {
+        DEFAULT_PARAMS.to_string()
+    } else {
+        format!("damper{choice}.json")
+    }
+}
+
+/// Loads the damper named by the `parameterFile` value, or else the packed one `choice` names.
+pub fn load_damper(resources: &Path, parameter_file: &str, choice: i32) -> Result<(Damper, PathBuf), ParamsError> {
     let path = if parameter_file.trim().is_empty() {
-        resources.join(DEFAULT_PARAMS)
+        resources.join(packed_params(choice))
     } else if parameter_file.starts_with("file:") {
         uri_to_path(parameter_file).unwrap_or_else(|| PathBuf::from(parameter_file))
     } else {
@@ -157,16 +178,43 @@ pub fn uri_to_path_for(uri: &str, windows: bool) -> Option<PathBuf> {
 #[derive(Clone)]
 pub struct DamperSource {
     pub parameter_file: String,
+    /// The value of the Enumeration `damper`: which packed file (used when `parameter_file` is empty).
+    pub choice: i32,
     pub loaded_from: PathBuf,
     pub damper: Damper,
 }
 
 impl DamperSource {
-    /// The `parameterFile` value `value` (empty: the packed default in `resources`).
-    pub fn load(resources: &Path, value: &str) -> Result<Self, FmuError> {
-        let (damper, loaded_from) = load_damper(resources, value)
-            .map_err(|e| FmuError::ParameterFile { packed: value.is_empty(), source: std::sync::Arc::new(e) })?;
-        Ok(DamperSource { parameter_file: value.to_string(), loaded_from, damper })
+    /// The `parameterFile` value `value` (empty: the packed file `choice` in `resources`).
+    pub fn load(resources: &Path, value: &str, choice: i32) -> Result<Self, FmuError> {
+        let packed = value.trim().is_empty();
+        if packed && !resources.join(packed_params(choice)).is_file() && resources.join(DEFAULT_PARAMS).is_file() {
+            let n = (2..1000).take_while(|k| resources.join(packed_params(*k)).is_file()).count() + 1;
+            return Err(FmuError::Parameter {
+                name: "damper",
+                value: choice as i64,
+                expected: if n == 1 {
+                    "this FMU packs one damper: 1"
+                } else {
+                    "must name a packed damper (see the Enumeration DamperChoice)"
+                },
+            });
+        }
+        let (damper, loaded_from) =
+            load_damper(resources, value, choice).map_err(|e| FmuError::ParameterFile { packed, source: std::sync::Arc::new(e) })?;
+        Ok(DamperSource { parameter_file: value.to_string(), choice, loaded_from, damper })
+    }
+
+    /// The log line that says which damper runs (also for tools that show no strings).
+    pub fn describe(&self) -> String {
+        format!(
+            "damper model from {} (damper = {}, fingerprint {}): inputs [{}], {} local models",
+            self.loaded_from.display(),
+            self.choice,
+            self.damper.file.fingerprint31(),
+            self.damper.features.iter().map(|f| f.to_string()).collect::<Vec<_>>().join(", "),
+            self.damper.model.n_models()
+        )
     }
 
     /// The `parameterFile` String variable (value reference `own_vr`), the only String of both FMUs.
@@ -181,6 +229,7 @@ impl DamperSource {
     pub fn to_json(&self) -> serde_json::Value {
         serde_json::json!({
             "parameter_file": self.parameter_file,
+            "choice": self.choice,
             "loaded_from": self.loaded_from,
             "fingerprint": self.damper.file.fingerprint().to_string(),
             "params": self.damper.file,
@@ -192,6 +241,7 @@ impl DamperSource {
         let file: loli_model::params::ParamsFile = serde_json::from_value(v["params"].clone()).map_err(bad)?;
         let loaded_from: PathBuf = serde_json::from_value(v["loaded_from"].clone()).map_err(bad)?;
         let parameter_file: String = serde_json::from_value(v["parameter_file"].clone()).map_err(bad)?;
+        let choice: i32 = serde_json::from_value(v["choice"].clone()).map_err(bad)?;
         let damper = file.to_damper(&loaded_from).map_err(|e| FmuError::Serialized { what: "damper", msg: e.to_string() })?;
         // The parameter file travels with the state; its fingerprint proves it is the one the
         // state was made with.
@@ -200,7 +250,7 @@ impl DamperSource {
             let msg = format!("the damper's fingerprint {want:?} does not match its parameters ({})", file.fingerprint());
             return Err(FmuError::Serialized { what: "damper", msg });
         }
-        Ok(DamperSource { parameter_file, loaded_from, damper })
+        Ok(DamperSource { parameter_file, choice, loaded_from, damper })
     }
 }
 

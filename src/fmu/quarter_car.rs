@@ -26,13 +26,30 @@ pub struct QuarterCarFmu {
     cache: Option<QcOutputs>,
     warned_box: bool,
     warnings: Vec<String>,
+    /// Model Exchange: the master owns the states; `anchor` is its last completed point.
+    me: bool,
+    anchor: Option<QcState>,
+}
+
+/// [`QcState::y`]'s index of each Model Exchange state, in the order of the registry's `STATES`.
+fn state_slot(vr: u32) -> usize {
+    use loli_model::quarter_car::{V1, V2, Z1, Z2};
+    match vr {
+        real::Z1 => Z1,
+        real::Z2 => Z2,
+        real::Z1_DOT => V1,
+        real::Z2_DOT => V2,
+        real::W_ROAD => WROAD,
+        real::E_DAMPER => EDAMP,
+        _ => unreachable!("value reference {vr} is not a state of the quarter car"),
+    }
 }
 
 impl QuarterCarFmu {
     pub fn new(resources: &Path) -> Result<Self, FmuError> {
         Ok(QuarterCarFmu {
             resources: resources.to_path_buf(),
-            src: DamperSource::load(resources, "")?,
+            src: DamperSource::load(resources, "", 1)?,
             p: QcParams::default(),
             road_code: 1,
             start_time: 0.0,
@@ -41,6 +58,8 @@ impl QuarterCarFmu {
             cache: None,
             warned_box: false,
             warnings: Vec::new(),
+            me: false,
+            anchor: None,
         })
     }
 
@@ -120,7 +139,12 @@ impl FmuModel for QuarterCarFmu {
             real::Z0 => {
                 self.inputs.z0 = finite("z0", value)?;
                 if let Some(qc) = &mut self.qc {
-                    qc.set_z0(value);
+                    if self.me {
+                        // W_road is the master's state: no jump work is added behind its back.
+                        qc.state.z0_ext = value;
+                    } else {
+                        qc.set_z0(value);
+                    }
                 }
             }
             real::U | real::T => {
@@ -180,6 +204,8 @@ impl FmuModel for QuarterCarFmu {
             real::W_ROAD => s.y[WROAD],
             real::E_DAMPER => s.y[EDAMP],
             real::E_STORED => qc.stored_energy(),
+            real::P_ROAD => o.p_road,
+            real::P_DAMPER => o.f_d * o.l_dot,
             real::NEWTON_ITERATIONS_MEAN => {
                 if s.total_solves == 0 {
                     0.0
@@ -209,6 +235,10 @@ impl FmuModel for QuarterCarFmu {
                     }
                 }
             }
+            integer::DAMPER => {
+                self.src = DamperSource::load(&self.resources, &self.src.parameter_file.clone(), value)?;
+                self.warned_box = false;
+            }
             integer::MAX_STAGES => {
                 if value < 7 {
                     return Err(FmuError::Parameter { name: "max_stages", value: value as i64, expected: "must be at least 7" });
@@ -232,6 +262,8 @@ impl FmuModel for QuarterCarFmu {
                 Integrator::FixedRk4 => 1,
             }),
             integer::MAX_STAGES => Ok(self.p.max_stages.min(i32::MAX as u64) as i32),
+            integer::DAMPER => Ok(self.src.choice),
+            integer::DAMPER_FINGERPRINT => Ok(self.src.damper.file.fingerprint31()),
             integer::NEWTON_ITERATIONS => Ok(self.qc()?.state.last_iterations as i32),
             integer::INTERNAL_STEPS => Ok(self.qc()?.state.total_steps.min(i32::MAX as u64) as i32),
             _ => Err(FmuError::NoVariable { kind: "Integer", vr }),
@@ -242,7 +274,7 @@ impl FmuModel for QuarterCarFmu {
         if vr != string::PARAMETER_FILE {
             return Err(FmuError::NoVariable { kind: "String", vr });
         }
-        self.src = DamperSource::load(&self.resources, value)?;
+        self.src = DamperSource::load(&self.resources, value, self.src.choice)?;
         self.qc = None;
         self.cache = None;
         self.warned_box = false;
@@ -268,14 +300,10 @@ impl FmuModel for QuarterCarFmu {
             ),
             None => "the damper does not depend on the acceleration: the equation is explicit".into(),
         };
-        let note = format!(
-            "damper model from {} ({} local models, inputs [{}]); {proof} for m1 = {} kg, m2 = {} kg",
-            self.src.loaded_from.display(),
-            self.src.damper.model.n_models(),
-            self.src.damper.features.iter().map(|f| f.to_string()).collect::<Vec<_>>().join(", "),
-            qc.p.m1,
-            qc.p.m2
-        );
+        let note = format!("{}; {proof} for m1 = {} kg, m2 = {} kg", self.src.describe(), qc.p.m1, qc.p.m2);
+        if self.me {
+            self.anchor = Some(qc.state.clone());
+        }
         self.qc = Some(qc);
         self.cache = None;
         Ok(vec![note])
@@ -283,6 +311,53 @@ impl FmuModel for QuarterCarFmu {
 
     fn do_step(&mut self, _t: f64, h: f64) -> Result<(), FmuError> {
         self.qc()?.advance(h).map_err(FmuError::from_qc)?;
+        self.cache = None;
+        Ok(())
+    }
+
+    fn set_model_exchange(&mut self) {
+        self.me = true;
+    }
+
+    fn set_time(&mut self, t: f64) {
+        if let Ok(qc) = self.qc() {
+            qc.state.t = t;
+        } else {
+            self.start_time = t;
+        }
+        self.cache = None;
+    }
+
+    fn set_states(&mut self, x: &[f64]) -> Result<(), FmuError> {
+        let states = crate::registry::quarter_car::STATES;
+        for (i, &(vr, _)) in states.iter().enumerate() {
+            if !x[i].is_finite() {
+                return Err(FmuError::NotFinite {
+                    name: format!("state {}", crate::registry::name_of(crate::registry::quarter_car::VARIABLES, vr)),
+                    value: x[i],
+                });
+            }
+        }
+        let qc = self.qc()?;
+        for (i, &(vr, _)) in states.iter().enumerate() {
+            qc.state.y[state_slot(vr)] = x[i];
+        }
+        qc.state.features.set_energy(qc.state.y[EDAMP]);
+        self.cache = None;
+        Ok(())
+    }
+
+    fn completed_step(&mut self) -> Result<(), FmuError> {
+        let anchor = match self.anchor.take() {
+            Some(a) => a,
+            None => self.qc()?.state.clone(),
+        };
+        let qc = self.qc()?;
+        if let Err(e) = qc.complete_step(&anchor) {
+            self.anchor = Some(anchor);
+            return Err(FmuError::from_qc(e));
+        }
+        self.anchor = Some(qc.state.clone());
         self.cache = None;
         Ok(())
     }
@@ -308,6 +383,7 @@ impl FmuModel for QuarterCarFmu {
             "inputs": self.inputs,
             "state": self.qc.as_ref().map(|q| &q.state),
             "warned_box": self.warned_box,
+            "anchor": self.anchor,
         })
     }
 
@@ -319,6 +395,7 @@ impl FmuModel for QuarterCarFmu {
         self.start_time = serde_json::from_value(v["start_time"].clone()).map_err(bad)?;
         self.inputs = serde_json::from_value(v["inputs"].clone()).map_err(bad)?;
         self.warned_box = serde_json::from_value(v["warned_box"].clone()).map_err(bad)?;
+        self.anchor = serde_json::from_value(v["anchor"].clone()).map_err(bad)?;
         let state: Option<QcState> = serde_json::from_value(v["state"].clone()).map_err(bad)?;
         self.cache = None;
         self.qc = match state {

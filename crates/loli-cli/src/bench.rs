@@ -329,8 +329,8 @@ pub fn time_quarter_car(resources: &Path, seconds: f64) -> Result<QuarterCarTimi
     let model = QuarterCarFmu::new(resources)?;
     let mut inst = Instance::new(
         "bench".into(),
-        registry::quarter_car::GUID,
-        registry::quarter_car::VARIABLES,
+        registry::by_guid(registry::quarter_car::GUID).expect("the quarter car is registered"),
+        false,
         Box::new(model),
         Box::new(|_, _, m| eprintln!("{m}")),
         false,

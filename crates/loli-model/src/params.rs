@@ -165,6 +165,13 @@ impl ParamsFile {
         self.to_json().bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ b as u64).wrapping_mul(0x0100_0000_01b3))
     }
 
+    /// [`Self::fingerprint`] folded to a non-negative 32-bit integer: what an FMI Integer
+    /// output can carry, so a tool that shows no strings still tells which damper runs.
+    pub fn fingerprint31(&self) -> i32 {
+        let h = self.fingerprint();
+        ((h ^ (h >> 32)) & 0x7fff_ffff) as i32
+    }
+
     /// The file's text, as written by the trainer (pretty JSON, floats round-trip exactly).
     pub fn to_json(&self) -> String {
         serde_json::to_string_pretty(self).expect("a parameter file is plain data")

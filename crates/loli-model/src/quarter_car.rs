@@ -307,6 +307,8 @@ pub struct QcOutputs {
     pub l_ddot: f64,
     pub f_d: f64,
     pub f_tyre: f64,
+    /// the road's power on the tyre, der(W_road)
+    pub p_road: f64,
     pub margin: f64,
 }
 
@@ -778,10 +780,11 @@ impl QuarterCar {
     pub fn outputs(&self) -> Result<QcOutputs, QcError> {
         let s = &self.state;
         let AccSolution { l_ddot: x, f_d: f, margin, .. } = self.solve_acc(s.t, &s.y, s, s.x_prev)?;
-        let (z0, _) = self.road_at(s.t);
+        let (z0, dz0) = self.road_at(s.t);
         let m = self.p.m1 + self.p.m2;
         let f_tyre = self.p.k1 * (z0 - s.y[Z1]);
         Ok(QcOutputs {
+            p_road: f_tyre * dz0,
             z0,
             z1: s.y[Z1],
             z2: s.y[Z2],
@@ -796,6 +799,43 @@ impl QuarterCar {
             f_tyre,
             margin,
         })
+    }
+
+    /// The state derivatives at the current time and state (Model Exchange's right-hand side),
+    /// in the order of [`QcState::y`].
+    pub fn derivatives(&self) -> Result<[f64; 6], QcError> {
+        let s = &self.state;
+        self.rhs(s.t, &s.y, s, s.x_prev).map(|(dy, _)| dy)
+    }
+
+    /// Model Exchange: the master took a step from `anchor` to the current time and state.
+    /// The feature states advance over it with the anchor's values held (as [`Self::advance`]
+    /// does at its internal steps); the statistics count the two solves.
+    pub fn complete_step(&mut self, anchor: &QcState) -> Result<(), QcError> {
+        let h = self.state.t - anchor.t;
+        let start = self.solve_acc(anchor.t, &anchor.y, anchor, anchor.x_prev)?;
+        let p_off = self.p.damper_length_offset;
+        let s = &mut self.state;
+        if h > 0.0 {
+            let y0 = anchor.y;
+            s.features = anchor.features.clone();
+            s.features.set_energy(y0[EDAMP]);
+            let raw = Raw { t: anchor.t, v: y0[V2] - y0[V1], a: start.l_ddot, l: y0[Z2] - y0[Z1] + p_off, ext: &anchor.ext };
+            s.features.advance(&raw, start.f_d, h);
+        }
+        s.features.set_energy(s.y[EDAMP]);
+        let now = self.solve_acc(self.state.t, &self.state.y, &self.state, start.l_ddot)?;
+        let s = &mut self.state;
+        s.x_rate = if h > 0.0 { (now.l_ddot - start.l_ddot) / h } else { 0.0 };
+        s.x_prev = now.l_ddot;
+        s.min_margin = s.min_margin.min(start.margin).min(now.margin);
+        s.last_iterations = start.iterations.max(now.iterations);
+        s.max_iterations = s.max_iterations.max(s.last_iterations);
+        s.total_iterations += (start.iterations + now.iterations) as u64;
+        s.total_solves += 2;
+        s.total_steps += 1;
+        s.fsal = None;
+        Ok(())
     }
 
     /// Stored mechanical energy: kinetic + suspension spring + tyre.
