@@ -146,7 +146,17 @@ fn main() {
     println!("cargo:rerun-if-changed=build.rs");
     // fmi-sys links a C logger (`callback_log`) from a static archive; an FMU exports the FMI
     // functions only, so symbols from static archives stay local.
-    if std::env::var("CARGO_CFG_TARGET_OS").as_deref() == Ok("linux") {
-        println!("cargo:rustc-cdylib-link-arg=-Wl,--exclude-libs,ALL");
+    // (zig's linker, used for the glibc 2.17 build, has no --exclude-libs; rustc's version
+    // script already keeps everything but the FMI functions local there.)
+    let target = std::env::var("TARGET").unwrap_or_default().replace('-', "_").to_uppercase();
+    let zig = std::env::var(format!("CARGO_TARGET_{target}_LINKER")).is_ok_and(|l| l.contains("zigcc"));
+    println!("cargo:rerun-if-env-changed=CARGO_TARGET_{target}_LINKER");
+    let os = std::env::var("CARGO_CFG_TARGET_OS").unwrap_or_default();
+    if os == "linux" {
+        if zig {
+            println!("cargo:rustc-cdylib-link-arg=-Wl,--version-script={manifest}/build/exports.map");
+        } else {
+            println!("cargo:rustc-cdylib-link-arg=-Wl,--exclude-libs,ALL");
+        }
     }
 }
