@@ -272,12 +272,19 @@ struct LoopArgs {
 
 #[derive(Args)]
 struct PackArgs {
-    /// parameter file to pack as the default (resources/damper.json)
-    #[arg(long, default_value = "resources/damper.json")]
-    params: PathBuf,
-    /// the FMU binary (default: libloli_fmu.so next to this executable)
+    /// parameter files, comma-separated: the first is the default (damper = 1), the Enumeration
+    /// parameter `damper` chooses among them
+    #[arg(long, value_delimiter = ',', default_value = "resources/damper.json")]
+    params: Vec<PathBuf>,
+    /// the host's FMU binary (default: libloli_fmu.so next to this executable)
     #[arg(long)]
     lib: Option<PathBuf>,
+    /// FMI platforms, comma-separated (linux64, win64); default: every one built
+    #[arg(long, value_delimiter = ',')]
+    platforms: Option<Vec<String>>,
+    /// folder of the licences gathered by scripts/licenses.sh (default: target/licenses)
+    #[arg(long)]
+    licenses: Option<PathBuf>,
     #[arg(long, default_value = "out")]
     out: PathBuf,
 }
@@ -353,8 +360,13 @@ fn run(cli: Cli) -> Result<()> {
                     format!("cannot find {} next to loli; build with `cargo build --release` or give --lib", pack::LIBRARY)
                 })?,
             };
-            for p in pack::pack(&lib, &a.params, &a.out)? {
+            let bins = pack::binaries(&lib, a.platforms.as_deref())?;
+            let licenses = a.licenses.unwrap_or_else(|| lib.parent().and_then(|d| d.parent()).unwrap_or(Path::new(".")).join("licenses"));
+            for p in pack::pack(&bins, &a.params, &licenses, &a.out)? {
                 println!("wrote {}", p.display());
+            }
+            for b in &bins {
+                println!("  binaries/{}: {}", b.platform, b.path.display());
             }
             Ok(())
         }

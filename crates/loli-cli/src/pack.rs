@@ -1,27 +1,53 @@
-//! Packing the FMUs: a zip with the model description, the binary and the parameter file, for
-//! every model of the runtime's registry.
+//! Packing the FMUs: for every model of the runtime's registry, a zip with the model
+//! description (dated, with one `damper` item per packed parameter file), the binary of each
+//! platform, the parameter files, the model card, `model.png` and the licences of the crates
+//! linked into the binary.
 
+use crate::report::model_card::{self, Card, DamperCard};
 use crate::report::{write_atomic, ReportError};
-use loli_fmu::fmu::DEFAULT_PARAMS;
+use loli_fmu::fmu::packed_params;
 use loli_fmu::registry::MODELS;
-use loli_model::params::{ParamsError, ParamsFile};
+use loli_model::params::{Damper, ParamsError};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use thiserror::Error;
 
-/// The runtime's file name as cargo builds it.
+/// The runtime's file name as cargo builds it for the host.
 pub const LIBRARY: &str = "libloli_fmu.so";
+
+/// The FMI platforms `loli pack` knows: (FMI folder, cargo target, file cargo writes, file
+/// extension in the FMU).
+pub const PLATFORMS: [(&str, &str, &str, &str); 2] =
+    [("linux64", "x86_64-unknown-linux-gnu", "libloli_fmu.so", "so"), ("win64", "x86_64-pc-windows-gnu", "loli_fmu.dll", "dll")];
 
 #[derive(Debug, Error)]
 pub enum PackError {
-    #[error("{path}: cannot read the FMU binary: {source} (run `cargo build --release` first)")]
+    #[error("{path}: cannot read the FMU binary: {source} (run `bash scripts/setup.sh` or `cargo build --release` first)")]
     Library { path: PathBuf, source: std::io::Error },
+    #[error("--platforms: unknown platform '{0}' (known: linux64, win64)")]
+    UnknownPlatform(String),
+    #[error("--platforms {platform}: no binary at {path}{}; `bash scripts/build-platforms.sh` builds it", if *.stale { " that is newer than the host build" } else { "" })]
+    MissingPlatform { platform: String, path: PathBuf, stale: bool },
+    #[error("--params: give at least one parameter file")]
+    NoParams,
+    #[error("--params: at most {max} parameter files, {n} given")]
+    TooManyParams { n: usize, max: usize },
+    #[error("{dir}: no licence list (index.tsv); `bash scripts/licenses.sh` gathers the licences of the crates linked into the FMU")]
+    Licenses { dir: PathBuf },
     #[error(transparent)]
     Params(#[from] ParamsError),
     #[error("zip: {0}")]
     Zip(#[from] zip::result::ZipError),
     #[error(transparent)]
     Write(#[from] ReportError),
+}
+
+/// One binary to pack: its FMI platform folder, the file, and the extension FMI wants.
+#[derive(Debug, Clone)]
+pub struct Binary {
+    pub platform: &'static str,
+    pub path: PathBuf,
+    pub ext: &'static str,
 }
 
 /// Finds the cdylib next to the running executable (target/release/libloli_fmu.so).
@@ -31,17 +57,158 @@ pub fn default_library() -> Option<PathBuf> {
     [LIBRARY.to_string(), format!("../{LIBRARY}")].iter().map(|n| dir.join(n)).find(|p| p.is_file())
 }
 
-/// Writes `<out>/<id>.fmu` for every model; returns their paths.
-pub fn pack(library: &Path, params: &Path, out: &Path) -> Result<Vec<PathBuf>, PackError> {
-    let lib = std::fs::read(library).map_err(|source| PackError::Library { path: library.into(), source })?;
-    // Refuse to pack a file the FMU would refuse to load.
-    let file = ParamsFile::load(params)?;
-    file.to_damper(params)?;
-    let json = std::fs::read(params).map_err(|source| ParamsError::Io { path: params.into(), source })?;
+fn mtime(p: &Path) -> Option<std::time::SystemTime> {
+    std::fs::metadata(p).and_then(|m| m.modified()).ok()
+}
+
+/// The binaries to pack. `host` is the host build (target/release/libloli_fmu.so); the
+/// cross builds sit beside it under target/<triple>/release. A cross build older than the host
+/// build is stale (the code changed since) and is not packed. `requested`: the platforms asked
+/// for (each must be there); `None`: every platform that is there. linux64 prefers the
+/// glibc 2.17 build, which loads on older Linux too.
+pub fn binaries(host: &Path, requested: Option<&[String]>) -> Result<Vec<Binary>, PackError> {
+    let target_dir = host.parent().and_then(|d| d.parent()).map(Path::to_path_buf).unwrap_or_default();
+    let host_time = mtime(host);
+    if let Some(req) = requested {
+        if let Some(bad) = req.iter().find(|r| !PLATFORMS.iter().any(|p| p.0 == r.as_str())) {
+            return Err(PackError::UnknownPlatform(bad.clone()));
+        }
+    }
+    let mut out = Vec::new();
+    for (platform, triple, file, ext) in PLATFORMS {
+        let wanted = requested.is_none_or(|r| r.iter().any(|x| x == platform));
+        if !wanted {
+            continue;
+        }
+        let cross = target_dir.join(triple).join("release").join(file);
+        let fresh = cross.is_file() && mtime(&cross) >= host_time;
+        let path = match (platform, fresh) {
+            (_, true) => cross,
+            ("linux64", false) => host.to_path_buf(),
+            _ if requested.is_some() => {
+                return Err(PackError::MissingPlatform { platform: platform.into(), stale: cross.is_file(), path: cross })
+            }
+            _ => continue,
+        };
+        out.push(Binary { platform, path, ext });
+    }
+    Ok(out)
+}
+
+/// A packed damper: its Enumeration item and the file's bytes.
+struct Packed {
+    item: String,
+    description: String,
+    resource: String,
+    json: Vec<u8>,
+    damper: Damper,
+    source: PathBuf,
+}
+
+/// Enumeration item names: the file stems as identifiers, unique.
+fn item_names(params: &[PathBuf]) -> Vec<String> {
+    let mut names: Vec<String> = Vec::new();
+    for p in params {
+        let stem = p.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+        let mut base: String = stem.chars().map(|c| if c.is_ascii_alphanumeric() || c == '_' { c } else { '_' }).collect();
+        if base.is_empty() || base.starts_with(|c: char| c.is_ascii_digit()) {
+            base = format!("damper_{base}");
+        }
+        let mut name = base.clone();
+        let mut k = 2;
+        while names.contains(&name) {
+            name = format!("{base}_{k}");
+            k += 1;
+        }
+        names.push(name);
+    }
+    names
+}
+
+fn xml_escape(s: &str) -> String {
+    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
+}
+
+/// The model description as packed: dated, and with the `damper` items of these files.
+fn model_description(xml: &str, packed: &[Packed], date: &str) -> String {
+    let items: String = packed
+        .iter()
+        .enumerate()
+        .map(|(k, p)| {
+            format!("        <Item name=\"{}\" value=\"{}\" description=\"{}\"/>\n", xml_escape(&p.item), k + 1, xml_escape(&p.description))
+        })
+        .collect();
+    let start = xml.find("<SimpleType name=\"DamperChoice\">").expect("the model descriptions declare DamperChoice");
+    let open = start + xml[start..].find('>').unwrap() + 1;
+    let body_start = open + xml[open..].find("<Enumeration").unwrap();
+    let body_open = body_start + xml[body_start..].find('>').unwrap() + 1;
+    let body_end = body_open + xml[body_open..].find("</Enumeration>").unwrap();
+    let mut out = String::with_capacity(xml.len() + items.len() + 64);
+    out.push_str(&xml[..body_open]);
+    out.push('\n');
+    out.push_str(&items);
+    out.push_str("      ");
+    out.push_str(&xml[body_end..]);
+    out.replacen("\n  generationTool=", &format!("\n  generationDateAndTime=\"{date}\"\n  generationTool="), 1)
+}
+
+/// The largest number of packed parameter files (the Enumeration's values 1..=MAX_PARAMS).
+pub const MAX_PARAMS: usize = 99;
+
+/// Writes `<out>/<id>.fmu` for every model; returns their paths. The first parameter file is
+/// the default (`damper` = 1, resources/damper.json).
+pub fn pack(binaries: &[Binary], params: &[PathBuf], licenses: &Path, out: &Path) -> Result<Vec<PathBuf>, PackError> {
+    if params.is_empty() {
+        return Err(PackError::NoParams);
+    }
+    if params.len() > MAX_PARAMS {
+        return Err(PackError::TooManyParams { n: params.len(), max: MAX_PARAMS });
+    }
+    let libs: Vec<(&Binary, Vec<u8>)> = binaries
+        .iter()
+        .map(|b| std::fs::read(&b.path).map(|bytes| (b, bytes)).map_err(|source| PackError::Library { path: b.path.clone(), source }))
+        .collect::<Result<_, _>>()?;
+    let names = item_names(params);
+    let mut packed = Vec::new();
+    for (k, (p, item)) in params.iter().zip(names).enumerate() {
+        // Refuse to pack a file the FMU would refuse to load.
+        let damper = Damper::load(p)?;
+        let json = std::fs::read(p).map_err(|source| ParamsError::Io { path: p.clone(), source })?;
+        let description = format!(
+            "{}: {} local models, inputs [{}], fingerprint {}",
+            p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
+            damper.model.n_models(),
+            damper.features.iter().map(|f| f.to_string()).collect::<Vec<_>>().join(", "),
+            damper.file.fingerprint31()
+        );
+        packed.push(Packed { item, description, resource: packed_params(k as i32 + 1), json, damper, source: p.clone() });
+    }
+    let license_files = model_card::license_files(licenses).ok_or_else(|| PackError::Licenses { dir: licenses.into() })?;
+    let date = crate::report::now_iso8601();
+    let png = model_card::force_map_png(&packed[0].damper, out)?;
     std::fs::create_dir_all(out).map_err(|source| ReportError::Write { path: out.into(), source })?;
     let mut written = Vec::new();
     for m in MODELS {
-        let (id, xml) = (m.id, m.xml);
+        let xml = model_description(m.xml, &packed, &date);
+        let card = Card {
+            model: m.id,
+            xml: &xml,
+            date: &date,
+            platforms: binaries.iter().map(|b| b.platform).collect(),
+            dampers: packed
+                .iter()
+                .enumerate()
+                .map(|(k, p)| DamperCard {
+                    value: k as i32 + 1,
+                    item: &p.item,
+                    resource: &p.resource,
+                    source: &p.source,
+                    damper: &p.damper,
+                })
+                .collect(),
+            licenses: &license_files,
+        };
+        let html = model_card::html(&card);
         let mut buf = std::io::Cursor::new(Vec::new());
         {
             let mut z = zip::ZipWriter::new(&mut buf);
@@ -52,13 +219,33 @@ pub fn pack(library: &Path, params: &Path, out: &Path) -> Result<Vec<PathBuf>, P
                 Ok(())
             };
             add("modelDescription.xml", xml.as_bytes(), 0o644)?;
-            add(&format!("binaries/linux64/{id}.so"), &lib, 0o755)?;
-            add(&format!("resources/{DEFAULT_PARAMS}"), &json, 0o644)?;
+            add("model.png", &png, 0o644)?;
+            add("documentation/index.html", html.as_bytes(), 0o644)?;
+            for (name, bytes) in &license_files {
+                add(&format!("documentation/licenses/{name}"), bytes, 0o644)?;
+            }
+            for (b, bytes) in &libs {
+                add(&format!("binaries/{}/{}.{}", b.platform, m.id, b.ext), bytes, 0o755)?;
+            }
+            for p in &packed {
+                add(&format!("resources/{}", p.resource), &p.json, 0o644)?;
+            }
             z.finish()?;
         }
-        let path = out.join(format!("{id}.fmu"));
+        let path = out.join(format!("{}.fmu", m.id));
         write_atomic(&path, buf.get_ref())?;
         written.push(path);
     }
     Ok(written)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn item_names_are_unique_identifiers() {
+        let p: Vec<PathBuf> = ["a/soft.json", "b/soft.json", "c/2-hard.json", "d/x y.json"].iter().map(PathBuf::from).collect();
+        assert_eq!(item_names(&p), ["soft", "soft_2", "damper_2_hard", "x_y"]);
+    }
 }

@@ -2,6 +2,7 @@
 //! touches the file system for writing.
 
 pub mod loop_report;
+pub mod model_card;
 pub mod plot;
 pub mod study_report;
 
