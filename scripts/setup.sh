@@ -2,8 +2,10 @@
 # Installs what the build and the tests need on a fresh Debian machine, then builds.
 # Idempotent: re-running skips what is already there.
 #
-#   bash scripts/setup.sh        everything: the FMU runtime, the CLI (plots), the Python venv
-#   bash scripts/setup.sh fmu    only the FMU runtime (libloli_fmu.so): libclang for bindgen
+#   bash scripts/setup.sh        everything: the FMU runtime for linux64 (glibc 2.17) and win64,
+#                                the CLI (plots), the Python venv, the licences, and the test
+#                                tools (Wine for the win64 test, Chromium for the model card)
+#   bash scripts/setup.sh fmu    only the host FMU runtime (libloli_fmu.so): libclang for bindgen
 set -euo pipefail
 cd "$(dirname "$0")/.."
 mode=${1:-all}
@@ -16,11 +18,18 @@ if [ "$mode" != fmu ]; then
   dpkg -s fonts-dejavu-core >/dev/null 2>&1 || need_apt+=(fonts-dejavu-core)
   command -v nm >/dev/null 2>&1 || need_apt+=(binutils)                         # the export test
   dpkg -s python3-venv >/dev/null 2>&1 || python3 -m venv --help >/dev/null 2>&1 || need_apt+=(python3-venv)
+  command -v x86_64-w64-mingw32-gcc >/dev/null 2>&1 || need_apt+=(gcc-mingw-w64-x86-64) # the win64 DLL
+  command -v wine >/dev/null 2>&1 || need_apt+=(wine64 wine)                            # its test
+  command -v chromium >/dev/null 2>&1 || need_apt+=(chromium)                           # the model-card test
 fi
 if [ ${#need_apt[@]} -gt 0 ]; then
   SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
   $SUDO apt-get update -qq
-  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "${need_apt[@]}"
+  # The platform and test tools are optional: without them the tests that need them say so
+  # and skip. The build tools are not.
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "${need_apt[@]}" ||
+    DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq \
+      $(printf '%s\n' "${need_apt[@]}" | grep -vxE 'gcc-mingw-w64-x86-64|wine64|wine|chromium')
 fi
 
 if [ "$mode" = fmu ]; then
@@ -28,9 +37,13 @@ if [ "$mode" = fmu ]; then
   exit 0
 fi
 
-if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c "import fmpy, numpy, pytest, matplotlib, libcosimpy" 2>/dev/null; then
+if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c "import fmpy, numpy, pytest, matplotlib, libcosimpy, ziglang, fmu_manipulation_toolbox" 2>/dev/null; then
   python3 -m venv .venv
   .venv/bin/pip install -q --disable-pip-version-check -r requirements.txt
 fi
 
 cargo build --release --quiet
+# The other platforms (after the host build: `loli pack` takes a cross build older than the
+# host build for stale), then the licences that travel in the FMUs.
+bash scripts/build-platforms.sh
+bash scripts/licenses.sh >/dev/null

@@ -270,7 +270,9 @@ impl Instance {
         let high = v.max.is_some_and(|m| x > m);
         if low || high {
             let (which, bound) = if low { ("minimum", v.min) } else { ("maximum", v.max) };
-            let msg = format!("{function}: {} = {x} is beyond its {which} {} (modelDescription.xml)", v.name, bound.unwrap_or_default());
+            let b = bound.unwrap_or_default();
+            let (x, b) = if v.kind == Kind::Integer { ((x as i64).to_string(), (b as i64).to_string()) } else { (format!("{x:?}"), format!("{b:?}")) };
+            let msg = format!("{function}: {} = {x} is beyond its {which} {b} (modelDescription.xml)", v.name);
             return Err(self.fail(Status::Error, &msg));
         }
         Ok(())

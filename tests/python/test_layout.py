@@ -34,15 +34,3 @@ def test_math_crates_need_no_bindgen():
     for package in ["loli-model", "lolimot"]:
         deps = crates(package, "normal,build")
         assert "fmi-sys" not in deps and "bindgen" not in deps and "clang-sys" not in deps, (package, deps)
-
-
-@pytest.mark.skipif(shutil.which("nm") is None, reason="needs nm (binutils)")
-def test_fmu_binaries_export_only_fmi2_functions(fmus, tmp_path):
-    for name, path in fmus.items():
-        with zipfile.ZipFile(path) as z:
-            so = z.extract(f"binaries/linux64/{name}.so", tmp_path / name)
-        out = subprocess.run(["nm", "-D", "--defined-only", so], check=True, capture_output=True, text=True).stdout
-        symbols = [line.split()[-1] for line in out.splitlines() if line.strip()]
-        assert len(symbols) == 34, symbols  # the 34 functions of the FMI 2.0 co-simulation API
-        assert all(s.startswith("fmi2") for s in symbols), [s for s in symbols if not s.startswith("fmi2")]
-        assert "fmi2DoStep" in symbols and "fmi2Instantiate" in symbols

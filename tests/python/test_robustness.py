@@ -59,11 +59,19 @@ def scenario(fmu_path, spec, timeout=60):
 
 # --- doStep never runs away -------------------------------------------------------------------
 
-@pytest.mark.parametrize("step", [1e-300, 1e-9])
-def test_a_tiny_fixed_step_is_refused_within_the_work_budget(fmus, step):
-    out = scenario(fmus["quarter_car"], {"ints": {"integrator": 1}, "reals": {"internal_step": step}, "steps": [0.01]})
+def test_a_tiny_fixed_step_is_refused_within_the_work_budget(fmus):
+    out = scenario(fmus["quarter_car"], {"ints": {"integrator": 1}, "reals": {"internal_step": 1e-9}, "steps": [0.01]})
     assert out["statuses"] == [3], out
     assert "max_stages" in out["log"] and "stage evaluations" in out["log"], out["log"]
+
+
+def test_a_step_below_the_declared_minimum_is_refused_when_set(fmus):
+    log = LogCapture()
+    fmu, vr = slave(fmus["quarter_car"], log)
+    with pytest.raises(FMICallException):
+        fmu.setReal([vr["internal_step"]], [1e-300])
+    assert "internal_step = 1e-300 is beyond its minimum 1e-9" in log.text(), log.text()
+    fmu.freeInstance()
 
 
 def test_a_huge_communication_step_is_discarded_within_the_work_budget(fmus):
@@ -187,10 +195,23 @@ def test_a_byte_order_mark_is_accepted(fmus, tmp_path):
     assert res["F"][-1] == pytest.approx(300.0, rel=1e-12)
 
 
-@pytest.mark.parametrize("road, values", [(3, {"road_class": 0}), (2, {"bump_length": 0.0})])
-def test_parameters_the_road_does_not_use_are_not_checked(fmus, road, values):
-    res = simulate_fmu(fmus["quarter_car"], stop_time=1.0, start_values={"road": road, **values}, output=["z2"])
-    assert np.all(np.isfinite(res["z2"])) and np.ptp(res["z2"]) > 0
+@pytest.mark.parametrize("name, value, message", [
+    ("road_class", 0, "road_class = 0 is beyond its minimum 1"),  # the Enumeration's items: 1 (A) … 8 (H)
+    ("road", 4, "road = 4 is beyond its maximum 3"),
+    ("bump_length", 0.0, "bump_length = 0.0 is beyond its minimum 0.001"),
+    ("m1", 0.0, "m1 = 0.0 is beyond its minimum 0.01"),
+    ("k2", -5.0, "k2 = -5.0 is beyond its minimum 1.0"),
+])
+def test_a_value_outside_the_declared_range_is_refused_when_set(fmus, name, value, message):
+    log = LogCapture()
+    fmu, vr = slave(fmus["quarter_car"], log)
+    with pytest.raises(FMICallException):
+        if isinstance(value, int):
+            fmu.setInteger([vr[name]], [value])
+        else:
+            fmu.setReal([vr[name]], [value])
+    assert message in log.text(), log.text()
+    fmu.freeInstance()
 
 
 def test_a_repeated_communication_point_is_refused_late_in_a_run(fmus):
