@@ -271,7 +271,11 @@ impl Instance {
         if low || high {
             let (which, bound) = if low { ("minimum", v.min) } else { ("maximum", v.max) };
             let b = bound.unwrap_or_default();
-            let (x, b) = if v.kind == Kind::Integer { ((x as i64).to_string(), (b as i64).to_string()) } else { (format!("{x:?}"), format!("{b:?}")) };
+            let (x, b) = if v.kind == Kind::Integer {
+                ((x as i64).to_string(), (b as i64).to_string())
+            } else {
+                (format!("{x:?}"), format!("{b:?}"))
+            };
             let msg = format!("{function}: {} = {x} is beyond its {which} {b} (modelDescription.xml)", v.name);
             return Err(self.fail(Status::Error, &msg));
         }
@@ -478,6 +482,12 @@ impl Instance {
             }
             Err(e) => self.fail(Status::Error, &format!("fmi2CompletedIntegratorStep: {e}")),
         }
+    }
+
+    /// Model Exchange: the next time event, if any (fmi2NewDiscreteStates).
+    pub fn next_time_event(&mut self) -> Option<f64> {
+        let t = self.time;
+        self.model.next_time_event(t)
     }
 
     pub fn state_len(&self) -> usize {

@@ -598,14 +598,16 @@ pub unsafe extern "C" fn fmi2NewDiscreteStates(c: fmi2Component, info: *mut fmi2
         if info.is_null() {
             return null_arg(inst, "fmi2NewDiscreteStates");
         }
-        // No state events and no time events: the feature states change at completed steps.
+        // No state events; time events where a built-in road has a kink. The feature states
+        // change at completed steps, not at events.
+        let next = inst.next_time_event();
         let e = unsafe { &mut *info };
         e.newDiscreteStatesNeeded = 0;
         e.terminateSimulation = 0;
         e.nominalsOfContinuousStatesChanged = 0;
         e.valuesOfContinuousStatesChanged = 0;
-        e.nextEventTimeDefined = 0;
-        e.nextEventTime = 0.0;
+        e.nextEventTimeDefined = next.is_some() as fmi2Boolean;
+        e.nextEventTime = next.unwrap_or(0.0);
         Status::Ok
     })
 }

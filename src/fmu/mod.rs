@@ -82,6 +82,10 @@ pub trait FmuModel: Send {
     /// damper's memory features (lags, travel) are discrete states: they advance here over the
     /// step, with the start-of-step values held, as co-simulation advances them at its steps.
     fn completed_step(&mut self) -> Result<(), FmuError>;
+    /// Model Exchange: the next time event after `t` (a kink of a built-in input profile).
+    fn next_time_event(&mut self, _t: f64) -> Option<f64> {
+        None
+    }
     /// ∂unknown/∂known at the current point.
     fn partial(&mut self, unknown: u32, known: u32) -> Result<f64, FmuError>;
     /// Warnings produced since the last call (each reported once per instance).

@@ -362,6 +362,10 @@ impl FmuModel for QuarterCarFmu {
         Ok(())
     }
 
+    fn next_time_event(&mut self, t: f64) -> Option<f64> {
+        self.qc().ok()?.next_road_event(t)
+    }
+
     fn partial(&mut self, _unknown: u32, _known: u32) -> Result<f64, FmuError> {
         Err(FmuError::Derivative("the quarter car does not provide directional derivatives".into()))
     }

@@ -801,6 +801,16 @@ impl QuarterCar {
         })
     }
 
+    /// The first time after `t` at which the road's profile has a kink (the bump's start and
+    /// end): a variable-step integrator must stop there, or it may step over the whole bump.
+    pub fn next_road_event(&self, t: f64) -> Option<f64> {
+        if self.p.road != RoadKind::Bump {
+            return None;
+        }
+        let (_, t0, d) = self.road.bump;
+        [t0, t0 + d].into_iter().find(|&e| e > t + 1e-12 * (1.0 + t.abs()))
+    }
+
     /// The state derivatives at the current time and state (Model Exchange's right-hand side),
     /// in the order of [`QcState::y`].
     pub fn derivatives(&self) -> Result<[f64; 6], QcError> {
