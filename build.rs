@@ -86,7 +86,10 @@ fn main() {
                 let values: Vec<i64> =
                     ty.children().filter(|n| n.has_tag_name("Item")).map(|i| i.attribute("value").unwrap().parse().unwrap()).collect();
                 assert!(!values.is_empty(), "{file}: enumeration {tname} has no items");
-                (values.iter().min().map(|v| v.to_string()), values.iter().max().map(|v| v.to_string()))
+                // `loli pack` writes DamperChoice's items: only its lower end is known here, the
+                // model refuses a value without a packed file.
+                let max = if tname == "DamperChoice" { None } else { values.iter().max().map(|v| v.to_string()) };
+                (values.iter().min().map(|v| v.to_string()), max)
             } else {
                 (ty.attribute("min").map(String::from), ty.attribute("max").map(String::from))
             };

@@ -198,9 +198,9 @@ impl DamperSource {
                 name: "damper",
                 value: choice as i64,
                 expected: if n == 1 {
-                    "this FMU packs one damper: 1"
+                    "this FMU packs one damper, 1"
                 } else {
-                    "must name a packed damper (see the Enumeration DamperChoice)"
+                    "names no packed damper (the Enumeration DamperChoice lists them)"
                 },
             });
         }
