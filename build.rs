@@ -8,6 +8,9 @@ use std::path::Path;
 /// The one list of the models this cdylib serves: (model identifier, model description).
 const MODELS: [(&str, &str); 2] = [("damper", "modelDescription.xml"), ("quarter_car", "models/quarter_car.xml")];
 
+/// A declared type's (min, max), as written.
+type Range = (Option<String>, Option<String>);
+
 fn const_name(name: &str) -> String {
     // camelCase words become SNAKE_CASE ("parameterFile" → PARAMETER_FILE, "dF_dv" → DF_DV).
     let mut s = String::new();
@@ -78,7 +81,7 @@ fn main() {
         let mut table = String::new();
         let mut seen = std::collections::HashSet::new();
         // Declared types: an Enumeration's range is its items', a Real's min/max its type's unless the variable has its own.
-        let mut types: std::collections::HashMap<&str, (Option<String>, Option<String>)> = Default::default();
+        let mut types: std::collections::HashMap<&str, Range> = Default::default();
         for st in root.descendants().filter(|n| n.has_tag_name("SimpleType")) {
             let tname = st.attribute("name").unwrap();
             let ty = st.children().find(|n| n.is_element()).unwrap_or_else(|| panic!("{file}: type {tname} is empty"));
@@ -106,7 +109,7 @@ fn main() {
                 k => k,
             };
             let declared = ty.attribute("declaredType").map(|d| types.get(d).unwrap_or_else(|| panic!("{file}: {name}: no type {d}")));
-            let bound = |attr: &str, pick: fn(&(Option<String>, Option<String>)) -> &Option<String>| -> String {
+            let bound = |attr: &str, pick: fn(&Range) -> &Option<String>| -> String {
                 let b = ty.attribute(attr).map(String::from).or_else(|| declared.and_then(|d| pick(d).clone()));
                 match b {
                     Some(b) => format!("Some({:?})", b.parse::<f64>().unwrap_or_else(|_| panic!("{file}: {name}: {attr} = {b}"))),

@@ -83,7 +83,7 @@ fn wrong_guid_and_null_arguments_give_null_with_a_message() {
         assert!(fmi2Instantiate(std::ptr::null(), fmi2Type_fmi2CoSimulation, g.as_ptr(), l.as_ptr(), &cb, 0, 0).is_null());
         let n = CString::new("x").unwrap();
         assert!(fmi2Instantiate(n.as_ptr(), fmi2Type_fmi2CoSimulation, g.as_ptr(), l.as_ptr(), std::ptr::null(), 0, 0).is_null());
-        assert!(fmi2Instantiate(n.as_ptr(), fmi2Type_fmi2ModelExchange, g.as_ptr(), l.as_ptr(), &cb, 0, 0).is_null());
+        assert!(fmi2Instantiate(n.as_ptr(), 7, g.as_ptr(), l.as_ptr(), &cb, 0, 0).is_null());
         // Calls on a NULL instance are errors, not crashes.
         assert_eq!(fmi2DoStep(std::ptr::null_mut(), 0.0, 0.1, 0), fmi2Status_fmi2Error);
         fmi2FreeInstance(std::ptr::null_mut());
@@ -297,5 +297,59 @@ fn a_corrupted_state_is_refused_with_the_reason() {
         refused(&|w| w["version"] = 2.into(), "format version 2");
         fmi2FreeFMUstate(c, &mut st);
         fmi2FreeInstance(c);
+    }
+}
+
+#[test]
+fn model_exchange_runs_its_own_call_sequence_and_refuses_the_other() {
+    let cb = Box::leak(Box::new(callbacks()));
+    let (n, g, l) = (CString::new("me_seq").unwrap(), CString::new(QC).unwrap(), CString::new(uri(&resources())).unwrap());
+    let c = unsafe { fmi2Instantiate(n.as_ptr(), fmi2Type_fmi2ModelExchange, g.as_ptr(), l.as_ptr(), cb, 0, 1) };
+    assert!(!c.is_null());
+    let nx = loli_fmu::registry::quarter_car::STATES.len();
+    assert_eq!(nx, 6);
+    unsafe {
+        assert_eq!(fmi2SetupExperiment(c, 0, 0.0, 0.0, 0, 0.0), fmi2Status_fmi2OK);
+        assert_eq!(fmi2EnterInitializationMode(c), fmi2Status_fmi2OK);
+        assert_eq!(fmi2ExitInitializationMode(c), fmi2Status_fmi2OK);
+        let mut info = std::mem::zeroed::<fmi2EventInfo>();
+        assert_eq!(fmi2NewDiscreteStates(c, &mut info), fmi2Status_fmi2OK);
+        assert_eq!(info.nextEventTimeDefined, 0, "a harmonic road has no time events");
+        assert_eq!(fmi2EnterContinuousTimeMode(c), fmi2Status_fmi2OK);
+        let mut x = vec![0.0; nx];
+        assert_eq!(fmi2GetContinuousStates(c, x.as_mut_ptr(), nx), fmi2Status_fmi2OK);
+        assert_eq!(x, vec![0.0; nx], "static equilibrium");
+        // a quarter period on, the harmonic road has risen: the tyre pushes the wheel up
+        assert_eq!(fmi2SetTime(c, 0.125), fmi2Status_fmi2OK);
+        let mut dx = vec![0.0; nx];
+        // (a Warning: the road's jump from rest drives the damper beyond its training box)
+        assert!(fmi2GetDerivatives(c, dx.as_mut_ptr(), nx) <= fmi2Status_fmi2Warning);
+        let z0 = 0.005 * (2.0 * std::f64::consts::PI * 2.0 * 0.125).sin();
+        let vr = [loli_fmu::registry::quarter_car::real::Z1_DDOT];
+        let mut z1dd = [0.0];
+        assert_eq!(fmi2GetReal(c, vr.as_ptr(), 1, z1dd.as_mut_ptr()), fmi2Status_fmi2OK);
+        assert_eq!(dx[2], z1dd[0]);
+        assert!(dx[2] > 0.0 && z0 > 0.0);
+        let (mut enter, mut term) = (1, 1);
+        assert_eq!(fmi2CompletedIntegratorStep(c, 1, &mut enter, &mut term), fmi2Status_fmi2OK);
+        assert_eq!((enter, term), (0, 0));
+        // the other interface's calls and a wrong state count are errors with a message
+        assert_eq!(fmi2GetDerivatives(c, dx.as_mut_ptr(), 3), fmi2Status_fmi2Error);
+        assert!(messages("me_seq").contains("nx = 3, but this model has 6 continuous states"));
+        fmi2FreeInstance(c);
+    }
+    let c = unsafe { fmi2Instantiate(n.as_ptr(), fmi2Type_fmi2ModelExchange, g.as_ptr(), l.as_ptr(), cb, 0, 1) };
+    init(c);
+    unsafe {
+        assert_eq!(fmi2DoStep(c, 0.0, 0.1, 0), fmi2Status_fmi2Error);
+        assert!(messages("me_seq").contains("fmi2DoStep: Illegal call sequence: not allowed in state EventMode"));
+        fmi2FreeInstance(c);
+    }
+    let cs = instantiate("cs_seq", QC, &uri(&resources()));
+    init(cs);
+    unsafe {
+        assert_eq!(fmi2SetTime(cs, 0.1), fmi2Status_fmi2Error);
+        assert!(messages("cs_seq").contains("fmi2SetTime: Illegal call sequence: not allowed in state StepComplete"));
+        fmi2FreeInstance(cs);
     }
 }

@@ -244,6 +244,36 @@ mod tests {
     use super::*;
 
     #[test]
+    fn the_packed_description_is_dated_and_lists_every_damper() {
+        let params = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../resources/damper.json");
+        let damper = Damper::load(&params).unwrap();
+        let one = |item: &str, k: i32| Packed {
+            item: item.into(),
+            description: format!("{item} & co"),
+            resource: packed_params(k),
+            json: vec![],
+            damper: damper.clone(),
+            source: params.clone(),
+        };
+        for m in MODELS {
+            let xml = model_description(m.xml, &[one("soft", 1), one("hard", 2)], "2026-12-14T10:00:00Z");
+            let doc = roxmltree::Document::parse(&xml).unwrap();
+            let root = doc.root_element();
+            assert_eq!(root.attribute("generationDateAndTime"), Some("2026-12-14T10:00:00Z"), "{}", m.id);
+            let ty = doc.descendants().find(|n| n.attribute("name") == Some("DamperChoice")).unwrap();
+            let items: Vec<_> = ty
+                .descendants()
+                .filter(|n| n.has_tag_name("Item"))
+                .map(|i| (i.attribute("name").unwrap(), i.attribute("value").unwrap()))
+                .collect();
+            assert_eq!(items, [("soft", "1"), ("hard", "2")], "{}", m.id);
+            assert!(xml.contains("description=\"soft &amp; co\""));
+            // everything else is the registry's description, unchanged
+            assert_eq!(doc.descendants().filter(|n| n.has_tag_name("ScalarVariable")).count(), m.variables.len(), "{}", m.id);
+        }
+    }
+
+    #[test]
     fn item_names_are_unique_identifiers() {
         let p: Vec<PathBuf> = ["a/soft.json", "b/soft.json", "c/2-hard.json", "d/x y.json"].iter().map(PathBuf::from).collect();
         assert_eq!(item_names(&p), ["soft", "soft_2", "damper_2_hard", "x_y"]);
