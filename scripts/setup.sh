@@ -47,3 +47,7 @@ cargo build --release --quiet
 # host build for stale), then the licences that travel in the FMUs.
 bash scripts/build-platforms.sh
 bash scripts/licenses.sh >/dev/null
+# A third master for the tests: the Rust fmi-sim (co-simulation and Model Exchange).
+export PATH="$HOME/.cargo/bin:$PATH"
+command -v fmi-sim >/dev/null 2>&1 || cargo install --locked --quiet fmi-sim --version 0.7.0 ||
+  echo "setup: fmi-sim does not build here; its test skips"

@@ -68,7 +68,7 @@ pub mod mask {
 }
 
 /// The version of the serialized FMU state's layout.
-pub const STATE_VERSION: u32 = 1;
+pub const STATE_VERSION: u32 = 2;
 
 /// How the instance reaches the master's logger: (status, category, message).
 pub type LogFn = Box<dyn Fn(Status, &str, &str) + Send>;

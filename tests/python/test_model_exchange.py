@@ -1,5 +1,9 @@
 """Both FMUs as FMI 2.0 Model Exchange, through fmpy's own solvers (CVode and Euler), against
 their co-simulation results: the master integrates, the FMU gives derivatives."""
+import shutil
+import subprocess
+from pathlib import Path
+
 import numpy as np
 import pytest
 from fmpy import read_model_description, simulate_fmu
@@ -134,3 +138,23 @@ def test_a_wrong_state_count_is_refused_with_the_right_one(fmus):
         m.getDerivatives((ctypes.c_double * 3)(), 3)
     assert "nx = 3, but this model has 1 continuous states" in log.text(), log.text()
     m.freeInstance()
+
+
+FMI_SIM = shutil.which("fmi-sim") or (str(Path.home() / ".cargo/bin/fmi-sim") if (Path.home() / ".cargo/bin/fmi-sim").exists() else None)
+
+
+@pytest.mark.skipif(FMI_SIM is None, reason="needs the Rust fmi-sim (`cargo install --locked fmi-sim`, scripts/setup.sh does it)")
+@pytest.mark.parametrize("interface", ["co-simulation", "model-exchange"])
+def test_the_rust_fmi_sim_runs_both_interfaces(fmus, tmp_path, interface):
+    out = tmp_path / "out.csv"
+    r = subprocess.run([FMI_SIM, "--model", fmus["quarter_car"], "-o", str(out), interface, "--step", "1e-4", "-f", "1", "-n", "0"],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    data = np.genfromtxt(out, delimiter=",", names=True)
+    ref = simulate_fmu(fmus["quarter_car"], fmi_type="CoSimulation", stop_time=1.0, output_interval=1e-3, output=["z2", "F_d"])
+    z2 = np.interp(ref["time"], data["time"], data["z2"])
+    # co-simulation: the FMU's own integrator at every step size; Model Exchange: fmi-sim's
+    # forward Euler at 1e-4 s, first order
+    tol = 1e-6 if interface == "co-simulation" else 2e-2
+    assert np.max(np.abs(z2 - ref["z2"])) <= tol * np.ptp(ref["z2"]), interface
+    assert int(data["damper_fingerprint"][-1]) > 0
