@@ -294,7 +294,7 @@ fn a_corrupted_state_is_refused_with_the_reason() {
             "the state is for the inputs [a, v], the damper has [v, a]",
         );
         refused(&|w| w["model"]["damper"]["params"]["local_models"][0]["weights"][0] = 1.0.into(), "fingerprint");
-        refused(&|w| w["version"] = 2.into(), "format version 2");
+        refused(&|w| w["version"] = 1.into(), "format version 1, this FMU reads version 2");
         fmi2FreeFMUstate(c, &mut st);
         fmi2FreeInstance(c);
     }
