@@ -9,6 +9,9 @@ use loli_model::model::MAX_INPUTS;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
+/// [`DamperFmu::d_f_d_input`]'s index of the continuous state `energy` (Model Exchange's Jacobian).
+const ENERGY_KNOWN: usize = 5;
+
 /// The FMU inputs in the order of [`DamperState::inputs`].
 const INPUT_NAMES: [&str; 5] = ["v", "a", "l", "u", "T"];
 
@@ -137,7 +140,8 @@ impl DamperFmu {
         Ok(e)
     }
 
-    /// ∂F/∂(FMU input k): only raw model inputs depend directly on an FMU input.
+    /// ∂F/∂(FMU input k), k = 0..5 the inputs v, a, l, u, T and k = 5 the state `energy`: only
+    /// raw model inputs depend directly on them.
     fn d_f_d_input(&mut self, k: usize) -> Result<f64, FmuError> {
         let g = self.evaluate()?.gradient;
         let damper = &self.src.damper;
@@ -147,7 +151,7 @@ impl DamperFmu {
                 continue;
             }
             let hit = match (&f.base, k) {
-                (Base::V, 0) | (Base::A, 1) | (Base::L, 2) => true,
+                (Base::V, 0) | (Base::A, 1) | (Base::L, 2) | (Base::Energy, ENERGY_KNOWN) => true,
                 (Base::External(_), 3 | 4) => damper.fmu_ext[j] == Some(k - 3),
                 _ => false,
             };
@@ -275,12 +279,30 @@ impl FmuModel for DamperFmu {
     }
 
     fn partial(&mut self, unknown: u32, known: u32) -> Result<f64, FmuError> {
-        let k = input_index(known).ok_or_else(|| FmuError::Derivative(format!("value reference {known} is not an input")))?;
+        let k = match known {
+            real::ENERGY => ENERGY_KNOWN,
+            _ => input_index(known)
+                .ok_or_else(|| FmuError::Derivative(format!("value reference {known} is neither an input nor a state")))?,
+        };
         match unknown {
             real::F => self.d_f_d_input(k),
             // d(F v)/dx = v dF/dx (+ F for x = v)
             real::POWER => Ok(self.d.inputs[0] * self.d_f_d_input(k)? + if k == 0 { self.evaluate()?.force } else { 0.0 }),
-            real::ENERGY => Ok(0.0),
+            real::ENERGY => Ok(if k == ENERGY_KNOWN { 1.0 } else { 0.0 }),
+            real::DF_DV | real::DF_DA if k == ENERGY_KNOWN => {
+                let j = if unknown == real::DF_DV { self.iv } else { self.ia };
+                let Some(j) = j else { return Ok(0.0) };
+                let e0 = self.d.features.energy();
+                let h = 1e-6 * (1.0 + e0.abs());
+                let mut at = |e: f64| {
+                    self.d.features.set_energy(e);
+                    self.cache = None;
+                    self.evaluate().map(|x| x.gradient[j])
+                };
+                let (gp, gm) = (at(e0 + h), at(e0 - h));
+                at(e0)?;
+                Ok((gp? - gm?) / (2.0 * h))
+            }
             real::DF_DV | real::DF_DA => {
                 // Second derivatives by central differences of the exact gradient.
                 let j = if unknown == real::DF_DV { self.iv } else { self.ia };

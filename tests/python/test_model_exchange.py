@@ -158,3 +158,40 @@ def test_the_rust_fmi_sim_runs_both_interfaces(fmus, tmp_path, interface):
     tol = 1e-6 if interface == "co-simulation" else 2e-2
     assert np.max(np.abs(z2 - ref["z2"])) <= tol * np.ptp(ref["z2"]), interface
     assert int(data["damper_fingerprint"][-1]) > 0
+
+
+def test_damper_jacobian_by_directional_derivatives_matches_differences(tmp_path):
+    """Model Exchange's Jacobian of the damper (power and F over the input v and the state
+    energy) from fmi2GetDirectionalDerivative, against central differences of the outputs."""
+    import ctypes
+    import json as _json
+    from conftest import pack
+    boxes = [("v", "m/s", -1.0, 1.0, 1500.0), ("energy", "J", 0.0, 100.0, -2.0)]
+    d = {"format": "loli-damper", "version": 1,
+         "inputs": [{"name": n, "unit": u, "lo": lo, "hi": hi} for n, u, lo, hi, _ in boxes],
+         "output": {"name": "F", "unit": "N"}, "k_sigma": 1 / 3,
+         # two local models split along v, so the validities make F nonlinear
+         "local_models": [{"centre": [c, 0.5], "sigma": [0.3, 1 / 3], "weights": [w0, 1500.0 * s, -2.0 * 100.0]}
+                          for c, w0, s in [(0.25, -1500.0, 1.0), (0.75, -1400.0, 1.5)]]}
+    (tmp_path / "e.json").write_text(_json.dumps(d))
+    fmu_path = pack(tmp_path / "e.json", tmp_path / "fmu")["damper"]
+    m, md = raw_me(fmu_path, LogCapture())
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+
+    def out(v, e):
+        m.setReal([vr["v"]], [v])
+        m.setContinuousStates((ctypes.c_double * 1)(e), 1)
+        return m.getReal([vr["F"], vr["power"]])
+
+    v0, e0 = 0.3, 20.0
+    out(v0, e0)
+    jac = {(u, k): m.getDirectionalDerivative([vr[u]], [vr[k]], [1.0])[0] for u in ["F", "power"] for k in ["v", "energy"]}
+    hv, he = 1e-6, 1e-4
+    num = {}
+    for j, u in enumerate(["F", "power"]):
+        num[(u, "v")] = (out(v0 + hv, e0)[j] - out(v0 - hv, e0)[j]) / (2 * hv)
+        num[(u, "energy")] = (out(v0, e0 + he)[j] - out(v0, e0 - he)[j]) / (2 * he)
+    for key in jac:
+        assert jac[key] == pytest.approx(num[key], rel=1e-6, abs=1e-6), (key, jac[key], num[key])
+    assert jac[("F", "energy")] != 0.0
+    m.freeInstance()
