@@ -254,17 +254,7 @@ pub struct BenchOutcome {
 pub fn damper_data(n: usize, seed: u64) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
     let dur = n as f64 / 1000.0;
     let out = rig::simulate(&RigConfig { seed, ..Default::default() }, Excitation::Random { duration: dur, v_rms: 0.15 });
-    let r = Record {
-        path: "bench".into(),
-        t: out.t,
-        l: out.l,
-        f: out.f,
-        fs: 1000.0,
-        extra_names: vec![],
-        extra: vec![],
-        skipped: vec![],
-        notes: vec![],
-    };
+    let r = Record::uniform("bench", out.t, out.l, out.f, 1000.0, vec![], vec![]);
     let p = Prepared::new(&r, &Differentiator::default()).expect("long enough");
     let cols = p.columns(&[Feature::raw(Base::V), Feature::raw(Base::A)]);
     let mut it = cols.into_iter();

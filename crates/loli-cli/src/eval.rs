@@ -16,8 +16,21 @@ pub struct EvalOutcome {
     pub nrmse: f64,
     /// samples where an input left the training box (the model extrapolates there)
     pub outside_box: usize,
+    /// over the samples the data-quality screen kept
+    pub nrmse_clean: f64,
+    /// each stretch the screen kept (at least 100 samples), with its own NRMSE
+    pub segments: Vec<Segment>,
+    pub data_quality: Vec<crate::quality::Flag>,
     #[serde(skip)]
     pub predicted: Vec<f64>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Segment {
+    pub t_start: f64,
+    pub t_end: f64,
+    pub samples: usize,
+    pub nrmse: f64,
 }
 
 pub fn run(damper: &Damper, data: &Prepared) -> Result<EvalOutcome, PipelineError> {
@@ -34,7 +47,27 @@ pub fn run(damper: &Damper, data: &Prepared) -> Result<EvalOutcome, PipelineErro
             damper.model.first_outside(&row).is_some()
         })
         .count();
+    let kept: Vec<usize> = (0..data.len()).filter(|&k| data.kept(k)).collect();
+    let pick = |idx: &[usize], x: &[f64]| idx.iter().map(|&k| x[k]).collect::<Vec<f64>>();
+    let nrmse_clean = nrmse(&pick(&kept, &data.f), &pick(&kept, &predicted));
+    let mut segments = Vec::new();
+    let mut s = 0;
+    while s < kept.len() {
+        let mut e = s + 1;
+        while e < kept.len() && kept[e] == kept[e - 1] + 1 {
+            e += 1;
+        }
+        let idx = &kept[s..e];
+        if idx.len() >= 100 {
+            let nr = nrmse(&pick(idx, &data.f), &pick(idx, &predicted));
+            segments.push(Segment { t_start: data.t[idx[0]], t_end: data.t[idx[idx.len() - 1]], samples: idx.len(), nrmse: nr });
+        }
+        s = e;
+    }
     Ok(EvalOutcome {
+        nrmse_clean,
+        segments,
+        data_quality: data.quality.flags.clone(),
         data: data.source.clone(),
         inputs: damper.features.iter().map(|f| f.to_string()).collect(),
         local_models: damper.model.n_models(),

@@ -145,6 +145,7 @@ pub struct LoopData<'a> {
     pub val: Option<&'a Prepared>,
     /// without a validation record: where its validation part starts
     pub split_at: usize,
+    /// a fixed subsample of the kept training rows, for ranking candidates
     screen: Vec<usize>,
 }
 
@@ -337,8 +338,10 @@ fn refine(screen: &Screen, best: &Candidate, taus: &[f64]) -> Candidate {
 pub fn loop_data<'a>(data: &'a Prepared, validate: Option<&'a Prepared>, opts: &LoopOptions) -> LoopData<'a> {
     let n = data.len();
     let split_at = if validate.is_some() { n } else { ((1.0 - opts.validation_fraction) * n as f64).round() as usize };
-    let step = split_at.div_ceil(opts.screen_samples).max(1);
-    LoopData { train: data, val: validate, split_at, screen: (0..split_at).step_by(step).collect() }
+    // the subsample indexes the training rows the data-quality screen kept
+    let kept = (0..split_at).filter(|&k| data.kept(k)).count();
+    let step = kept.div_ceil(opts.screen_samples).max(1);
+    LoopData { train: data, val: validate, split_at, screen: (0..kept).step_by(step).collect() }
 }
 
 fn summary(t: &Trained) -> ModelSummary {

@@ -8,6 +8,7 @@ pub mod eval;
 pub mod idloop;
 pub mod pack;
 pub mod pipeline;
+pub mod quality;
 pub mod record;
 pub mod report;
 pub mod rig;

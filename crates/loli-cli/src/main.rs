@@ -93,6 +93,9 @@ struct DataArgs {
     /// factor from the acceleration column's unit to m/s²
     #[arg(long, default_value_t = 1.0)]
     acceleration_scale: f64,
+    /// take the record as it is: report what the data-quality screen flags, but leave nothing out
+    #[arg(long)]
+    keep_all: bool,
 }
 
 impl DataArgs {
@@ -131,6 +134,21 @@ impl DataArgs {
                 finite_flag(flag, scale)?;
                 p.use_measured(which, c, scale)?;
             }
+        }
+        for line in p.quality.describe() {
+            eprintln!("data quality: {}: {line}", path.display());
+        }
+        if self.keep_all {
+            p.keep_all();
+        } else if p.quality.excluded > 0 {
+            eprintln!(
+                "data quality: {}: {} of {} samples left out (flagged segments ± {} samples; --keep-all keeps them)",
+                path.display(),
+                p.quality.excluded,
+                p.len(),
+                p.quality.margin_samples
+            );
+            p.check_enough()?;
         }
         Ok(p)
     }
@@ -380,13 +398,15 @@ fn run(cli: Cli) -> Result<()> {
                 write_json(j, &o)?;
             }
             println!(
-                "F({}) with {} local models on {}: NRMSE {:.4} over {} samples ({} outside the training box)",
+                "F({}) with {} local models on {}: NRMSE {:.4} over {} samples ({} outside the training box), {:.4} over the {} clean segments",
                 o.inputs.join(", "),
                 o.local_models,
                 o.data,
                 o.nrmse,
                 o.samples,
-                o.outside_box
+                o.outside_box,
+                o.nrmse_clean,
+                o.segments.len()
             );
             Ok(())
         }
@@ -573,6 +593,8 @@ fn cmd_train(a: TrainArgs) -> Result<()> {
                 "nrmse_validation": trained.nrmse_validation,
                 "seconds": seconds,
                 "params": a.out,
+                "data_quality": data.quality.flags,
+                "data_quality_excluded": data.quality.excluded,
             }),
         )?;
     }

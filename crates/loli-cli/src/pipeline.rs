@@ -1,6 +1,7 @@
 //! From a rig record to a trained LOLI damper: reconstruct v and a, compute the feature
 //! columns, train, and describe the result.
 
+use crate::quality::{self, Quality};
 use crate::record::{DiffError, Differentiator, Record};
 use loli_model::features::{compute_columns, Base, Feature, FeatureError, Signals};
 use loli_model::params::{ParamsFile, Provenance};
@@ -21,6 +22,8 @@ pub enum PipelineError {
     NoMotion { source_file: String, range: f64 },
     #[error("{source_file}: no numeric column '{column}' for the measured {what} (numeric extra columns are [{available}]); choose one with --{what}")]
     MissingKinematic { source_file: String, column: String, what: &'static str, available: String },
+    #[error("{source_file}: the data-quality screen leaves {kept} of {n} samples, too few to fit (at least {need}); flagged: {flags}. Check the record, or take it as it is with --keep-all")]
+    TooLittleData { source_file: String, kept: usize, n: usize, need: usize, flags: String },
 }
 
 /// A measured kinematic signal that replaces the reconstruction from the length.
@@ -42,6 +45,8 @@ pub struct Prepared {
     pub ext_names: Vec<String>,
     pub ext: Vec<Vec<f64>>,
     pub source: String,
+    /// The data-quality screen: what it flagged, and which samples fitting and validation use.
+    pub quality: Quality,
 }
 
 impl Prepared {
@@ -64,7 +69,37 @@ impl Prepared {
             ext_names: r.extra_names.clone(),
             ext: r.extra.clone(),
             source: r.path.display().to_string(),
+            // v and a at a sample are made from half a window on each side of it
+            quality: quality::screen(r, diff.window_samples(r.fs) / 2 + 1),
         })
+    }
+
+    /// Takes the record as it is (`--keep-all`): the flags stay reported, nothing is left out.
+    pub fn keep_all(&mut self) {
+        self.quality = std::mem::take(&mut self.quality).keep_all();
+    }
+
+    /// Refuses a record of which the screen leaves too little: less than a quarter, or fewer
+    /// than 500 samples (a LOLIMOT fit of 21 local models needs hundreds of samples).
+    pub fn check_enough(&self) -> Result<(), PipelineError> {
+        let n = self.len();
+        let kept = n - self.quality.excluded;
+        let need = (n / 4).max(500).min(n);
+        if kept < need {
+            return Err(PipelineError::TooLittleData {
+                source_file: self.source.clone(),
+                kept,
+                n,
+                need,
+                flags: self.quality.describe().join("; "),
+            });
+        }
+        Ok(())
+    }
+
+    /// Whether sample `k` is used for fitting and validation.
+    pub fn kept(&self, k: usize) -> bool {
+        self.quality.keep.get(k).copied().unwrap_or(true)
     }
 
     /// Uses the record's column `column` (times `scale`, to SI) as the velocity or the
@@ -133,22 +168,28 @@ pub struct Split {
 impl Split {
     /// One record, samples from `s` on for validation; columns computed on the whole, so that
     /// stateful features run from the record's start.
+    /// Samples the screen flagged (with their margin) are in neither part.
     pub fn at(p: &Prepared, features: &[Feature], s: usize) -> Split {
         let cols = p.columns(features);
-        Split {
-            train_x: cols.iter().map(|c| c[..s].to_vec()).collect(),
-            train_y: p.f[..s].to_vec(),
-            val_x: cols.iter().map(|c| c[s..].to_vec()).collect(),
-            val_y: p.f[s..].to_vec(),
-        }
+        let (train_x, train_y) = Self::rows(p, &cols, 0..s);
+        let (val_x, val_y) = Self::rows(p, &cols, s..p.len());
+        Split { train_x, train_y, val_x, val_y }
     }
     /// One record, all for training.
     pub fn train_only(p: &Prepared, features: &[Feature]) -> Split {
-        Split { train_x: p.columns(features), train_y: p.f.clone(), val_x: vec![vec![]; features.len()], val_y: vec![] }
+        let (train_x, train_y) = Self::rows(p, &p.columns(features), 0..p.len());
+        Split { train_x, train_y, val_x: vec![vec![]; features.len()], val_y: vec![] }
     }
     /// Separate training and validation records.
     pub fn two(train: &Prepared, val: &Prepared, features: &[Feature]) -> Split {
-        Split { train_x: train.columns(features), train_y: train.f.clone(), val_x: val.columns(features), val_y: val.f.clone() }
+        let (train_x, train_y) = Self::rows(train, &train.columns(features), 0..train.len());
+        let (val_x, val_y) = Self::rows(val, &val.columns(features), 0..val.len());
+        Split { train_x, train_y, val_x, val_y }
+    }
+    /// The kept rows of `range`: columns and force.
+    fn rows(p: &Prepared, cols: &[Vec<f64>], range: std::ops::Range<usize>) -> (Vec<Vec<f64>>, Vec<f64>) {
+        let keep: Vec<usize> = range.filter(|&k| p.kept(k)).collect();
+        (cols.iter().map(|c| keep.iter().map(|&k| c[k]).collect()).collect(), keep.iter().map(|&k| p.f[k]).collect())
     }
     pub fn has_validation(&self) -> bool {
         !self.val_y.is_empty()

@@ -30,8 +30,6 @@ pub enum DataError {
     MissingColumn { path: PathBuf, column: String, role: &'static str, available: String },
     #[error("{path}, line {line}: column '{column}' is {problem}")]
     BadValue { path: PathBuf, line: u64, column: String, problem: String },
-    #[error("{path}, line {line}: time goes backwards ({prev} then {now}); the time column must not decrease")]
-    NonMonotonic { path: PathBuf, line: u64, prev: f64, now: f64 },
     #[error("{path}: {msg}")]
     Invalid { path: PathBuf, msg: String },
 }
@@ -78,9 +76,40 @@ pub struct Record {
     pub skipped: Vec<(String, String)>,
     /// Notes for the user (e.g. an estimated sampling rate).
     pub notes: Vec<String>,
+    /// The time stamps as read (`t` is the uniform base built from them).
+    pub raw_t: Vec<f64>,
+    /// Missing or non-finite cells of the time, length and force columns, by column (rows,
+    /// 0-based): filled in by linear interpolation so the differentiation can run, and
+    /// left out of fitting by the data-quality screen.
+    pub missing: Vec<(String, Vec<usize>)>,
+    pub time_column: String,
+    pub length_column: String,
+    pub force_column: String,
 }
 
 impl Record {
+    /// A record made in memory (the rig simulator, tests): uniform time, nothing missing, the
+    /// default column names.
+    pub fn uniform(path: &str, t: Vec<f64>, l: Vec<f64>, f: Vec<f64>, fs: f64, extra_names: Vec<String>, extra: Vec<Vec<f64>>) -> Record {
+        let map = ColumnMap::default();
+        Record {
+            path: path.into(),
+            raw_t: t.clone(),
+            t,
+            l,
+            f,
+            fs,
+            extra_names,
+            extra,
+            skipped: vec![],
+            notes: vec![],
+            missing: vec![],
+            time_column: map.time,
+            length_column: map.length,
+            force_column: map.force,
+        }
+    }
+
     pub fn len(&self) -> usize {
         self.t.len()
     }
@@ -144,6 +173,8 @@ pub fn read_csv_from(reader: impl std::io::Read, path: &Path, map: &ColumnMap) -
     let mut extra: Vec<Vec<Option<f64>>> = vec![Vec::new(); others.len()];
     let mut bad_extra: Vec<Option<String>> = vec![None; others.len()];
     let mut record = csv::StringRecord::new();
+    // rows with a missing or non-finite cell in a used column, per column (time, length, force)
+    let mut missing: [Vec<usize>; 3] = Default::default();
     loop {
         match rdr.read_record(&mut record) {
             Ok(false) => break,
@@ -154,26 +185,30 @@ pub fn read_csv_from(reader: impl std::io::Read, path: &Path, map: &ColumnMap) -
         if record.iter().all(|c| c.trim().is_empty()) {
             continue; // blank line
         }
-        let get = |i: usize, name: &str, scale: f64| -> Result<f64, DataError> {
+        // A missing or non-finite value is a fault of the record (the screen flags it as a
+        // gap); text that is not a number is a fault of the file format.
+        let row = t.len();
+        let mut get = |i: usize, name: &str, scale: f64, which: usize| -> Result<f64, DataError> {
             let cell = record.get(i).unwrap_or("");
             match parse_cell(cell) {
                 Some(v) if v.is_finite() => Ok(v * scale),
-                Some(_) => Err(DataError::BadValue { path: p(), line, column: name.into(), problem: format!("not finite ('{cell}')") }),
+                Some(_) => {
+                    missing[which].push(row);
+                    Ok(f64::NAN)
+                }
                 None if cell.trim().is_empty() => {
-                    Err(DataError::BadValue { path: p(), line, column: name.into(), problem: "empty (missing value)".into() })
+                    missing[which].push(row);
+                    Ok(f64::NAN)
                 }
                 None => Err(DataError::BadValue { path: p(), line, column: name.into(), problem: format!("not a number ('{cell}')") }),
             }
         };
-        let tv = get(it, &map.time, 1.0)?;
-        if let Some(&prev) = t.last() {
-            if tv < prev {
-                return Err(DataError::NonMonotonic { path: p(), line, prev, now: tv });
-            }
-        }
+        let tv = get(it, &map.time, 1.0, 0)?;
+        let lv = get(il, &map.length, map.length_scale, 1)?;
+        let fv = get(iff, &map.force, map.force_scale, 2)?;
         t.push(tv);
-        l.push(get(il, &map.length, map.length_scale)?);
-        f.push(get(iff, &map.force, map.force_scale)?);
+        l.push(lv);
+        f.push(fv);
         for (k, &i) in others.iter().enumerate() {
             let cell = record.get(i).unwrap_or("");
             let v = parse_cell(cell).filter(|v| v.is_finite());
@@ -191,10 +226,34 @@ pub fn read_csv_from(reader: impl std::io::Read, path: &Path, map: &ColumnMap) -
     if n < 16 {
         return Err(DataError::Invalid { path: p(), msg: format!("only {n} data rows; at least 16 are needed") });
     }
+    for (which, (x, name)) in [(&mut t, &map.time), (&mut l, &map.length), (&mut f, &map.force)].into_iter().enumerate() {
+        if missing[which].len() == n || !fill_gaps(x) {
+            return Err(DataError::Invalid { path: p(), msg: format!("column '{name}' has no finite value") });
+        }
+    }
     let mut notes = Vec::new();
     let span = t[n - 1] - t[0];
+    let steps: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
+    let typical = {
+        let mut s: Vec<f64> = steps.iter().copied().filter(|d| *d > 0.0).collect();
+        s.sort_by(|a, b| a.total_cmp(b));
+        s.get(s.len() / 2).copied().unwrap_or(0.0)
+    };
+    let time_faults = steps.iter().any(|d| *d < 0.0 || *d > 1.5 * typical);
     let fs = match map.fs {
         Some(fs) => fs,
+        // Repeated or backward stamps make the mean step meaningless: the median step holds.
+        None if time_faults && typical > 0.0 => {
+            let mut pos: Vec<f64> = steps.iter().copied().filter(|d| *d > 0.0).collect();
+            if pos.is_empty() {
+                return Err(DataError::Invalid { path: p(), msg: "the time column does not advance; give the rate with --fs".into() });
+            }
+            pos.sort_by(|a, b| a.total_cmp(b));
+            let fs = 1.0 / pos[pos.len() / 2];
+            notes
+                .push(format!("time stamps jump or go back: using a uniform time base at the median rate {fs:.4} Hz; give --fs to set it"));
+            fs
+        }
         None => {
             if !(span > 0.0) {
                 return Err(DataError::Invalid { path: p(), msg: "the time column does not advance; give the rate with --fs".into() });
@@ -212,6 +271,7 @@ pub fn read_csv_from(reader: impl std::io::Read, path: &Path, map: &ColumnMap) -
         }
     };
     let t0 = t[0];
+    let raw_t = t;
     let t: Vec<f64> = (0..n).map(|k| t0 + k as f64 / fs).collect();
     let mut extra_names = Vec::new();
     let mut extra_cols = Vec::new();
@@ -231,7 +291,47 @@ pub fn read_csv_from(reader: impl std::io::Read, path: &Path, map: &ColumnMap) -
             }
         }
     }
-    Ok(Record { path: path.into(), t, l, f, fs, extra_names, extra: extra_cols, skipped, notes })
+    let [mt, ml, mf] = missing;
+    let missing = [(map.time.clone(), mt), (map.length.clone(), ml), (map.force.clone(), mf)]
+        .into_iter()
+        .filter(|(_, rows)| !rows.is_empty())
+        .collect();
+    Ok(Record {
+        path: path.into(),
+        t,
+        l,
+        f,
+        fs,
+        extra_names,
+        extra: extra_cols,
+        skipped,
+        notes,
+        raw_t,
+        missing,
+        time_column: map.time.clone(),
+        length_column: map.length.clone(),
+        force_column: map.force.clone(),
+    })
+}
+
+/// Replaces NaN by linear interpolation between the nearest finite neighbours (the ends by
+/// the nearest finite value); false if there is none.
+fn fill_gaps(x: &mut [f64]) -> bool {
+    let finite: Vec<usize> = (0..x.len()).filter(|&k| x[k].is_finite()).collect();
+    let (Some(&first), Some(&last)) = (finite.first(), finite.last()) else { return false };
+    for k in 0..first {
+        x[k] = x[first];
+    }
+    for k in last + 1..x.len() {
+        x[k] = x[last];
+    }
+    for w in finite.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        for k in a + 1..b {
+            x[k] = x[a] + (x[b] - x[a]) * (k - a) as f64 / (b - a) as f64;
+        }
+    }
+    true
 }
 
 /// Zero-phase local-polynomial (Savitzky–Golay) differentiation.
@@ -387,11 +487,25 @@ mod tests {
             assert_eq!(e.to_string(), msg);
         };
         check("0.00,0.2,3,,abc,", "rig.csv, line 4: column 'F' is not a number ('abc')");
-        check("0.00,,3,,7,", "rig.csv, line 4: column 'D' is empty (missing value)");
-        check("0.00,NaN,3,,7,", "rig.csv, line 4: column 'D' is not finite ('NaN')");
-        check("0.00,0.2", "rig.csv, line 4: column 'F' is empty (missing value)");
+    }
+
+    #[test]
+    fn missing_cells_and_backward_time_are_kept_for_the_screen() {
+        let row = "0.00,0.2,3,,7,";
+        let read = |bad: &str| read_csv_from(messy(40).replace(row, bad).as_bytes(), Path::new("rig.csv"), &map()).unwrap();
+        for (bad, column) in [("0.00,,3,,7,", "D"), ("0.00,NaN,3,,7,", "D"), ("0.00,0.2", "F")] {
+            let r = read(bad);
+            let (col, rows) = &r.missing[0];
+            assert_eq!((col.as_str(), rows.len()), (column, 1), "{bad}");
+            assert!(r.l.iter().chain(&r.f).all(|x| x.is_finite()), "filled in");
+        }
+        let r = read("0.00,,3,,7,");
+        // a missing length is interpolated between its neighbours
+        let k = r.missing[0].1[0];
+        assert!((r.l[k] - 0.5 * (r.l[k - 1] + r.l[k + 1])).abs() < 1e-15);
         let bad = messy(40).replace("0.02,2,21,,25,", "0.00,2,21,,25,");
-        let e = read_csv_from(bad.as_bytes(), Path::new("rig.csv"), &map()).unwrap_err();
-        assert_eq!(e.to_string(), "rig.csv, line 22: time goes backwards (0.02 then 0); the time column must not decrease");
+        let r = read_csv_from(bad.as_bytes(), Path::new("rig.csv"), &map()).unwrap();
+        assert!(r.raw_t.windows(2).any(|w| w[1] < w[0]), "the stamps as read go back");
+        assert!(r.notes.iter().any(|n| n.contains("median rate")), "{:?}", r.notes);
     }
 }

@@ -19,17 +19,8 @@ fn run_loop(p: &Prepared, dir: &Path) -> (LoopOutcome, serde_json::Value) {
 
 fn record(effects: Effects, seed: u64) -> Prepared {
     let out = rig::simulate(&RigConfig { effects, seed, ..Default::default() }, Excitation::Random { duration: 40.0, v_rms: 0.15 });
-    let r = Record {
-        path: "rig".into(),
-        t: out.t,
-        l: out.l,
-        f: out.f,
-        fs: 1000.0,
-        extra_names: out.columns.iter().map(|c| c.0.clone()).collect(),
-        extra: out.columns.into_iter().map(|c| c.1).collect(),
-        skipped: vec![],
-        notes: vec![],
-    };
+    let names = out.columns.iter().map(|c| c.0.clone()).collect();
+    let r = Record::uniform("rig", out.t, out.l, out.f, 1000.0, names, out.columns.into_iter().map(|c| c.1).collect());
     Prepared::new(&r, &Differentiator::default()).unwrap()
 }
 

@@ -39,7 +39,18 @@ pub fn write(
     }
     json["params"] = serde_json::json!(params_path);
     json["plots"] = serde_json::json!({"force_velocity": loops_plot, "residuals": residual_plots});
-    write_atomic(&dir.join("report.md"), markdown(&json).as_bytes())?;
+    json["data_quality"] = serde_json::json!(data.quality.flags);
+    json["data_quality_excluded"] = serde_json::json!(data.quality.excluded);
+    if let Some(v) = validate {
+        json["data_quality_validation"] = serde_json::json!(v.quality.flags);
+        json["data_quality_validation_excluded"] = serde_json::json!(v.quality.excluded);
+    }
+    let mut md = markdown(&json);
+    md.push_str(&super::quality_section(data));
+    if let Some(v) = validate {
+        md.push_str(&super::quality_section(v));
+    }
+    write_atomic(&dir.join("report.md"), md.as_bytes())?;
     Ok(json)
 }
 

@@ -114,6 +114,28 @@ pub fn write_eval(
 }
 
 /// Now, UTC, as ISO 8601, for provenance.
+/// The data-quality screen's findings as a Markdown section: how much was left out and where.
+pub fn quality_section(p: &crate::pipeline::Prepared) -> String {
+    let q = &p.quality;
+    let mut s = format!("\n## Data quality: `{}`\n\n", p.source);
+    if q.flags.is_empty() {
+        s.push_str("The screen found nothing to leave out.\n");
+        return s;
+    }
+    let n = p.len().max(1);
+    s.push_str(&format!(
+        "{} of {} samples ({:.1} %) left out of fitting and validation: the flagged segments with a margin of {} samples.\n\n| kind | column | from [s] | to [s] | samples |\n|---|---|---|---|---|\n",
+        q.excluded,
+        n,
+        100.0 * q.excluded as f64 / n as f64,
+        q.margin_samples
+    ));
+    for f in &q.flags {
+        s.push_str(&format!("| {} | {} | {:.4} | {:.4} | {} |\n", f.kind, f.column, f.t_start, f.t_end, f.samples));
+    }
+    s
+}
+
 pub fn now_iso8601() -> String {
     let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs() as i64).unwrap_or(0);
     iso8601(secs)

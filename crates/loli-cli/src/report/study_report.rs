@@ -22,6 +22,8 @@ struct StudyJson<'a> {
     outcome: &'a StudyOutcome,
     plot: &'a Path,
     traces: &'a [Trace],
+    data_quality: &'a [crate::quality::Flag],
+    data_quality_excluded: usize,
 }
 
 /// Draws the error curves to `plot`, the traces beside it, and writes the JSON to `json`.
@@ -78,6 +80,7 @@ pub fn write(o: &StudyOutcome, d: &Prepared, json: &Path, plot: &Path) -> Result
         panels(&file, 900, &pans)?;
         traces.push(Trace { segment: tag, t_start: d.t[s], t_end: d.t[e - 1], plot: file });
     }
-    write_json(json, &StudyJson { outcome: o, plot, traces: &traces })?;
+    let q = &d.quality;
+    write_json(json, &StudyJson { outcome: o, plot, traces: &traces, data_quality: &q.flags, data_quality_excluded: q.excluded })?;
     Ok(traces)
 }

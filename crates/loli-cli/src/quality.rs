@@ -1,0 +1,313 @@
+//! The data-quality screen: before any fit, find the samples a model must not learn from —
+//! clipped or stuck sensors, gaps and missing cells, repeated or backward time stamps, isolated
+//! spikes — and leave them out, with a margin, of fitting and validation.
+//!
+//! Every threshold is a ratio to something the record itself shows (its sampling step, its
+//! resolution, its own plateaus, its robust spread), so the screen carries no number tuned on
+//! one rig:
+//! - `gap`: a time step above 1.5 × the median step (one lost sample doubles it), or a missing
+//!   or non-finite cell in the time, length or force column;
+//! - `duplicate_time` / `non_monotonic_time`: a step of exactly zero (where the stamps resolve
+//!   the sampling: their median step is not zero) / below zero;
+//! - `clipped`: the column's extreme value held for at least `max(5, 3 ×` the longest plateau
+//!   of any other value`)` samples — a quantized signal dwells at a peak about as long as it
+//!   dwells anywhere, a clipped one far longer;
+//! - `stuck`: over a window of 50 ms (at least 11 samples) the length moves by no more than
+//!   two steps of its resolution (its smallest non-zero change) while the force moves by more
+//!   than a tenth of its robust range (1st–99th percentile);
+//! - `outlier`: an isolated run of at most two samples whose distance from the median of its
+//!   ±3 neighbours exceeds 8 robust standard deviations of that distance over the record (a
+//!   Hampel filter) and 5 % of the robust range, and after which the signal comes back (the
+//!   samples on either side differ by at most a quarter of the spike's height).
+
+use crate::record::Record;
+use serde::Serialize;
+
+/// One flagged segment of the record.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Flag {
+    pub kind: &'static str,
+    pub column: String,
+    pub t_start: f64,
+    pub t_end: f64,
+    pub samples: usize,
+}
+
+/// The screen's findings: the flags and which samples stay (after the margin).
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct Quality {
+    pub flags: Vec<Flag>,
+    /// samples left out of fitting and validation (flags with their margin)
+    pub excluded: usize,
+    pub margin_samples: usize,
+    #[serde(skip)]
+    pub keep: Vec<bool>,
+}
+
+impl Quality {
+    /// A record taken as it is (`--keep-all`): every sample stays, the flags are still reported.
+    pub fn keep_all(mut self) -> Self {
+        self.keep.iter_mut().for_each(|k| *k = true);
+        self.excluded = 0;
+        self
+    }
+
+    /// One line per flag, for the console and the report.
+    pub fn describe(&self) -> Vec<String> {
+        self.flags
+            .iter()
+            .map(|f| format!("{} in {} from t = {:.4} s to {:.4} s ({} samples)", f.kind, f.column, f.t_start, f.t_end, f.samples))
+            .collect()
+    }
+}
+
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return 0.0;
+    }
+    let i = ((sorted.len() - 1) as f64 * p).round() as usize;
+    sorted[i.min(sorted.len() - 1)]
+}
+
+fn median(mut x: Vec<f64>) -> f64 {
+    x.sort_by(|a, b| a.total_cmp(b));
+    percentile(&x, 0.5)
+}
+
+/// Runs of `true` in `mask` as (start, end exclusive).
+fn runs(mask: &[bool]) -> Vec<(usize, usize)> {
+    let mut out = Vec::new();
+    let mut k = 0;
+    while k < mask.len() {
+        if mask[k] {
+            let s = k;
+            while k < mask.len() && mask[k] {
+                k += 1;
+            }
+            out.push((s, k));
+        } else {
+            k += 1;
+        }
+    }
+    out
+}
+
+struct Screen<'a> {
+    t: &'a [f64],
+    flags: Vec<Flag>,
+    bad: Vec<bool>,
+}
+
+impl Screen<'_> {
+    fn flag(&mut self, kind: &'static str, column: &str, mask: &[bool]) {
+        for (s, e) in runs(mask) {
+            self.flags.push(Flag { kind, column: column.into(), t_start: self.t[s], t_end: self.t[e - 1], samples: e - s });
+            self.bad[s..e].iter_mut().for_each(|b| *b = true);
+        }
+    }
+}
+
+fn clipped(x: &[f64]) -> Vec<bool> {
+    let n = x.len();
+    let mut mask = vec![false; n];
+    let (lo, hi) = x.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+    if !(hi > lo) {
+        return mask;
+    }
+    // plateaus: runs of equal consecutive values
+    let mut plateaus = Vec::new();
+    let mut k = 0;
+    while k < n {
+        let s = k;
+        while k + 1 < n && x[k + 1] == x[s] {
+            k += 1;
+        }
+        k += 1;
+        plateaus.push((s, k, x[s]));
+    }
+    let longest_other = plateaus.iter().filter(|p| p.2 != lo && p.2 != hi).map(|p| p.1 - p.0).max().unwrap_or(1);
+    let need = 5.max(3 * longest_other);
+    for &(s, e, v) in &plateaus {
+        if (v == lo || v == hi) && e - s >= need {
+            mask[s..e].iter_mut().for_each(|m| *m = true);
+        }
+    }
+    mask
+}
+
+fn robust_range(x: &[f64]) -> f64 {
+    let mut s: Vec<f64> = x.to_vec();
+    s.sort_by(|a, b| a.total_cmp(b));
+    percentile(&s, 0.99) - percentile(&s, 0.01)
+}
+
+fn stuck(l: &[f64], f: &[f64], fs: f64) -> Vec<bool> {
+    let n = l.len();
+    let w = ((0.05 * fs).round() as usize).max(11);
+    let mut mask = vec![false; n];
+    if n < w {
+        return mask;
+    }
+    let resolution = l.windows(2).map(|p| (p[1] - p[0]).abs()).filter(|d| *d > 0.0).fold(f64::INFINITY, f64::min);
+    let resolution = if resolution.is_finite() { resolution } else { 0.0 };
+    let f_range = robust_range(f);
+    let mut k = 0;
+    while k + w <= n {
+        let (lmin, lmax) = l[k..k + w].iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+        let (fmin, fmax) = f[k..k + w].iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+        if lmax - lmin <= 2.0 * resolution && fmax - fmin > 0.1 * f_range {
+            mask[k..k + w].iter_mut().for_each(|m| *m = true);
+        }
+        k += 1;
+    }
+    mask
+}
+
+fn outliers(x: &[f64]) -> Vec<bool> {
+    let n = x.len();
+    let mut mask = vec![false; n];
+    if n < 7 {
+        return mask;
+    }
+    let r: Vec<f64> = (0..n)
+        .map(|k| {
+            let (s, e) = (k.saturating_sub(3), (k + 4).min(n));
+            x[k] - median(x[s..e].to_vec())
+        })
+        .collect();
+    let sigma = 1.4826 * median(r.iter().map(|v| v.abs()).collect());
+    let limit = (8.0 * sigma).max(0.05 * robust_range(x));
+    let hit: Vec<bool> = r.iter().map(|v| v.abs() > limit).collect();
+    for (s, e) in runs(&hit) {
+        // a spike leaves and comes back: the samples around it agree with each other, where
+        // a fast swing of the signal itself goes on somewhere else
+        let height = r[s..e].iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let returns = s > 0 && e < n && (x[e] - x[s - 1]).abs() <= 0.25 * height;
+        if e - s <= 2 && returns {
+            mask[s..e].iter_mut().for_each(|m| *m = true);
+        }
+    }
+    mask
+}
+
+/// Screens `r`; `margin` samples on each side of a flag are left out too (the half-width of
+/// the differentiation window: v and a there are made from flagged samples).
+pub fn screen(r: &Record, margin: usize) -> Quality {
+    let n = r.len();
+    // Flags are reported in the record's own time stamps (the uniform base shifts after a gap).
+    let mut s = Screen { t: &r.raw_t, flags: Vec::new(), bad: vec![false; n] };
+    // time stamps as read
+    let dt: Vec<f64> = r.raw_t.windows(2).map(|w| w[1] - w[0]).collect();
+    let pos: Vec<f64> = dt.iter().copied().filter(|d| *d > 0.0).collect();
+    let step = if pos.is_empty() { 0.0 } else { median(pos) };
+    let at = |pred: &dyn Fn(f64) -> bool| -> Vec<bool> {
+        let mut m = vec![false; n];
+        for (k, d) in dt.iter().enumerate() {
+            if pred(*d) {
+                m[k] = true;
+                m[k + 1] = true;
+            }
+        }
+        m
+    };
+    // Stamps coarser than the sampling (the median step is zero) repeat by rounding, not by fault.
+    let resolved = median(dt.clone()) > 0.0;
+    s.flag("duplicate_time", &r.time_column, &at(&|d| resolved && d == 0.0));
+    s.flag("non_monotonic_time", &r.time_column, &at(&|d| d < 0.0));
+    s.flag("gap", &r.time_column, &at(&|d| step > 0.0 && d > 1.5 * step));
+    for (column, rows) in &r.missing {
+        let mut m = vec![false; n];
+        rows.iter().for_each(|&k| m[k] = true);
+        s.flag("gap", column, &m);
+    }
+    s.flag("clipped", &r.force_column, &clipped(&r.f));
+    s.flag("clipped", &r.length_column, &clipped(&r.l));
+    s.flag("stuck", &r.length_column, &stuck(&r.l, &r.f, r.fs));
+    let taken = s.bad.clone();
+    let spikes = |x: &[f64]| -> Vec<bool> { outliers(x).iter().zip(&taken).map(|(o, t)| *o && !t).collect() };
+    let (of, ol) = (spikes(&r.f), spikes(&r.l));
+    s.flag("outlier", &r.force_column, &of);
+    s.flag("outlier", &r.length_column, &ol);
+    s.flags.sort_by(|a, b| a.t_start.total_cmp(&b.t_start));
+    let mut keep = vec![true; n];
+    for (k, b) in s.bad.iter().enumerate() {
+        if *b {
+            let (lo, hi) = (k.saturating_sub(margin), (k + margin + 1).min(n));
+            keep[lo..hi].iter_mut().for_each(|x| *x = false);
+        }
+    }
+    let excluded = keep.iter().filter(|k| !**k).count();
+    Quality { flags: s.flags, excluded, margin_samples: margin, keep }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn record(n: usize) -> Record {
+        let fs = 1000.0;
+        let t: Vec<f64> = (0..n).map(|k| k as f64 / fs).collect();
+        // a quantized (1 µm, 0.1 N) damper-like record with some noise
+        let mut seed = 7u64;
+        let mut noise = || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let l: Vec<f64> =
+            t.iter().map(|t| ((0.01 * (2.0 * std::f64::consts::PI * 1.3 * t).sin() + 2e-6 * noise()) * 1e6).round() / 1e6).collect();
+        let f: Vec<f64> = t
+            .iter()
+            .map(|t| {
+                let v = 0.01 * 2.0 * std::f64::consts::PI * 1.3 * (2.0 * std::f64::consts::PI * 1.3 * t).cos();
+                ((1500.0 * v + 300.0 * v.signum() * v.abs().sqrt() + 2.0 * noise()) * 10.0).round() / 10.0
+            })
+            .collect();
+        Record::uniform("test.csv", t, l, f, fs, vec![], vec![])
+    }
+
+    #[test]
+    fn a_clean_record_has_no_flags() {
+        let q = screen(&record(8000), 7);
+        assert!(q.flags.is_empty(), "{:?}", q.flags);
+        assert_eq!(q.excluded, 0);
+    }
+
+    #[test]
+    fn each_fault_is_found_where_it_was_put() {
+        let cases: Vec<(&str, &str, Box<dyn Fn(&mut Record)>)> = vec![
+            (
+                "clipped",
+                "force_N",
+                Box::new(|r: &mut Record| {
+                    let top = r.f.iter().cloned().fold(f64::MIN, f64::max) * 0.8;
+                    r.f.iter_mut().for_each(|x| *x = x.min(top));
+                }),
+            ),
+            (
+                "stuck",
+                "length_m",
+                Box::new(|r: &mut Record| {
+                    let v = r.l[3000];
+                    r.l[3000..3400].iter_mut().for_each(|x| *x = v);
+                }),
+            ),
+            ("gap", "time_s", Box::new(|r: &mut Record| r.raw_t[4000..].iter_mut().for_each(|t| *t += 0.05))),
+            ("duplicate_time", "time_s", Box::new(|r: &mut Record| r.raw_t[4000] = r.raw_t[3999])),
+            ("non_monotonic_time", "time_s", Box::new(|r: &mut Record| r.raw_t.swap(4000, 4001))),
+            ("outlier", "force_N", Box::new(|r: &mut Record| r.f[5000] += 800.0)),
+            ("outlier", "length_m", Box::new(|r: &mut Record| r.l[5000] += 0.004)),
+            ("gap", "force_N", Box::new(|r: &mut Record| r.missing.push(("force_N".into(), vec![4500, 4501])))),
+        ];
+        for (kind, column, inject) in cases {
+            let mut r = record(8000);
+            inject(&mut r);
+            let q = screen(&r, 7);
+            assert!(q.flags.iter().any(|f| f.kind == kind && f.column == column), "{kind}: {:?}", q.flags);
+            assert!(q.excluded > 0 && q.excluded < r.len() / 2, "{kind}: {} excluded", q.excluded);
+            // nothing else is flagged (a swap also makes a step twice as long: a gap)
+            let others: Vec<_> = q.flags.iter().filter(|f| f.kind != kind && !(kind.ends_with("_time") && f.kind == "gap")).collect();
+            assert!(others.is_empty(), "{kind}: {others:?}");
+            assert!(!q.clone().keep_all().keep.contains(&false));
+        }
+    }
+}
