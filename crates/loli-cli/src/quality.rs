@@ -274,7 +274,8 @@ mod tests {
 
     #[test]
     fn each_fault_is_found_where_it_was_put() {
-        let cases: Vec<(&str, &str, Box<dyn Fn(&mut Record)>)> = vec![
+        type Inject = Box<dyn Fn(&mut Record)>;
+        let cases: Vec<(&str, &str, Inject)> = vec![
             (
                 "clipped",
                 "force_N",
