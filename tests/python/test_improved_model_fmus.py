@@ -72,7 +72,8 @@ def test_length_effect_is_computed_by_the_quarter_car(fmus, loli, tmp_path):
     subprocess.run([loli, "loop", "--data", str(tmp_path / "rig.csv"), "--json", str(tmp_path / "loop.json"),
                     "--report", str(tmp_path / "rep")], check=True, capture_output=True)
     rep = json.loads((tmp_path / "loop.json").read_text())
-    assert rep["final"]["inputs"][:3] == ["v", "a", "l"]
+    # the gas spring: a force of the length (plain, or lagged a little: a position effect either way)
+    assert rep["final"]["inputs"][:2] == ["v", "a"] and rep["final"]["inputs"][2].split(":")[0] == "l"
     assert rep["final"]["nrmse_validation"] < 0.5 * rep["baseline"]["nrmse_validation"]
     res = simulate_fmu(fmus["quarter_car"], stop_time=2.0, output_interval=0.001,
                        start_values={"parameterFile": rep["params"]},

@@ -246,8 +246,43 @@ pub struct BenchOutcome {
     /// the well-posedness proof on synthetic dampers of growing size
     pub certify: Vec<CertifyRow>,
     pub integrators: Option<IntegratorFigures>,
+    /// `--window-ms auto` against one training on the same record
+    pub window_scan: Option<WindowScanTiming>,
     #[serde(skip)]
     pub quarter_car_error: Option<String>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct WindowScanTiming {
+    pub samples: usize,
+    pub scan_seconds: f64,
+    pub training_seconds: f64,
+    /// scan / training (the target: at most 3)
+    pub ratio: f64,
+    pub chosen_ms: f64,
+}
+
+/// Times the window scan and one 21-model F(v, a) training on a 20 s rig record (medians of 5).
+pub fn window_scan_timing() -> Option<WindowScanTiming> {
+    let out = rig::simulate(&RigConfig { seed: 2, ..Default::default() }, Excitation::Random { duration: 20.0, v_rms: 0.15 });
+    let r = Record::uniform("bench", out.t, out.l, out.f, 1000.0, vec![], vec![]);
+    let base = Prepared::new(&r, &Differentiator::default()).ok()?;
+    let features = [Feature::raw(Base::V), Feature::raw(Base::A)];
+    let params = lolimot::LolimotParams::new().max_models(21).check().ok()?;
+    let (mut scan_t, mut train_t, mut chosen) = (Vec::new(), Vec::new(), 0.0);
+    for _ in 0..5 {
+        let t0 = Instant::now();
+        let s = crate::window::choose(&r, &base).ok()?;
+        scan_t.push(t0.elapsed().as_secs_f64());
+        chosen = s.window_ms;
+        let p = base.rewindow(&r, &Differentiator { window_s: s.window_ms * 1e-3, ..Default::default() }).ok()?;
+        let t0 = Instant::now();
+        crate::pipeline::train(&crate::pipeline::Split::train_only(&p, &features), &features, &params, |_| {}).ok()?;
+        train_t.push(t0.elapsed().as_secs_f64());
+    }
+    let (s, _) = median_min(&scan_t);
+    let (t, _) = median_min(&train_t);
+    Some(WindowScanTiming { samples: r.len(), scan_seconds: s, training_seconds: t, ratio: s / t, chosen_ms: chosen })
 }
 
 /// Rig data of `n` samples (1 kHz, random excitation) as (v, a, F) columns.
@@ -383,6 +418,7 @@ pub fn run(quick: bool, resources: &Path) -> BenchOutcome {
         threads: rayon::current_num_threads(),
         certify: certify_times(if quick { &[21, 100, 1000, 10_000] } else { &[21, 100, 1000, 10_000, 100_000] }),
         integrators: integrator_figures(resources, if quick { 2.0 } else { 5.0 }).ok(),
+        window_scan: window_scan_timing(),
         quarter_car_error: qc.as_ref().err().map(|e| e.to_string()),
         quarter_car: qc.ok(),
     }

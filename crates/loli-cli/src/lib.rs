@@ -13,3 +13,4 @@ pub mod record;
 pub mod report;
 pub mod rig;
 pub mod study;
+pub mod window;

@@ -2,10 +2,12 @@
 
 use anyhow::{bail, Context, Result};
 use clap::{Args, Parser, Subcommand, ValueEnum};
+use loli_cli::pipeline::PipelineError;
 use loli_cli::pipeline::{self, Kinematic, Prepared, Split};
 use loli_cli::record::{self, ColumnMap, Differentiator};
 use loli_cli::report::{self, write_json};
 use loli_cli::rig::{self, Effects, Excitation, RigConfig};
+use loli_cli::window::{self, WindowScan};
 use loli_cli::{bench, idloop, pack, study};
 use loli_model::features::Feature;
 use loli_model::params::Provenance;
@@ -78,9 +80,10 @@ struct DataArgs {
     /// sampling rate [Hz]; default: estimated from the time column
     #[arg(long)]
     fs: Option<f64>,
-    /// window of the local-polynomial differentiation that gives v and a [ms]
-    #[arg(long, default_value_t = 15.0)]
-    window_ms: f64,
+    /// window of the local-polynomial differentiation that gives v and a [ms], or `auto`: chosen
+    /// by blocked cross-validation of the F(v, a) fit over 5–100 ms
+    #[arg(long, default_value = "auto")]
+    window_ms: String,
     /// a measured velocity column, used instead of the reconstruction from the length
     #[arg(long)]
     velocity: Option<String>,
@@ -109,38 +112,89 @@ impl DataArgs {
             fs: self.fs,
         }
     }
-    fn diff(&self) -> Result<Differentiator> {
-        if !(self.window_ms.is_finite() && self.window_ms > 0.0) {
-            bail!("--window-ms {} must be a positive number of milliseconds", self.window_ms);
+    /// The fixed window [ms], or None for `auto`.
+    fn window(&self) -> Result<Option<f64>> {
+        if self.window_ms.trim().eq_ignore_ascii_case("auto") {
+            return Ok(None);
         }
-        Ok(Differentiator { window_s: self.window_ms * 1e-3, ..Default::default() })
+        match self.window_ms.trim().parse::<f64>() {
+            Ok(ms) if ms.is_finite() && ms > 0.0 => Ok(Some(ms)),
+            _ => bail!("--window-ms '{}' must be `auto` or a positive number of milliseconds", self.window_ms),
+        }
     }
-    fn load(&self, path: &Path) -> Result<Prepared> {
+    fn read(&self, path: &Path) -> Result<record::Record> {
         finite_flag("--length-scale", self.length_scale)?;
         finite_flag("--force-scale", self.force_scale)?;
         if let Some(fs) = self.fs {
             finite_flag("--fs", fs)?;
         }
+        for (col, scale, flag) in [
+            (&self.velocity, self.velocity_scale, "--velocity-scale"),
+            (&self.acceleration, self.acceleration_scale, "--acceleration-scale"),
+        ] {
+            if col.is_some() {
+                finite_flag(flag, scale)?;
+            }
+        }
         let r = record::read_csv(path, &self.map())?;
         for n in &r.notes {
             eprintln!("note: {}: {n}", path.display());
         }
-        let mut p = Prepared::new(&r, &self.diff()?)?;
-        for (which, col, scale, flag) in [
-            (Kinematic::Velocity, &self.velocity, self.velocity_scale, "--velocity-scale"),
-            (Kinematic::Acceleration, &self.acceleration, self.acceleration_scale, "--acceleration-scale"),
+        Ok(r)
+    }
+    /// The record as the fit sees it with the differentiator `diff`.
+    fn prepare(&self, r: &record::Record, diff: &Differentiator) -> Result<Prepared, PipelineError> {
+        let mut p = Prepared::new(r, diff)?;
+        for (which, col, scale) in [
+            (Kinematic::Velocity, &self.velocity, self.velocity_scale),
+            (Kinematic::Acceleration, &self.acceleration, self.acceleration_scale),
         ] {
             if let Some(c) = col {
-                finite_flag(flag, scale)?;
                 p.use_measured(which, c, scale)?;
             }
         }
+        if self.keep_all {
+            p.keep_all();
+        }
+        Ok(p)
+    }
+    /// Reads and prepares a record; with `auto`, chooses the window on it first.
+    fn load_scan(&self, path: &Path) -> Result<(Prepared, Option<WindowScan>)> {
+        let r = self.read(path)?;
+        let (ms, scan) = match self.window()? {
+            Some(ms) => (ms, None),
+            // both kinematics measured: no window to choose
+            None if self.velocity.is_some() && self.acceleration.is_some() => (Differentiator::default().window_s * 1e3, None),
+            None => {
+                let s = window::choose(&r, &self.prepare(&r, &Differentiator::default())?)?;
+                let scan: Vec<String> = s.scan.iter().map(|p| format!("{}: {:.4}", p.window_ms, p.nrmse_cv)).collect();
+                eprintln!(
+                    "window: {}: {} ms, chosen by {}-fold blocked cross-validation of F(v, a) (window ms: NRMSE) [{}]",
+                    path.display(),
+                    s.window_ms,
+                    s.folds,
+                    scan.join(", ")
+                );
+                (s.window_ms, Some(s))
+            }
+        };
+        Ok((self.finish(path, &r, ms)?, scan))
+    }
+    /// Reads and prepares a record with the window `ms` (a validation record takes the
+    /// training record's window).
+    fn load_with(&self, path: &Path, ms: f64) -> Result<Prepared> {
+        let r = self.read(path)?;
+        self.finish(path, &r, ms)
+    }
+    fn load(&self, path: &Path) -> Result<Prepared> {
+        self.load_scan(path).map(|x| x.0)
+    }
+    fn finish(&self, path: &Path, r: &record::Record, ms: f64) -> Result<Prepared> {
+        let p = self.prepare(r, &Differentiator { window_s: ms * 1e-3, ..Default::default() })?;
         for line in p.quality.describe() {
             eprintln!("data quality: {}: {line}", path.display());
         }
-        if self.keep_all {
-            p.keep_all();
-        } else if p.quality.excluded > 0 {
+        if p.quality.excluded > 0 {
             eprintln!(
                 "data quality: {}: {} of {} samples left out (flagged segments ± {} samples; --keep-all keeps them)",
                 path.display(),
@@ -391,7 +445,11 @@ fn run(cli: Cli) -> Result<()> {
         Cmd::Bench(a) => cmd_bench(a),
         Cmd::Eval(a) => {
             let damper = loli_model::params::Damper::load(&a.params)?;
-            let data = a.data_args.load(&a.data)?;
+            // the window the model was trained with, unless one is given
+            let data = match (a.data_args.window()?, damper.file.provenance.window_ms) {
+                (None, Some(ms)) => a.data_args.load_with(&a.data, ms)?,
+                _ => a.data_args.load(&a.data)?,
+            };
             let o = loli_cli::eval::run(&damper, &data)?;
             report::write_eval(&o, &data, a.csv.as_deref(), a.plot.as_deref())?;
             if let Some(j) = &a.json {
@@ -414,8 +472,9 @@ fn run(cli: Cli) -> Result<()> {
 }
 
 fn cmd_study(a: StudyArgs) -> Result<()> {
-    let data = a.data_args.load(&a.data)?;
-    let validate = a.validate.as_ref().map(|p| a.data_args.load(p)).transpose()?;
+    let (data, scan) = a.data_args.load_scan(&a.data)?;
+    let window_ms = scan.as_ref().map_or(a.data_args.window()?.unwrap_or(15.0), |s| s.window_ms);
+    let validate = a.validate.as_ref().map(|p| a.data_args.load_with(p, window_ms)).transpose()?;
     let o = study::run(&data, validate.as_ref(), a.max_models)?;
     for v in &o.variants {
         println!(
@@ -432,13 +491,21 @@ fn cmd_study(a: StudyArgs) -> Result<()> {
 }
 
 fn cmd_loop(a: LoopArgs) -> Result<()> {
-    let data = a.data_args.load(&a.data)?;
-    let validate = a.validate.as_ref().map(|p| a.data_args.load(p)).transpose()?;
+    let (data, scan) = a.data_args.load_scan(&a.data)?;
+    let window_ms = scan.as_ref().map_or(a.data_args.window()?.unwrap_or(15.0), |s| s.window_ms);
+    let validate = a.validate.as_ref().map(|p| a.data_args.load_with(p, window_ms)).transpose()?;
     finite_flag("--min-gain", a.min_gain)?;
     finite_flag("--min-drop", a.min_drop)?;
     let opts = idloop::LoopOptions { models: a.models, min_gain: a.min_gain, min_drop: a.min_drop, ..Default::default() };
     let o = idloop::run(&data, validate.as_ref(), &opts)?;
-    let json = report::loop_report::write(&o, &data, validate.as_ref(), &opts, provenance(&a.data, ""), &a.report)?;
+    let mut prov = provenance(&a.data, "");
+    prov.window_ms = Some(window_ms);
+    let mut json = report::loop_report::write(&o, &data, validate.as_ref(), &opts, prov, &a.report)?;
+    json["window_ms"] = serde_json::json!(window_ms);
+    json["window_scan"] = serde_json::json!(scan.as_ref().map(|s| &s.scan));
+    if let Some(s) = &scan {
+        report::plot_window_scan(s, &a.report.join("window_scan.png"))?;
+    }
     write_json(&a.json, &json)?;
     println!(
         "baseline F(v, a): validation NRMSE {:.4}; effects found: [{}]; final F({}): validation NRMSE {:.4} ({:.1} s) -> {}",
@@ -488,6 +555,12 @@ fn cmd_bench(a: BenchArgs) -> Result<()> {
             f.eval_seconds * 1e9,
             f.fixed_eval_bound_steps_per_second,
             f.delay_feature_time_ratio
+        );
+    }
+    if let Some(w) = &o.window_scan {
+        println!(
+            "window scan (--window-ms auto, {} samples): {:.4} s against {:.4} s for one training: x{:.2} (chose {} ms)",
+            w.samples, w.scan_seconds, w.training_seconds, w.ratio, w.chosen_ms
         );
     }
     if let Some(p) = a.json {
@@ -554,11 +627,12 @@ fn cmd_train(a: TrainArgs) -> Result<()> {
             bail!("-o {} is the data file {}: it would be overwritten", a.out.display(), input.display());
         }
     }
-    let data = a.data_args.load(&a.data)?;
+    let (data, scan) = a.data_args.load_scan(&a.data)?;
+    let window_ms = scan.as_ref().map_or(a.data_args.window()?.unwrap_or(15.0), |s| s.window_ms);
     data.check_features(&features)?;
     let split = match &a.validate {
         Some(p) => {
-            let v = a.data_args.load(p)?;
+            let v = a.data_args.load_with(p, window_ms)?;
             v.check_features(&features)?;
             Split::two(&data, &v, &features)
         }
@@ -569,7 +643,9 @@ fn cmd_train(a: TrainArgs) -> Result<()> {
     let trained = pipeline::train(&split, &features, &params, |m| pb.set_position(m as u64))?;
     pb.finish_and_clear();
     let seconds = start.elapsed().as_secs_f64();
-    let file = trained.params_file(provenance(&a.data, ""));
+    let mut prov = provenance(&a.data, "");
+    prov.window_ms = Some(window_ms);
+    let file = trained.params_file(prov);
     // Write only what the FMUs will load.
     file.to_damper(&a.out)?;
     report::write_atomic(&a.out, file.to_json().as_bytes())?;
@@ -595,8 +671,14 @@ fn cmd_train(a: TrainArgs) -> Result<()> {
                 "params": a.out,
                 "data_quality": data.quality.flags,
                 "data_quality_excluded": data.quality.excluded,
+                "window_ms": window_ms,
+                "window_scan": scan.as_ref().map(|s| &s.scan),
             }),
         )?;
+        if let Some(s) = &scan {
+            let plot = j.with_extension("window_scan.png");
+            report::plot_window_scan(s, &plot)?;
+        }
     }
     Ok(())
 }

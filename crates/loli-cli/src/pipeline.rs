@@ -47,6 +47,8 @@ pub struct Prepared {
     pub source: String,
     /// The data-quality screen: what it flagged, and which samples fitting and validation use.
     pub quality: Quality,
+    /// velocity, acceleration: measured columns instead of the reconstruction
+    pub measured: [bool; 2],
 }
 
 impl Prepared {
@@ -71,7 +73,24 @@ impl Prepared {
             source: r.path.display().to_string(),
             // v and a at a sample are made from half a window on each side of it
             quality: quality::screen(r, diff.window_samples(r.fs) / 2 + 1),
+            measured: [false; 2],
         })
+    }
+
+    /// The same record with v and a reconstructed by `diff` (measured kinematics and the
+    /// screen's findings stay): what the window scan tries.
+    pub fn rewindow(&self, r: &Record, diff: &Differentiator) -> Result<Prepared, PipelineError> {
+        let (v, a) = diff
+            .derivatives(&r.l, r.fs)
+            .map_err(|source| PipelineError::Differentiation { source_file: r.path.display().to_string(), source })?;
+        let mut p = self.clone();
+        if !self.measured[0] {
+            p.v = v;
+        }
+        if !self.measured[1] {
+            p.a = a;
+        }
+        Ok(p)
     }
 
     /// Takes the record as it is (`--keep-all`): the flags stay reported, nothing is left out.
@@ -121,6 +140,7 @@ impl Prepared {
             Kinematic::Velocity => self.v = x,
             Kinematic::Acceleration => self.a = x,
         }
+        self.measured[which as usize] = true;
         Ok(())
     }
 

@@ -81,6 +81,9 @@ pub struct Provenance {
     pub nrmse_validation: Option<f64>,
     #[serde(default)]
     pub note: Option<String>,
+    /// the differentiation window v and a were reconstructed with [ms] (`loli eval` reuses it)
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub window_ms: Option<f64>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -114,6 +114,26 @@ pub fn write_eval(
 }
 
 /// Now, UTC, as ISO 8601, for provenance.
+/// The window scan of `--window-ms auto`: CV NRMSE over the window, the chosen one marked.
+pub fn plot_window_scan(s: &crate::window::WindowScan, path: &Path) -> Result<(), ReportError> {
+    let pts: Vec<(f64, f64)> = s.scan.iter().filter(|p| p.nrmse_cv.is_finite()).map(|p| (p.window_ms, p.nrmse_cv)).collect();
+    let chosen: Vec<(f64, f64)> = pts.iter().copied().filter(|p| p.0 == s.window_ms).collect();
+    plot::panels(
+        path,
+        480,
+        &[(
+            &format!("Differentiation window: {} ms chosen ({}-fold blocked CV)", s.window_ms, s.folds),
+            "window [ms]",
+            "NRMSE (CV)",
+            vec![
+                plot::Series { name: "F(v, a)".into(), points: &pts, dots: false },
+                plot::Series { name: "chosen".into(), points: &chosen, dots: true },
+            ],
+        )],
+    )?;
+    Ok(())
+}
+
 /// The data-quality screen's findings as a Markdown section: how much was left out and where.
 pub fn quality_section(p: &crate::pipeline::Prepared) -> String {
     let q = &p.quality;

@@ -1,0 +1,95 @@
+//! `--window-ms auto`: the Savitzky–Golay window that reconstructs v and a is chosen by blocked
+//! cross-validation of the F(v, a) fit, because the best window depends on the record's noise,
+//! sampling rate and excitation band, which no default knows.
+//!
+//! The procedure: for each window of a log-spaced grid from 5 to 100 ms (windows that round
+//! to the same number of samples are tried once), reconstruct v and a, take the samples the
+//! data-quality screen keeps, thin them evenly to at most [`CV_SAMPLES`], cut them into
+//! [`FOLDS`] contiguous blocks (neighbouring samples are not independent, so never random
+//! samples), and for each block fit LOLIMOT on the others and predict it. The window with the
+//! smallest pooled NRMSE over all blocks wins. The fits use at most [`CV_MODELS`] local models:
+//! the ranking of windows needs the shape of F, not its last digit, and so the whole scan costs
+//! about one full training (`loli bench` reports the ratio).
+
+use crate::pipeline::{PipelineError, Prepared};
+use crate::record::{Differentiator, Record};
+use loli_model::features::{Base, Feature};
+use lolimot::{predict, Dataset, LolimotParams};
+use serde::Serialize;
+
+/// The grid [ms].
+pub const GRID_MS: [f64; 10] = [5.0, 7.0, 10.0, 14.0, 20.0, 28.0, 40.0, 56.0, 80.0, 100.0];
+pub const FOLDS: usize = 5;
+pub const CV_SAMPLES: usize = 2000;
+pub const CV_MODELS: usize = 8;
+
+#[derive(Debug, Clone, Serialize)]
+pub struct ScanPoint {
+    pub window_ms: f64,
+    pub nrmse_cv: f64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct WindowScan {
+    pub window_ms: f64,
+    pub scan: Vec<ScanPoint>,
+    pub folds: usize,
+}
+
+/// Pooled blocked-CV NRMSE of F(v, a) with the kinematics of `p`.
+fn cv_nrmse(p: &Prepared, models: usize) -> f64 {
+    let features = [Feature::raw(Base::V), Feature::raw(Base::A)];
+    let cols = p.columns(&features);
+    let kept: Vec<usize> = (0..p.len()).filter(|&k| p.kept(k)).collect();
+    let step = kept.len().div_ceil(CV_SAMPLES).max(1);
+    let idx: Vec<usize> = kept.into_iter().step_by(step).collect();
+    let n = idx.len();
+    if n < 10 * FOLDS {
+        return f64::NAN;
+    }
+    let y: Vec<f64> = idx.iter().map(|&k| p.f[k]).collect();
+    let mean = y.iter().sum::<f64>() / n as f64;
+    let var: f64 = y.iter().map(|v| (v - mean).powi(2)).sum();
+    let params = match LolimotParams::new().max_models(models).check() {
+        Ok(p) => p,
+        Err(_) => return f64::NAN,
+    };
+    let mut sse = 0.0;
+    for fold in 0..FOLDS {
+        let (lo, hi) = (fold * n / FOLDS, (fold + 1) * n / FOLDS);
+        let train: Vec<usize> = (0..n).filter(|&i| i < lo || i >= hi).collect();
+        let tx: Vec<Vec<f64>> = cols.iter().map(|c| train.iter().map(|&i| c[idx[i]]).collect()).collect();
+        let ty: Vec<f64> = train.iter().map(|&i| y[i]).collect();
+        let refs: Vec<&[f64]> = tx.iter().map(|c| c.as_slice()).collect();
+        let ds = Dataset::new(vec!["v".into(), "a".into()], refs, &ty);
+        let Ok(fit) = params.fit(&ds, None) else { return f64::NAN };
+        let vx: Vec<Vec<f64>> = cols.iter().map(|c| (lo..hi).map(|i| c[idx[i]]).collect()).collect();
+        let vrefs: Vec<&[f64]> = vx.iter().map(|c| c.as_slice()).collect();
+        let pred = predict(fit.model(), &vrefs);
+        sse += (lo..hi).zip(pred).map(|(i, p)| (y[i] - p).powi(2)).sum::<f64>();
+    }
+    (sse / var).sqrt()
+}
+
+/// Scans the grid on `r`; `base` is the record prepared as the fit will see it (measured
+/// kinematics, the screen's findings), of which only v and a change with the window.
+pub fn choose(r: &Record, base: &Prepared) -> Result<WindowScan, PipelineError> {
+    let mut seen = Vec::new();
+    let mut scan = Vec::new();
+    for ms in GRID_MS {
+        let diff = Differentiator { window_s: ms * 1e-3, ..Default::default() };
+        let w = diff.window_samples(r.fs);
+        if seen.contains(&w) || w > r.len() / 4 {
+            continue;
+        }
+        seen.push(w);
+        let p = base.rewindow(r, &diff)?;
+        scan.push(ScanPoint { window_ms: ms, nrmse_cv: cv_nrmse(&p, CV_MODELS) });
+    }
+    let best = scan
+        .iter()
+        .filter(|s| s.nrmse_cv.is_finite())
+        .min_by(|a, b| a.nrmse_cv.total_cmp(&b.nrmse_cv))
+        .map_or(Differentiator::default().window_s * 1e3, |s| s.window_ms);
+    Ok(WindowScan { window_ms: best, scan, folds: FOLDS })
+}
