@@ -1,13 +1,18 @@
 //! The closed identification loop: fit, look at the residual, trace it to the physical effect
 //! the model lacks, add that effect, and report the error before and after.
 //!
-//! Candidates are ranked by what they add on **validation** data when added to the model and
-//! refitted (not by linear correlation: an effect that scales the force has almost no linear
-//! correlation with the residual). A candidate that is close to a linear function of the current
-//! inputs (R² ≥ `duplicate_r2`) is not an effect but an echo (e.g. a velocity column next to the
-//! reconstructed v) and is left out. A candidate counts as an effect only when its relative
-//! validation gain is at least `min_gain`; the default is calibrated on effect-free rig data,
-//! where the best candidate gains well under it (see the tests and the README).
+//! Selection never sees the test part (the `--validate` record, or else the last 30 %):
+//! candidates are ranked by what they add, refitted, on a held-out block at the end of the
+//! training part (not by linear correlation: an effect that scales the force has almost no
+//! linear correlation with the residual). A candidate that is close to a linear function of the
+//! current inputs (R² ≥ `duplicate_r2`) is not an effect but an echo (e.g. a velocity column next
+//! to the reconstructed v) and is left out. The best one is an effect when blocked K-fold
+//! cross-validation on the training part shows its improvement to be significant: a one-sided
+//! paired t-test on the out-of-fold predictions, block by block (blocks of ten decorrelation
+//! times of the residual, so they are close to independent), Bonferroni-corrected for the
+//! number of candidates ranked, below `alpha`, and a relative effect of at least `min_gain`. The test part gives the before
+//! and after figures of the report. Competing explanations are scored together: friction (a
+//! force step at reversal) against compliance (the force lagging the kinematics).
 
 use crate::pipeline::{train, Prepared, Split, Trained};
 use loli_model::features::{Base, Feature, FeatureError, Transform};
@@ -25,18 +30,19 @@ pub enum LoopError {
     Feature(#[from] FeatureError),
 }
 
-/// Relative validation gain that makes a candidate an effect.
-pub const DEFAULT_MIN_GAIN: f64 = 0.12;
-/// And the validation NRMSE must fall by at least this much (2 % of the force's standard
-/// deviation): below it, what a kinematic candidate adds is the static F(v, a) structure's own
-/// approximation error of the damper's internal dynamics, not a missing physical effect.
-pub const DEFAULT_MIN_DROP: f64 = 0.02;
+/// The smallest relative improvement of the cross-validated NRMSE worth a new model input
+/// (the effect-size floor beside the significance test).
+pub const DEFAULT_MIN_GAIN: f64 = 0.03;
+/// Family-wise error rate of the acceptance test.
+pub const DEFAULT_ALPHA: f64 = 0.05;
 
 #[derive(Debug, Clone)]
 pub struct LoopOptions {
     pub models: usize,
     pub min_gain: f64,
-    pub min_drop: f64,
+    pub alpha: f64,
+    /// blocked cross-validation folds of the training part
+    pub folds: usize,
     /// fraction of the record (at its end) used for validation without `--validate`
     pub validation_fraction: f64,
     pub max_effects: usize,
@@ -52,9 +58,10 @@ impl Default for LoopOptions {
         LoopOptions {
             models: 21,
             min_gain: DEFAULT_MIN_GAIN,
-            min_drop: DEFAULT_MIN_DROP,
+            alpha: DEFAULT_ALPHA,
+            folds: 5,
             validation_fraction: 0.3,
-            max_effects: 3,
+            max_effects: 6,
             duplicate_r2: 0.9,
             screen_samples: 20_000,
             taus: vec![0.001, 0.002, 0.005, 0.01, 0.02, 0.05, 0.1],
@@ -67,14 +74,29 @@ impl Default for LoopOptions {
 pub struct ModelSummary {
     pub inputs: Vec<String>,
     pub nrmse_train: f64,
+    /// on the test part (the same number as `nrmse_test`; kept for older readers)
     pub nrmse_validation: f64,
+    pub nrmse_test: f64,
 }
 
 /// An accepted effect, with the models before and after it (for the residual plot).
 #[derive(Debug, Clone, Serialize)]
 pub struct Effect {
     pub signal: String,
+    /// position, thermal, drift, friction, compliance, control, temperature or other
+    pub kind: &'static str,
     pub description: String,
+    /// Bonferroni-corrected one-sided p of the paired fold-wise improvement
+    pub p_value: f64,
+    pub folds_improved: String,
+    pub nrmse_cv_before: f64,
+    pub nrmse_cv_after: f64,
+    pub nrmse_test_before: f64,
+    pub nrmse_test_after: f64,
+    /// the competing hypothesis and its cross-validated NRMSE, when one was scored
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub competitor: Option<Competitor>,
+    /// the test part's figures under their older names
     pub nrmse_validation_before: f64,
     pub nrmse_validation_after: f64,
     pub nrmse_train_before: f64,
@@ -87,15 +109,33 @@ pub struct Effect {
     pub after: Trained,
 }
 
-/// One round: the best candidate, its full-data refit and the decision.
+/// The other family's best candidate when two explanations compete (friction/compliance).
+#[derive(Debug, Clone, Serialize)]
+pub struct Competitor {
+    pub kind: &'static str,
+    pub signal: String,
+    pub nrmse_cv: f64,
+    /// how much worse than the winner, relative
+    pub lost_by: f64,
+}
+
+/// One round: the best candidate, its cross-validation and the decision.
 #[derive(Debug, Clone, Serialize)]
 pub struct Round {
     pub inputs: Vec<String>,
     pub best: String,
-    pub screen_nrmse_validation: f64,
-    pub refit_nrmse_validation: f64,
+    pub kind: &'static str,
+    pub screen_nrmse: f64,
+    pub nrmse_cv_before: f64,
+    pub nrmse_cv_after: f64,
+    /// relative improvement of the mean CV NRMSE
     pub gain: f64,
-    pub drop: f64,
+    pub p_value: f64,
+    pub folds_improved: String,
+    /// paired test blocks of the out-of-fold predictions
+    pub blocks: usize,
+    /// candidates ranked (the Bonferroni factor)
+    pub tried: usize,
     pub accepted: bool,
     pub candidates: Vec<Candidate>,
 }
@@ -113,7 +153,8 @@ pub struct LoopOutcome {
     pub final_model: ModelSummary,
     pub rounds: Vec<Round>,
     pub min_gain: f64,
-    pub min_drop: f64,
+    pub alpha: f64,
+    pub folds: usize,
     pub models: usize,
     pub seconds: f64,
     #[serde(skip)]
@@ -133,6 +174,7 @@ impl LoopOutcome {
 #[derive(Debug, Clone, Serialize)]
 pub struct Candidate {
     pub signal: String,
+    /// on the held-out block at the end of the training part
     pub nrmse_validation: f64,
     pub gain: f64,
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -145,8 +187,10 @@ pub struct LoopData<'a> {
     pub val: Option<&'a Prepared>,
     /// without a validation record: where its validation part starts
     pub split_at: usize,
-    /// a fixed subsample of the kept training rows, for ranking candidates
+    /// a fixed subsample of the kept training rows before `cut`, for ranking candidates
     screen: Vec<usize>,
+    /// kept training rows from `cut` on: the ranking's held-out block
+    cut: usize,
 }
 
 impl LoopData<'_> {
@@ -164,6 +208,141 @@ fn base_candidates(d: &Prepared, current: &[Feature]) -> Vec<Base> {
     b.extend(d.ext_names.iter().map(|n| Base::External(n.clone())));
     b.retain(|x| !current.iter().any(|f| &f.base == x));
     b
+}
+
+/// Kinematic memory: v and a lagged or delayed, the signature of internal relaxation (a
+/// series compliance), scored beside friction so the two explanations compete.
+fn memory_candidates(taus: &[f64], fs: f64, current: &[Feature]) -> Vec<Feature> {
+    let mut out = Vec::new();
+    for b in [Base::V, Base::A] {
+        for &t in taus.iter().filter(|&&t| t >= 2.0 / fs) {
+            for tr in [Transform::Lowpass(t), Transform::Delay(t)] {
+                let f = Feature { base: b.clone(), transform: tr };
+                if !current.contains(&f) {
+                    out.push(f);
+                }
+            }
+        }
+    }
+    out
+}
+
+/// The physical kind of an effect, from its signal.
+pub fn kind_of(f: &Feature) -> &'static str {
+    match &f.base {
+        Base::L => "position",
+        Base::Energy => "thermal",
+        Base::Time => "drift",
+        Base::VSign | Base::Travel => "friction",
+        Base::V | Base::A => "compliance",
+        Base::External(n) => {
+            if fmu_input_for(n) == "T" {
+                "temperature"
+            } else {
+                "control"
+            }
+        }
+        Base::Jerk => "other",
+    }
+}
+
+/// Out-of-fold predictions of the model with `features`: blocked K-fold CV over the kept
+/// training rows (contiguous folds: neighbouring samples are not independent).
+#[derive(Debug, Clone)]
+struct Cv {
+    y: Vec<f64>,
+    yhat: Vec<f64>,
+    folds: usize,
+}
+
+impl Cv {
+    fn nrmse(&self) -> f64 {
+        nrmse(&self.y, &self.yhat)
+    }
+    fn fold_nrmse(&self) -> Vec<f64> {
+        let n = self.y.len();
+        (0..self.folds)
+            .map(|k| {
+                let (lo, hi) = (k * n / self.folds, (k + 1) * n / self.folds);
+                nrmse(&self.y[lo..hi], &self.yhat[lo..hi])
+            })
+            .collect()
+    }
+}
+
+fn cross_validate(d: &LoopData, features: &[Feature], opts: &LoopOptions) -> Result<Cv, LoopError> {
+    let sp = d.split(features);
+    let n = sp.train_y.len();
+    let k = opts.folds.max(2);
+    let params = LolimotParams::new().max_models(opts.models).check()?;
+    let names: Vec<String> = features.iter().map(|f| f.to_string()).collect();
+    let parts: Vec<Vec<f64>> = (0..k)
+        .into_par_iter()
+        .map(|fold| {
+            let (lo, hi) = (fold * n / k, (fold + 1) * n / k);
+            let tx: Vec<Vec<f64>> = sp.train_x.iter().map(|c| c[..lo].iter().chain(&c[hi..]).copied().collect()).collect();
+            let ty: Vec<f64> = sp.train_y[..lo].iter().chain(&sp.train_y[hi..]).copied().collect();
+            let refs: Vec<&[f64]> = tx.iter().map(|c| c.as_slice()).collect();
+            let fit = params.fit(&Dataset::new(names.clone(), refs, &ty), None)?;
+            let vx: Vec<&[f64]> = sp.train_x.iter().map(|c| &c[lo..hi]).collect();
+            Ok(predict(fit.model(), &vx))
+        })
+        .collect::<Result<_, LoopError>>()?;
+    Ok(Cv { y: sp.train_y, yhat: parts.concat(), folds: k })
+}
+
+/// Test blocks for the paired test: ten decorrelation times of the current residual (the
+/// first lag where its autocorrelation falls below 1/e), at least 50 samples and at most a
+/// twentieth of the data, so blocks are close to independent and there are enough of them.
+fn block_length(cv: &Cv) -> usize {
+    let r: Vec<f64> = cv.y.iter().zip(&cv.yhat).map(|(y, p)| y - p).collect();
+    let n = r.len();
+    let m = mean(&r);
+    let var: f64 = r.iter().map(|x| (x - m).powi(2)).sum();
+    let mut tau = n;
+    if var > 0.0 {
+        for lag in 1..n / 20 {
+            let c: f64 = (0..n - lag).map(|i| (r[i] - m) * (r[i + lag] - m)).sum();
+            if c / var < (-1.0f64).exp() {
+                tau = lag;
+                break;
+            }
+        }
+    }
+    (10 * tau).clamp(50, (n / 20).max(50))
+}
+
+/// One-sided paired t-test that `after` predicts better than `before`, block by block (the
+/// log ratio of the blocks' mean squared errors); p before correction, and the block count.
+fn paired_p(before: &Cv, after: &Cv) -> (f64, usize) {
+    use statrs::distribution::{ContinuousCDF, StudentsT};
+    let len = block_length(before);
+    let n = before.y.len();
+    let mse = |cv: &Cv, lo: usize, hi: usize| (lo..hi).map(|i| (cv.y[i] - cv.yhat[i]).powi(2)).sum::<f64>() / (hi - lo) as f64;
+    let d: Vec<f64> = (0..n / len)
+        .map(|b| {
+            let (lo, hi) = (b * len, if (b + 2) * len > n { n } else { (b + 1) * len });
+            (mse(before, lo, hi).max(1e-300) / mse(after, lo, hi).max(1e-300)).ln()
+        })
+        .collect();
+    let k = d.len() as f64;
+    if k < 3.0 {
+        return (1.0, d.len());
+    }
+    let mu = mean(&d);
+    let sd = (d.iter().map(|x| (x - mu).powi(2)).sum::<f64>() / (k - 1.0)).sqrt();
+    if !(sd > 0.0) {
+        return (if mu > 0.0 { 0.0 } else { 1.0 }, d.len());
+    }
+    let p = match StudentsT::new(0.0, 1.0, k - 1.0) {
+        Ok(t) => 1.0 - t.cdf(mu / (sd / k.sqrt())),
+        Err(_) => 1.0,
+    };
+    (p, d.len())
+}
+
+fn mean(x: &[f64]) -> f64 {
+    x.iter().sum::<f64>() / x.len() as f64
 }
 
 /// Dynamic variants make no sense for signals that are slow by construction.
@@ -226,19 +405,34 @@ struct Screen<'a> {
 }
 
 impl<'a> Screen<'a> {
-    fn new(opts: &'a LoopOptions, data: &'a LoopData<'a>, current: &[Feature], before: f64) -> Self {
+    /// `before`: the current model's NRMSE on the held-out block, fitted as the candidates are.
+    fn new(opts: &'a LoopOptions, data: &'a LoopData<'a>, current: &[Feature]) -> Self {
         let sp = data.split(current);
         let sub = |c: &[f64]| data.screen.iter().map(|&i| c[i]).collect::<Vec<f64>>();
+        let cut = data.cut;
         Screen {
             opts,
             data,
             current: current.to_vec(),
             cur_train: sp.train_x.iter().map(|c| sub(c)).collect(),
-            cur_val: sp.val_x,
+            cur_val: sp.train_x.iter().map(|c| c[cut..].to_vec()).collect(),
             y_train: sub(&sp.train_y),
-            y_val: sp.val_y,
-            before,
+            y_val: sp.train_y[cut..].to_vec(),
+            before: f64::NAN,
         }
+        .with_before()
+    }
+
+    fn with_before(mut self) -> Self {
+        let xs: Vec<&[f64]> = self.cur_train.iter().map(|c| c.as_slice()).collect();
+        let names: Vec<String> = self.current.iter().map(|f| f.to_string()).collect();
+        let ds = Dataset::new(names, xs, &self.y_train);
+        let params = LolimotParams::new().max_models(self.opts.models).check().expect("valid");
+        if let Ok(fit) = params.fit(&ds, None) {
+            let vx: Vec<&[f64]> = self.cur_val.iter().map(|c| c.as_slice()).collect();
+            self.before = nrmse(&self.y_val, &predict(fit.model(), &vx));
+        }
+        self
     }
 
     /// Validation NRMSE of the model refitted with `cand` added, and the R² echo measure.
@@ -273,7 +467,7 @@ impl<'a> Screen<'a> {
         match params.fit(&ds, None) {
             Ok(fit) => {
                 let mut vx: Vec<&[f64]> = self.cur_val.iter().map(|c| c.as_slice()).collect();
-                vx.push(&sp.val_x[0]);
+                vx.push(&sp.train_x[0][self.data.cut..]);
                 let e = nrmse(&self.y_val, &predict(fit.model(), &vx));
                 Candidate { signal: name, nrmse_validation: e, gain: (self.before - e) / self.before, excluded: None }
             }
@@ -340,8 +534,9 @@ pub fn loop_data<'a>(data: &'a Prepared, validate: Option<&'a Prepared>, opts: &
     let split_at = if validate.is_some() { n } else { ((1.0 - opts.validation_fraction) * n as f64).round() as usize };
     // the subsample indexes the training rows the data-quality screen kept
     let kept = (0..split_at).filter(|&k| data.kept(k)).count();
-    let step = kept.div_ceil(opts.screen_samples).max(1);
-    LoopData { train: data, val: validate, split_at, screen: (0..kept).step_by(step).collect() }
+    let cut = kept * 4 / 5;
+    let step = cut.div_ceil(opts.screen_samples).max(1);
+    LoopData { train: data, val: validate, split_at, screen: (0..cut).step_by(step).collect(), cut }
 }
 
 fn summary(t: &Trained) -> ModelSummary {
@@ -349,6 +544,7 @@ fn summary(t: &Trained) -> ModelSummary {
         inputs: t.features.iter().map(|f| f.to_string()).collect(),
         nrmse_train: t.nrmse_train,
         nrmse_validation: t.nrmse_validation.unwrap_or(f64::NAN),
+        nrmse_test: t.nrmse_validation.unwrap_or(f64::NAN),
     }
 }
 
@@ -372,52 +568,133 @@ pub fn run(data: &Prepared, validate: Option<&Prepared>, opts: &LoopOptions) -> 
     let mut first_round: Vec<Candidate> = Vec::new();
     let mut rounds = Vec::new();
     let mut ext_used: Vec<&str> = Vec::new();
+    let mut cv_current = cross_validate(&d, &features, opts)?;
     while effects.len() < opts.max_effects {
-        let before = current.nrmse_validation.unwrap_or(f64::NAN);
-        let screen = Screen::new(opts, &d, &features, before);
+        let screen = Screen::new(opts, &d, &features);
         let mut bases = base_candidates(data, &features);
         // The FMUs have one input per external kind (u, T): a second control column has no home.
         bases.retain(|b| match b {
             Base::External(name) => !ext_used.contains(&fmu_input_for(name)),
             _ => true,
         });
-        let cands: Vec<Feature> = bases.iter().flat_map(|b| variants(b, &opts.taus, data.fs)).collect();
+        let mut cands: Vec<Feature> = bases.iter().flat_map(|b| variants(b, &opts.taus, data.fs)).collect();
+        cands.extend(memory_candidates(&opts.taus, data.fs, &features));
         let mut scored: Vec<Candidate> = cands.par_iter().map(|c| screen.score(c)).collect();
         scored.sort_by(|a, b| (a.excluded.is_some(), a.nrmse_validation).partial_cmp(&(b.excluded.is_some(), b.nrmse_validation)).unwrap());
+        let tried = scored.iter().filter(|c| c.excluded.is_none()).count();
         let Some(top) = scored.iter().find(|c| c.excluded.is_none()).cloned() else {
             break;
         };
-        let top = refine(&screen, &top, &opts.taus);
+        let mut top = refine(&screen, &top, &opts.taus);
         if first_round.is_empty() {
             first_round = scored.clone();
         }
-        // Decide on the full-data refit, not on the screening estimate.
-        let cand = Feature::parse(&top.signal)?;
+        // Friction and compliance explain a force that lags at reversals alike: the best of
+        // the other family is cross-validated too, and the better explanation is taken.
+        let mut cand = Feature::parse(&top.signal)?;
         let mut trial = features.clone();
         trial.push(cand.clone());
-        let refit = fit(&trial)?;
-        let after = refit.nrmse_validation.unwrap_or(f64::NAN);
-        let gain = (before - after) / before;
-        let accepted = gain >= opts.min_gain && before - after >= opts.min_drop;
+        let mut cv_trial = cross_validate(&d, &trial, opts)?;
+        let mut competitor = None;
+        let rival_kind = match kind_of(&cand) {
+            "friction" => Some("compliance"),
+            "compliance" => Some("friction"),
+            _ => None,
+        };
+        if let Some(rk) = rival_kind {
+            let rival = scored.iter().find(|c| c.excluded.is_none() && Feature::parse(&c.signal).is_ok_and(|f| kind_of(&f) == rk)).cloned();
+            if let Some(r) = rival {
+                let r = refine(&screen, &r, &opts.taus);
+                let rf = Feature::parse(&r.signal)?;
+                let mut rtrial = features.clone();
+                rtrial.push(rf.clone());
+                let cv_r = cross_validate(&d, &rtrial, opts)?;
+                let (win, lose) = if cv_r.nrmse() < cv_trial.nrmse() {
+                    let old = (kind_of(&cand), cand.to_string(), cv_trial.nrmse());
+                    cand = rf;
+                    trial = rtrial;
+                    cv_trial = cv_r;
+                    top = r;
+                    (cv_trial.nrmse(), old)
+                } else {
+                    (cv_trial.nrmse(), (kind_of(&rf), rf.to_string(), cv_r.nrmse()))
+                };
+                competitor = Some(Competitor { kind: lose.0, signal: lose.1, nrmse_cv: lose.2, lost_by: (lose.2 - win) / win });
+            }
+        }
+        // Friction is a force step at reversal: the step itself (the raw sign or travel) must
+        // help significantly. When only a lagged version helps, the force lags the reversal —
+        // relaxation, a compliance — and the effect is named so.
+        let mut kind = kind_of(&cand);
+        let mut step_note = None;
+        if kind == "friction" && cand.transform != Transform::Raw {
+            let raw = Feature::raw(cand.base.clone());
+            let mut rtrial = features.clone();
+            rtrial.push(raw.clone());
+            let cv_raw = cross_validate(&d, &rtrial, opts)?;
+            let p_raw = (paired_p(&cv_current, &cv_raw).0 * tried.max(1) as f64).min(1.0);
+            let g_raw = (cv_current.nrmse() - cv_raw.nrmse()) / cv_current.nrmse();
+            if !(p_raw < opts.alpha && g_raw >= opts.min_gain) {
+                kind = "compliance";
+                step_note = Some(format!(
+                    "the force lags the velocity reversal rather than stepping at it: the step `{raw}` alone improves the cross-validated NRMSE by {:.1} % (corrected p = {p_raw:.2}), not significantly; so a relaxation (series compliance) with time constant {:.2} ms, not friction",
+                    g_raw * 100.0,
+                    match cand.transform {
+                        Transform::Lowpass(t) | Transform::Delay(t) => t * 1e3,
+                        Transform::Raw => 0.0,
+                    }
+                ));
+                competitor = Some(Competitor {
+                    kind: "friction",
+                    signal: raw.to_string(),
+                    nrmse_cv: cv_raw.nrmse(),
+                    lost_by: (cv_raw.nrmse() - cv_trial.nrmse()) / cv_trial.nrmse(),
+                });
+            }
+        }
+        let (cv_b, cv_a) = (cv_current.nrmse(), cv_trial.nrmse());
+        let gain = (cv_b - cv_a) / cv_b;
+        let (fb, fa) = (cv_current.fold_nrmse(), cv_trial.fold_nrmse());
+        let improved = fb.iter().zip(&fa).filter(|(b, a)| a < b).count();
+        let (p_raw, blocks) = paired_p(&cv_current, &cv_trial);
+        let p_value = (p_raw * tried.max(1) as f64).min(1.0);
+        let accepted = p_value < opts.alpha && gain >= opts.min_gain;
+        let folds_improved = format!("{improved}/{}", fb.len());
         rounds.push(Round {
             inputs: features.iter().map(|f| f.to_string()).collect(),
-            best: top.signal.clone(),
-            screen_nrmse_validation: top.nrmse_validation,
-            refit_nrmse_validation: after,
+            best: cand.to_string(),
+            kind,
+            screen_nrmse: top.nrmse_validation,
+            nrmse_cv_before: cv_b,
+            nrmse_cv_after: cv_a,
             gain,
-            drop: before - after,
+            p_value,
+            folds_improved: folds_improved.clone(),
+            blocks,
+            tried,
             accepted,
             candidates: scored.iter().take(12).cloned().collect(),
         });
         if !accepted {
             break;
         }
+        // The test part only reports: the refit on the whole training part, scored there.
+        let refit = fit(&trial)?;
         if let Base::External(name) = &cand.base {
             ext_used.push(fmu_input_for(name));
         }
+        let (before, after) = (current.nrmse_validation.unwrap_or(f64::NAN), refit.nrmse_validation.unwrap_or(f64::NAN));
         effects.push(Effect {
             signal: cand.to_string(),
-            description: describe_effect(&cand),
+            kind,
+            description: step_note.unwrap_or_else(|| describe_effect(&cand)),
+            p_value,
+            folds_improved,
+            nrmse_cv_before: cv_b,
+            nrmse_cv_after: cv_a,
+            nrmse_test_before: before,
+            nrmse_test_after: after,
+            competitor,
             nrmse_validation_before: before,
             nrmse_validation_after: after,
             nrmse_train_before: current.nrmse_train,
@@ -428,6 +705,7 @@ pub fn run(data: &Prepared, validate: Option<&Prepared>, opts: &LoopOptions) -> 
         });
         features = trial;
         current = refit;
+        cv_current = cv_trial;
     }
     Ok(LoopOutcome {
         data: data.source.clone(),
@@ -438,7 +716,8 @@ pub fn run(data: &Prepared, validate: Option<&Prepared>, opts: &LoopOptions) -> 
         final_model: summary(&current),
         rounds,
         min_gain: opts.min_gain,
-        min_drop: opts.min_drop,
+        alpha: opts.alpha,
+        folds: opts.folds,
         models: opts.models,
         seconds: start.elapsed().as_secs_f64(),
         baseline_trained: baseline,
@@ -462,11 +741,15 @@ fn describe_effect(f: &Feature) -> String {
                 format!("the force depends on the measured column '{n}' (a control or field signal; FMU input u)")
             }
         }
-        Base::V | Base::A => "kinematics".into(),
+        Base::V | Base::A => {
+            "internal relaxation: the force lags the kinematics, as a damper with a series compliance (Maxwell) does".into()
+        }
     };
-    match f.transform {
-        Transform::Raw => what,
-        Transform::Lowpass(t) => format!("{what}, acting through a first-order lag of {:.2} ms", t * 1e3),
-        Transform::Delay(t) => format!("{what}, delayed by {:.2} ms", t * 1e3),
+    match (&f.base, f.transform) {
+        (Base::V | Base::A, Transform::Lowpass(t)) => format!("{what}; relaxation time {:.2} ms, ≈ c/k of the series compliance", t * 1e3),
+        (Base::V | Base::A, Transform::Delay(t)) => format!("{what}; lag {:.2} ms, ≈ c/k of the series compliance", t * 1e3),
+        (_, Transform::Raw) => what,
+        (_, Transform::Lowpass(t)) => format!("{what}, acting through a first-order lag of {:.2} ms", t * 1e3),
+        (_, Transform::Delay(t)) => format!("{what}, delayed by {:.2} ms", t * 1e3),
     }
 }

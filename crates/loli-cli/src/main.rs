@@ -329,12 +329,16 @@ struct LoopArgs {
     data_args: DataArgs,
     #[arg(long, default_value_t = 21)]
     models: usize,
-    /// smallest relative validation gain that counts as an effect
+    /// effect-size floor: the smallest relative improvement of the cross-validated NRMSE that
+    /// counts as an effect (besides the significance test)
     #[arg(long, default_value_t = idloop::DEFAULT_MIN_GAIN)]
     min_gain: f64,
-    /// smallest absolute drop of the validation NRMSE that counts as an effect
-    #[arg(long, default_value_t = idloop::DEFAULT_MIN_DROP)]
-    min_drop: f64,
+    /// family-wise error rate of the significance test (Bonferroni over the candidates)
+    #[arg(long, default_value_t = idloop::DEFAULT_ALPHA)]
+    alpha: f64,
+    /// blocked cross-validation folds of the training part
+    #[arg(long, default_value_t = 5)]
+    folds: usize,
     #[arg(long)]
     json: PathBuf,
     /// folder for the report (Markdown), plots and the final parameter file
@@ -495,8 +499,11 @@ fn cmd_loop(a: LoopArgs) -> Result<()> {
     let window_ms = scan.as_ref().map_or(a.data_args.window()?.unwrap_or(15.0), |s| s.window_ms);
     let validate = a.validate.as_ref().map(|p| a.data_args.load_with(p, window_ms)).transpose()?;
     finite_flag("--min-gain", a.min_gain)?;
-    finite_flag("--min-drop", a.min_drop)?;
-    let opts = idloop::LoopOptions { models: a.models, min_gain: a.min_gain, min_drop: a.min_drop, ..Default::default() };
+    finite_flag("--alpha", a.alpha)?;
+    if a.folds < 3 {
+        bail!("--folds {} must be at least 3 (a paired test over the folds needs them)", a.folds);
+    }
+    let opts = idloop::LoopOptions { models: a.models, min_gain: a.min_gain, alpha: a.alpha, folds: a.folds, ..Default::default() };
     let o = idloop::run(&data, validate.as_ref(), &opts)?;
     let mut prov = provenance(&a.data, "");
     prov.window_ms = Some(window_ms);

@@ -136,7 +136,7 @@ fn markdown(j: &serde_json::Value) -> String {
     let mut s = String::new();
     let f = |v: &serde_json::Value| v.as_f64().map_or("-".into(), |x| format!("{x:.4}"));
     let _ = writeln!(s, "# Identification loop report\n");
-    let _ = writeln!(s, "Data: `{}`  \nValidation: {}  \nLOLIMOT: {} local models; an effect must cut the validation NRMSE by at least {:.0} % and by at least {} (absolute).\n", j["data"].as_str().unwrap_or(""), j["validation"].as_str().unwrap_or(""), j["models"], j["min_gain"].as_f64().unwrap_or(0.0) * 100.0, j["min_drop"]);
+    let _ = writeln!(s, "Data: `{}`  \nTest part (never seen by selection): {}  \nLOLIMOT: {} local models. An effect must improve the {}-fold blocked cross-validated NRMSE of the training part significantly (one-sided paired t-test over the folds, Bonferroni over the candidates ranked, p < {}) and by at least {:.0} %.\n", j["data"].as_str().unwrap_or(""), j["validation"].as_str().unwrap_or(""), j["models"], j["folds"], j["alpha"], j["min_gain"].as_f64().unwrap_or(0.0) * 100.0);
     let _ = writeln!(s, "| model | inputs | NRMSE train | NRMSE validation |\n|---|---|---|---|");
     let inputs = |v: &serde_json::Value| {
         v.as_array().map(|a| a.iter().filter_map(|x| x.as_str()).collect::<Vec<_>>().join(", ")).unwrap_or_default()
@@ -162,17 +162,32 @@ fn markdown(j: &serde_json::Value) -> String {
     for (i, e) in effects.iter().enumerate() {
         let _ = writeln!(
             s,
-            "## Effect {}: `{}`\n\n{}.  \nValidation NRMSE {} → {}.\n\n![residual](residual_{}.png)\n",
+            "## Effect {}: `{}` ({})\n\n{}.  \nCross-validated NRMSE {} → {} (better in {} folds, corrected p = {:.2e}); test part {} → {}.{}\n\n![residual](residual_{}.png)\n",
             i + 1,
             e["signal"].as_str().unwrap_or(""),
+            e["kind"].as_str().unwrap_or(""),
             e["description"].as_str().unwrap_or(""),
-            f(&e["nrmse_validation_before"]),
-            f(&e["nrmse_validation_after"]),
+            f(&e["nrmse_cv_before"]),
+            f(&e["nrmse_cv_after"]),
+            e["folds_improved"].as_str().unwrap_or(""),
+            e["p_value"].as_f64().unwrap_or(f64::NAN),
+            f(&e["nrmse_test_before"]),
+            f(&e["nrmse_test_after"]),
+            match e.get("competitor") {
+                Some(c) if !c.is_null() => format!(
+                    "  \nThe competing hypothesis, {} (`{}`), reached {} cross-validated: {:.1} % worse.",
+                    c["kind"].as_str().unwrap_or(""),
+                    c["signal"].as_str().unwrap_or(""),
+                    f(&c["nrmse_cv"]),
+                    c["lost_by"].as_f64().unwrap_or(f64::NAN) * 100.0
+                ),
+                _ => String::new(),
+            },
             i + 1
         );
     }
     let _ = writeln!(s, "## Force–velocity loops\n\n![loops](force_velocity.png)\n");
-    let _ = writeln!(s, "## First-round candidates (best first)\n\n| signal | NRMSE validation | gain | note |\n|---|---|---|---|");
+    let _ = writeln!(s, "## First-round candidates (best first)\n\n| signal | NRMSE held-out block | gain | note |\n|---|---|---|---|");
     for c in j["candidates"].as_array().into_iter().flatten().take(25) {
         let _ = writeln!(
             s,
