@@ -69,8 +69,10 @@ def test_quarter_car_runs_the_improved_damper_with_its_control_input(fmus, semia
 def test_length_effect_is_computed_by_the_quarter_car(fmus, loli, tmp_path):
     subprocess.run([loli, "rig", "--excitation", "random", "--duration", "40", "--seed", "3", "--effects", "gas",
                     "-o", str(tmp_path / "rig.csv")], check=True, capture_output=True)
+    # A 10 % floor keeps the model to the gas spring and the large terms: each further small
+    # memory term (the 3 % default takes up to five) widens the box the FMU must prove.
     subprocess.run([loli, "loop", "--data", str(tmp_path / "rig.csv"), "--json", str(tmp_path / "loop.json"),
-                    "--report", str(tmp_path / "rep")], check=True, capture_output=True)
+                    "--report", str(tmp_path / "rep"), "--min-gain", "0.1"], check=True, capture_output=True)
     rep = json.loads((tmp_path / "loop.json").read_text())
     # the gas spring: a force of the length (plain, or lagged a little: a position effect either way)
     assert rep["final"]["inputs"][:2] == ["v", "a"] and rep["final"]["inputs"][2].split(":")[0] == "l"
