@@ -341,6 +341,40 @@ fn paired_p(before: &Cv, after: &Cv) -> (f64, usize) {
     (p, d.len())
 }
 
+/// Gas spring or end stop: the partial dependence of the fitted force on the length `l`
+/// (input `j`), over the training rows. A gas spring is smooth in l; an end stop is flat over
+/// the middle of the stroke and steep at its ends. Returns the ratio of the mean slope over
+/// the outer tenths of the length's range to the slope over its middle half, and the name.
+fn position_shape(t: &Trained, d: &LoopData, j: usize) -> (f64, &'static str) {
+    let sp = d.split(&t.features);
+    let n = sp.train_y.len();
+    let step = n.div_ceil(2000).max(1);
+    let rows: Vec<usize> = (0..n).step_by(step).collect();
+    let mut l: Vec<f64> = sp.train_x[j].clone();
+    l.sort_by(|a, b| a.total_cmp(b));
+    let q = |p: f64| l[((l.len() - 1) as f64 * p).round() as usize];
+    let model = t.fitted.model();
+    let pd = |lv: f64| -> f64 {
+        let mut x = vec![0.0; sp.train_x.len()];
+        rows.iter()
+            .map(|&r| {
+                for (c, col) in sp.train_x.iter().enumerate() {
+                    x[c] = col[r];
+                }
+                x[j] = lv;
+                model.eval(&x)
+            })
+            .sum::<f64>()
+            / rows.len() as f64
+    };
+    let slope = |a: f64, b: f64| if b > a { (pd(b) - pd(a)) / (b - a) } else { 0.0 };
+    let middle = slope(q(0.25), q(0.75)).abs();
+    let outer = 0.5 * (slope(q(0.01), q(0.1)).abs() + slope(q(0.9), q(0.99)).abs());
+    let ratio = outer / middle.max(1e-12 * (1.0 + outer));
+    // Three times steeper at the ends than in the middle: a threshold, not a smooth spring.
+    (ratio, if ratio > 3.0 { "end stop (threshold-like in l)" } else { "gas spring (smooth in l)" })
+}
+
 fn mean(x: &[f64]) -> f64 {
     x.iter().sum::<f64>() / x.len() as f64
 }
@@ -684,10 +718,17 @@ pub fn run(data: &Prepared, validate: Option<&Prepared>, opts: &LoopOptions) -> 
             ext_used.push(fmu_input_for(name));
         }
         let (before, after) = (current.nrmse_validation.unwrap_or(f64::NAN), refit.nrmse_validation.unwrap_or(f64::NAN));
+        let mut description = step_note.unwrap_or_else(|| describe_effect(&cand));
+        if cand.base == Base::L && cand.transform == Transform::Raw {
+            let (ratio, which) = position_shape(&refit, &d, trial.len() - 1);
+            description = format!(
+                "{description}; {which}: the force's slope in l at the ends of the stroke is {ratio:.1}× its slope over the middle half"
+            );
+        }
         effects.push(Effect {
             signal: cand.to_string(),
             kind,
-            description: step_note.unwrap_or_else(|| describe_effect(&cand)),
+            description,
             p_value,
             folds_improved,
             nrmse_cv_before: cv_b,

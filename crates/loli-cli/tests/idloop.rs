@@ -24,7 +24,8 @@ fn record(effects: Effects, seed: u64) -> Prepared {
     Prepared::new(&r, &Differentiator::default()).unwrap()
 }
 
-fn check(effects: Effects, expect: &[(Base, &str)]) {
+/// Runs the loop on a rig record with `effects`; returns the first effect's description.
+fn check(effects: Effects, expect: &[(Base, &str)]) -> String {
     let dir = tempfile::tempdir().unwrap();
     let (rep, json) = run_loop(&record(effects, 3), dir.path());
     assert!(!rep.effects.is_empty(), "no effect found");
@@ -65,6 +66,7 @@ fn check(effects: Effects, expect: &[(Base, &str)]) {
     // The final parameter file is a valid damper with the found input.
     let d = loli_model::params::Damper::load(std::path::Path::new(j["params"].as_str().unwrap())).unwrap();
     assert!(d.features.iter().any(|f| f.base == expect_base));
+    rep.effects[0].description.clone()
 }
 
 #[test]
@@ -86,12 +88,14 @@ fn effect_free_data_yields_no_physical_effect_but_at_most_its_own_relaxation() {
 
 #[test]
 fn gas_spring_is_traced_to_the_length() {
-    check(Effects { gas: Some(Default::default()), ..Default::default() }, &[(Base::L, "position")]);
+    let d = check(Effects { gas: Some(Default::default()), ..Default::default() }, &[(Base::L, "position")]);
+    assert!(d.contains("gas spring (smooth in l)"), "{d}");
 }
 
 #[test]
 fn end_stop_is_traced_to_the_length() {
-    check(Effects { end_stop: Some(Default::default()), ..Default::default() }, &[(Base::L, "position")]);
+    let d = check(Effects { end_stop: Some(Default::default()), ..Default::default() }, &[(Base::L, "position")]);
+    assert!(d.contains("end stop (threshold-like in l)"), "{d}");
 }
 
 #[test]
