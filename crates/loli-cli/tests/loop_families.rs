@@ -1,0 +1,56 @@
+//! The loop on a rig family the project's own rig is not (a soft top mount, k_s = 0.3 MN/m, a
+//! linear valve, more noise): the effect switched on is found and named; the effect-free record
+//! gives at most its own relaxation (compliance), never friction, position, thermal or control.
+//! (Thermal fade is not found on this family yet: the dissipated energy grows through the
+//! record, so the last fold of the blocked CV extrapolates it, and the test rejects it.)
+
+use loli_cli::idloop::{run, LoopOptions};
+use loli_cli::pipeline::Prepared;
+use loli_cli::record::{Differentiator, Record};
+use loli_cli::rig::{self, Effects, Excitation, RigConfig, Valve};
+use loli_cli::window;
+
+fn record(effects: Effects) -> Prepared {
+    let cfg = RigConfig {
+        k_series: 0.3e6,
+        valve: Valve::linear(3000.0),
+        noise_length: 20e-6,
+        noise_force: 10.0,
+        effects,
+        seed: 21,
+        ..Default::default()
+    };
+    let out = rig::simulate(&cfg, Excitation::Random { duration: 40.0, v_rms: 0.15 });
+    let names = out.columns.iter().map(|c| c.0.clone()).collect();
+    let r = Record::uniform("rig", out.t, out.l, out.f, cfg.fs, names, out.columns.into_iter().map(|c| c.1).collect());
+    // as `loli loop` does by default: the window chosen on the record
+    let base = Prepared::new(&r, &Differentiator::default()).unwrap();
+    let w = window::choose(&r, &base).unwrap();
+    base.rewindow(&r, &Differentiator { window_s: w.window_ms * 1e-3, ..Default::default() }).unwrap()
+}
+
+/// The effects found (signal, kind) and the test NRMSE before and after.
+fn found(effects: Effects) -> (Vec<(String, &'static str)>, f64, f64) {
+    let o = run(&record(effects), None, &LoopOptions::default()).unwrap();
+    (o.effects.iter().map(|e| (e.signal.clone(), e.kind)).collect(), o.baseline.nrmse_test, o.final_model.nrmse_test)
+}
+
+#[test]
+fn a_soft_mount_linear_valve_family_names_each_effect() {
+    for (name, fx, kind) in [
+        ("gas", Effects { gas: Some(Default::default()), ..Default::default() }, "position"),
+        ("end stop", Effects { end_stop: Some(Default::default()), ..Default::default() }, "position"),
+        ("semi-active", Effects { semi_active: Some(Default::default()), ..Default::default() }, "control"),
+    ] {
+        let (effects, before, after) = found(fx);
+        eprintln!("{name}: {effects:?}, test NRMSE {before:.4} -> {after:.4}");
+        // the soft mount's own relaxation may come first; the switched-on effect must be found
+        assert!(effects.iter().any(|e| e.1 == kind), "{name}: {effects:?}");
+        assert!(after < 0.7 * before, "{name}: {before} -> {after}");
+    }
+    let o = run(&record(Effects::default()), None, &LoopOptions::default()).unwrap();
+    for e in &o.effects {
+        assert!(matches!(e.kind, "compliance" | "other"), "effect-free: {} is {}", e.signal, e.kind);
+    }
+    eprintln!("effect-free: {:?}", o.effects.iter().map(|e| (e.signal.clone(), e.kind)).collect::<Vec<_>>());
+}
