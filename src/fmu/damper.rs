@@ -289,28 +289,18 @@ impl FmuModel for DamperFmu {
             // d(F v)/dx = v dF/dx (+ F for x = v)
             real::POWER => Ok(self.d.inputs[0] * self.d_f_d_input(k)? + if k == 0 { self.evaluate()?.force } else { 0.0 }),
             real::ENERGY => Ok(if k == ENERGY_KNOWN { 1.0 } else { 0.0 }),
-            real::DF_DV | real::DF_DA if k == ENERGY_KNOWN => {
-                let j = if unknown == real::DF_DV { self.iv } else { self.ia };
-                let Some(j) = j else { return Ok(0.0) };
-                let e0 = self.d.features.energy();
-                let h = 1e-6 * (1.0 + e0.abs());
-                let mut at = |e: f64| {
-                    self.d.features.set_energy(e);
-                    self.cache = None;
-                    self.evaluate().map(|x| x.gradient[j])
-                };
-                let (gp, gm) = (at(e0 + h), at(e0 - h));
-                at(e0)?;
-                Ok((gp? - gm?) / (2.0 * h))
-            }
             real::DF_DV | real::DF_DA => {
                 // Second derivatives by central differences of the exact gradient.
                 let j = if unknown == real::DF_DV { self.iv } else { self.ia };
                 let Some(j) = j else { return Ok(0.0) };
-                let x0 = self.d.inputs[k];
+                let x0 = if k == ENERGY_KNOWN { self.d.features.energy() } else { self.d.inputs[k] };
                 let h = 1e-6 * (1.0 + x0.abs());
                 let mut at = |x: f64| {
-                    self.d.inputs[k] = x;
+                    if k == ENERGY_KNOWN {
+                        self.d.features.set_energy(x);
+                    } else {
+                        self.d.inputs[k] = x;
+                    }
                     self.cache = None;
                     self.evaluate().map(|e| e.gradient[j])
                 };

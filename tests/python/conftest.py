@@ -105,3 +105,22 @@ def simulate_logged(fmu_path, log, **kwargs):
     fmu, _ = slave(fmu_path, log)
     _KEEP.append(fmu)
     return simulate_fmu(fmu_path, fmu_instance=fmu, **kwargs)
+
+
+def refused_set(fmu_path, name, value):
+    """Sets `name` to `value` on a fresh instance, which must refuse it; returns the log."""
+    from fmpy.fmi1 import FMICallException
+
+    log = LogCapture()
+    fmu, vr = slave(fmu_path, log)
+    try:
+        try:
+            if isinstance(value, int):
+                fmu.setInteger([vr[name]], [value])
+            else:
+                fmu.setReal([vr[name]], [value])
+        except FMICallException:
+            return log.text()
+        raise AssertionError(f"{name} = {value} was accepted")
+    finally:
+        fmu.freeInstance()

@@ -13,7 +13,7 @@ import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
-from conftest import DEFAULT_PARAMS, LogCapture, initialized, pack, simulate_logged, slave
+from conftest import DEFAULT_PARAMS, LogCapture, initialized, pack, refused_set, simulate_logged, slave
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -231,11 +231,6 @@ def test_the_damper_enumeration_chooses_a_packed_file_and_parameter_file_wins(tm
     assert fp1 == fp["damper"] and fp2 == fp["stiff"] and fp3 == fp["damper"], "parameterFile wins"
     assert F2 == pytest.approx(200.0, rel=1e-12) and F1 != F2 and F3 == F1
     assert f"damper = 2, fingerprint {fp2}" in log2 and "damper2.json" in log2, log2
-    # a value the Enumeration does not have is refused, naming the range
-    log = LogCapture()
-    f, vr = slave(fmu, log)
-    from fmpy.fmi1 import FMICallException
-    with pytest.raises(FMICallException):
-        f.setInteger([vr["damper"]], [3])
-    assert "parameter damper = 3: names no packed damper" in log.text(), log.text()
-    f.freeInstance()
+    # a value with no packed file is refused, naming it
+    text = refused_set(fmu, "damper", 3)
+    assert "parameter damper = 3: names no packed damper" in text, text

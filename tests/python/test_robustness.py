@@ -11,7 +11,7 @@ import pytest
 from fmpy import extract, read_model_description, simulate_fmu
 from fmpy.fmi1 import FMICallException
 
-from conftest import LogCapture, initialized, simulate_logged, slave, step
+from conftest import LogCapture, initialized, refused_set, simulate_logged, slave, step
 from loli_ref import linear_damper_file
 
 HERE = Path(__file__).resolve().parent
@@ -66,12 +66,8 @@ def test_a_tiny_fixed_step_is_refused_within_the_work_budget(fmus):
 
 
 def test_a_step_below_the_declared_minimum_is_refused_when_set(fmus):
-    log = LogCapture()
-    fmu, vr = slave(fmus["quarter_car"], log)
-    with pytest.raises(FMICallException):
-        fmu.setReal([vr["internal_step"]], [1e-300])
-    assert "internal_step = 1e-300 is beyond its minimum 1e-9" in log.text(), log.text()
-    fmu.freeInstance()
+    text = refused_set(fmus["quarter_car"], "internal_step", 1e-300)
+    assert "internal_step = 1e-300 is beyond its minimum 1e-9" in text, text
 
 
 def test_a_huge_communication_step_is_discarded_within_the_work_budget(fmus):
@@ -203,15 +199,8 @@ def test_a_byte_order_mark_is_accepted(fmus, tmp_path):
     ("k2", -5.0, "k2 = -5.0 is beyond its minimum 1.0"),
 ])
 def test_a_value_outside_the_declared_range_is_refused_when_set(fmus, name, value, message):
-    log = LogCapture()
-    fmu, vr = slave(fmus["quarter_car"], log)
-    with pytest.raises(FMICallException):
-        if isinstance(value, int):
-            fmu.setInteger([vr[name]], [value])
-        else:
-            fmu.setReal([vr[name]], [value])
-    assert message in log.text(), log.text()
-    fmu.freeInstance()
+    text = refused_set(fmus["quarter_car"], name, value)
+    assert message in text, text
 
 
 def test_a_repeated_communication_point_is_refused_late_in_a_run(fmus):

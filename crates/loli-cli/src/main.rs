@@ -158,8 +158,9 @@ impl DataArgs {
         }
         Ok(p)
     }
-    /// Reads and prepares a record; with `auto`, chooses the window on it first.
-    fn load_scan(&self, path: &Path) -> Result<(Prepared, Option<WindowScan>)> {
+    /// Reads and prepares a record; with `auto`, chooses the window on it first. Returns the
+    /// window used [ms] and, with `auto`, the scan.
+    fn load_scan(&self, path: &Path) -> Result<(Prepared, f64, Option<WindowScan>)> {
         let r = self.read(path)?;
         let (ms, scan) = match self.window()? {
             Some(ms) => (ms, None),
@@ -178,7 +179,7 @@ impl DataArgs {
                 (s.window_ms, Some(s))
             }
         };
-        Ok((self.finish(path, &r, ms)?, scan))
+        Ok((self.finish(path, &r, ms)?, ms, scan))
     }
     /// Reads and prepares a record with the window `ms` (a validation record takes the
     /// training record's window).
@@ -187,7 +188,7 @@ impl DataArgs {
         self.finish(path, &r, ms)
     }
     fn load(&self, path: &Path) -> Result<Prepared> {
-        self.load_scan(path).map(|x| x.0)
+        self.load_scan(path).map(|(p, ..)| p)
     }
     fn finish(&self, path: &Path, r: &record::Record, ms: f64) -> Result<Prepared> {
         let p = self.prepare(r, &Differentiator { window_s: ms * 1e-3, ..Default::default() })?;
@@ -476,8 +477,7 @@ fn run(cli: Cli) -> Result<()> {
 }
 
 fn cmd_study(a: StudyArgs) -> Result<()> {
-    let (data, scan) = a.data_args.load_scan(&a.data)?;
-    let window_ms = scan.as_ref().map_or(a.data_args.window()?.unwrap_or(15.0), |s| s.window_ms);
+    let (data, window_ms, _) = a.data_args.load_scan(&a.data)?;
     let validate = a.validate.as_ref().map(|p| a.data_args.load_with(p, window_ms)).transpose()?;
     let o = study::run(&data, validate.as_ref(), a.max_models)?;
     for v in &o.variants {
@@ -495,8 +495,7 @@ fn cmd_study(a: StudyArgs) -> Result<()> {
 }
 
 fn cmd_loop(a: LoopArgs) -> Result<()> {
-    let (data, scan) = a.data_args.load_scan(&a.data)?;
-    let window_ms = scan.as_ref().map_or(a.data_args.window()?.unwrap_or(15.0), |s| s.window_ms);
+    let (data, window_ms, scan) = a.data_args.load_scan(&a.data)?;
     let validate = a.validate.as_ref().map(|p| a.data_args.load_with(p, window_ms)).transpose()?;
     finite_flag("--min-gain", a.min_gain)?;
     finite_flag("--alpha", a.alpha)?;
@@ -634,8 +633,7 @@ fn cmd_train(a: TrainArgs) -> Result<()> {
             bail!("-o {} is the data file {}: it would be overwritten", a.out.display(), input.display());
         }
     }
-    let (data, scan) = a.data_args.load_scan(&a.data)?;
-    let window_ms = scan.as_ref().map_or(a.data_args.window()?.unwrap_or(15.0), |s| s.window_ms);
+    let (data, window_ms, scan) = a.data_args.load_scan(&a.data)?;
     data.check_features(&features)?;
     let split = match &a.validate {
         Some(p) => {
