@@ -17,7 +17,7 @@
 use crate::pipeline::{train, Prepared, Split, Trained};
 use loli_model::features::{Base, Feature, FeatureError, Transform};
 use loli_model::params::fmu_input_for;
-use lolimot::{nrmse, predict, Dataset, LolimotError, LolimotParams};
+use lolimot::{nrmse, predict, Dataset, LolimotError, LolimotParams, Termination};
 use rayon::prelude::*;
 use serde::Serialize;
 use thiserror::Error;
@@ -51,6 +51,16 @@ pub struct LoopOptions {
     pub screen_samples: usize,
     /// time constants tried for delay and low-pass variants [s]
     pub taus: Vec<f64>,
+    /// travel constants tried for the Dahl (travel-lag) variant of the velocity sign, as
+    /// fractions of the RMS stroke of the training part (a rig with a 1 mm stroke and one with
+    /// 50 mm get the same grid relative to their motion)
+    pub travels: Vec<f64>,
+    /// the final model may grow up to this many local models; how many it gets is chosen on
+    /// the held-out block (`None`: keep `models`)
+    pub final_models_max: Option<usize>,
+    /// candidates of different signals cross-validated per round before the loop stops (a
+    /// rejected best-ranked one does not end the search while a runner-up may be significant)
+    pub tries: usize,
 }
 
 impl Default for LoopOptions {
@@ -65,6 +75,9 @@ impl Default for LoopOptions {
             duplicate_r2: 0.9,
             screen_samples: 20_000,
             taus: vec![0.001, 0.002, 0.005, 0.01, 0.02, 0.05, 0.1],
+            travels: vec![0.01, 0.02, 0.05, 0.1, 0.2, 0.5],
+            tries: 3,
+            final_models_max: Some(240),
         }
     }
 }
@@ -119,6 +132,23 @@ pub struct Competitor {
     pub lost_by: f64,
 }
 
+/// How many local models the final model gets: selection compares inputs at `models` local
+/// models; once the inputs are settled, the tree grows on the training rows before the
+/// held-out block and the count is chosen there by the one-standard-error rule (Breiman): the
+/// smallest count whose held-out error is within one standard error of the best, the error's
+/// standard error from decorrelated blocks of the residual, as in the acceptance test.
+#[derive(Debug, Clone, Serialize)]
+pub struct ModelSize {
+    pub chosen: usize,
+    pub max: usize,
+    pub best: usize,
+    pub nrmse_best: f64,
+    /// the best error plus one standard error, in NRMSE
+    pub nrmse_threshold: f64,
+    /// (local models, NRMSE on the held-out block), every count
+    pub scan: Vec<(usize, f64)>,
+}
+
 /// One round: the best candidate, its cross-validation and the decision.
 #[derive(Debug, Clone, Serialize)]
 pub struct Round {
@@ -152,6 +182,9 @@ pub struct LoopOutcome {
     #[serde(rename = "final")]
     pub final_model: ModelSummary,
     pub rounds: Vec<Round>,
+    /// the final model's number of local models and how it was chosen
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub model_size: Option<ModelSize>,
     pub min_gain: f64,
     pub alpha: f64,
     pub folds: usize,
@@ -203,11 +236,25 @@ impl LoopData<'_> {
     }
 }
 
-fn base_candidates(d: &Prepared, current: &[Feature]) -> Vec<Base> {
+/// Every signal may come back through another transform (a second lag of the same control
+/// column, a Dahl lag beside a time lag of the sign): only the exact features in use are left out.
+fn base_candidates(d: &Prepared) -> Vec<Base> {
     let mut b = vec![Base::L, Base::Time, Base::Energy, Base::VSign, Base::Travel, Base::Jerk];
     b.extend(d.ext_names.iter().map(|n| Base::External(n.clone())));
-    b.retain(|x| !current.iter().any(|f| &f.base == x));
     b
+}
+
+/// The velocity sign lagged over travel (Dahl): a yield force that builds up over a stroke
+/// length after each reversal, whatever the speed — MR fluid and seal friction.
+fn dahl_candidates(x0s: &[f64], current: &[Feature]) -> Vec<Feature> {
+    x0s.iter().map(|&x| Feature { base: Base::VSign, transform: Transform::Dahl(x) }).filter(|f| !current.contains(f)).collect()
+}
+
+/// RMS deviation of the length over the kept training rows [m].
+fn rms_stroke(d: &Prepared, split_at: usize) -> f64 {
+    let l: Vec<f64> = (0..split_at).filter(|&k| d.kept(k)).map(|k| d.l[k]).collect();
+    let m = mean(&l);
+    (l.iter().map(|x| (x - m).powi(2)).sum::<f64>() / l.len().max(1) as f64).sqrt()
 }
 
 /// Kinematic memory: v and a lagged or delayed, the signature of internal relaxation (a
@@ -521,15 +568,17 @@ fn variants(b: &Base, taus: &[f64], fs: f64) -> Vec<Feature> {
     v
 }
 
-/// Golden-section refinement of a dynamic candidate's time constant, in log τ.
-fn refine(screen: &Screen, best: &Candidate, taus: &[f64]) -> Candidate {
+/// Golden-section refinement of a dynamic candidate's time (or travel) constant, in log τ,
+/// between its neighbours on the grid it came from.
+fn refine(screen: &Screen, best: &Candidate, taus: &[f64], x0s: &[f64]) -> Candidate {
     let f = Feature::parse(&best.signal).expect("own name");
-    let (tau, make): (f64, fn(f64) -> Transform) = match f.transform {
-        Transform::Lowpass(t) => (t, Transform::Lowpass),
-        Transform::Delay(t) => (t, Transform::Delay),
+    let (tau, make, taus): (f64, fn(f64) -> Transform, &[f64]) = match f.transform {
+        Transform::Lowpass(t) => (t, Transform::Lowpass, taus),
+        Transform::Delay(t) => (t, Transform::Delay, taus),
+        Transform::Dahl(x) => (x, Transform::Dahl, x0s),
         Transform::Raw => return best.clone(),
     };
-    let i = taus.iter().position(|&t| (t - tau).abs() < 1e-12).unwrap_or(0);
+    let i = taus.iter().position(|&t| (t - tau).abs() <= 1e-9 * t).unwrap_or(0);
     let lo = if i > 0 { taus[i - 1] } else { tau / 2.0 };
     let hi = if i + 1 < taus.len() { taus[i + 1] } else { tau * 2.0 };
     let (mut a, mut b) = (lo.ln(), hi.ln());
@@ -573,6 +622,38 @@ pub fn loop_data<'a>(data: &'a Prepared, validate: Option<&'a Prepared>, opts: &
     LoopData { train: data, val: validate, split_at, screen: (0..cut).step_by(step).collect(), cut }
 }
 
+/// The final model's size by the one-standard-error rule on the held-out block (see [`ModelSize`]).
+fn choose_size(d: &LoopData, features: &[Feature], max: usize) -> Result<ModelSize, LoopError> {
+    let sp = d.split(features);
+    let cut = d.cut;
+    let names: Vec<String> = features.iter().map(|f| f.to_string()).collect();
+    let tx: Vec<&[f64]> = sp.train_x.iter().map(|c| &c[..cut]).collect();
+    let vx: Vec<&[f64]> = sp.train_x.iter().map(|c| &c[cut..]).collect();
+    let vy = &sp.train_y[cut..];
+    let params = LolimotParams::new().max_models(max).termination(Termination::Validation).check()?;
+    let fit = params.fit(&Dataset::new(names.clone(), tx, &sp.train_y[..cut]), Some(&Dataset::new(names, vx.clone(), vy)))?;
+    let scan: Vec<(usize, f64)> = fit.history().iter().filter_map(|h| h.nrmse_validation.map(|e| (h.models, e))).collect();
+    let best = Cv { y: vy.to_vec(), yhat: predict(fit.model(), &vx), folds: 1 };
+    let len = block_length(&best);
+    let mses: Vec<f64> = best
+        .y
+        .chunks(len)
+        .zip(best.yhat.chunks(len))
+        .filter(|(y, _)| y.len() * 2 > len)
+        .map(|(y, p)| y.iter().zip(p).map(|(a, b)| (a - b).powi(2)).sum::<f64>() / y.len() as f64)
+        .collect();
+    let k = mses.len() as f64;
+    let m = mean(vy);
+    let var = vy.iter().map(|y| (y - m).powi(2)).sum::<f64>() / vy.len() as f64;
+    let mm = mean(&mses);
+    let se = if k >= 2.0 { (mses.iter().map(|x| (x - mm).powi(2)).sum::<f64>() / (k - 1.0) / k).sqrt() } else { 0.0 };
+    let e_best = best.nrmse();
+    let threshold = (e_best.powi(2) + se / var).sqrt();
+    let best_count = fit.model().n_models();
+    let chosen = scan.iter().find(|(_, e)| *e <= threshold).map_or(best_count, |s| s.0);
+    Ok(ModelSize { chosen, max, best: best_count, nrmse_best: e_best, nrmse_threshold: threshold, scan })
+}
+
 fn summary(t: &Trained) -> ModelSummary {
     ModelSummary {
         inputs: t.features.iter().map(|f| f.to_string()).collect(),
@@ -601,152 +682,186 @@ pub fn run(data: &Prepared, validate: Option<&Prepared>, opts: &LoopOptions) -> 
     let mut effects: Vec<Effect> = Vec::new();
     let mut first_round: Vec<Candidate> = Vec::new();
     let mut rounds = Vec::new();
-    let mut ext_used: Vec<&str> = Vec::new();
+    let mut ext_used: Vec<(String, &str)> = Vec::new();
     let mut cv_current = cross_validate(&d, &features, opts)?;
-    while effects.len() < opts.max_effects {
+    let x0s: Vec<f64> = {
+        let s = rms_stroke(data, d.split_at);
+        opts.travels.iter().map(|f| f * s).filter(|x| *x > 0.0).collect()
+    };
+    'rounds: while effects.len() < opts.max_effects {
         let screen = Screen::new(opts, &d, &features);
-        let mut bases = base_candidates(data, &features);
-        // The FMUs have one input per external kind (u, T): a second control column has no home.
+        let mut bases = base_candidates(data);
+        // The FMUs have one input per external kind (u, T): a second control column has no
+        // home, but the same column may come back through another transform.
         bases.retain(|b| match b {
-            Base::External(name) => !ext_used.contains(&fmu_input_for(name)),
+            Base::External(name) => !ext_used.iter().any(|(col, input)| col != name && *input == fmu_input_for(name)),
             _ => true,
         });
-        let mut cands: Vec<Feature> = bases.iter().flat_map(|b| variants(b, &opts.taus, data.fs)).collect();
+        let mut cands: Vec<Feature> =
+            bases.iter().flat_map(|b| variants(b, &opts.taus, data.fs)).filter(|f| !features.contains(f)).collect();
         cands.extend(memory_candidates(&opts.taus, data.fs, &features));
+        cands.extend(dahl_candidates(&x0s, &features));
         let mut scored: Vec<Candidate> = cands.par_iter().map(|c| screen.score(c)).collect();
         scored.sort_by(|a, b| (a.excluded.is_some(), a.nrmse_validation).partial_cmp(&(b.excluded.is_some(), b.nrmse_validation)).unwrap());
         let tried = scored.iter().filter(|c| c.excluded.is_none()).count();
-        let Some(top) = scored.iter().find(|c| c.excluded.is_none()).cloned() else {
-            break;
-        };
-        let mut top = refine(&screen, &top, &opts.taus);
         if first_round.is_empty() {
             first_round = scored.clone();
         }
-        // Friction and compliance explain a force that lags at reversals alike: the best of
-        // the other family is cross-validated too, and the better explanation is taken.
-        let mut cand = Feature::parse(&top.signal)?;
-        let mut trial = features.clone();
-        trial.push(cand.clone());
-        let mut cv_trial = cross_validate(&d, &trial, opts)?;
-        let mut competitor = None;
-        let rival_kind = match kind_of(&cand) {
-            "friction" => Some("compliance"),
-            "compliance" => Some("friction"),
-            _ => None,
-        };
-        if let Some(rk) = rival_kind {
-            let rival = scored.iter().find(|c| c.excluded.is_none() && Feature::parse(&c.signal).is_ok_and(|f| kind_of(&f) == rk)).cloned();
-            if let Some(r) = rival {
-                let r = refine(&screen, &r, &opts.taus);
-                let rf = Feature::parse(&r.signal)?;
-                let mut rtrial = features.clone();
-                rtrial.push(rf.clone());
-                let cv_r = cross_validate(&d, &rtrial, opts)?;
-                let (win, lose) = if cv_r.nrmse() < cv_trial.nrmse() {
-                    let old = (kind_of(&cand), cand.to_string(), cv_trial.nrmse());
-                    cand = rf;
-                    trial = rtrial;
-                    cv_trial = cv_r;
-                    top = r;
-                    (cv_trial.nrmse(), old)
-                } else {
-                    (cv_trial.nrmse(), (kind_of(&rf), rf.to_string(), cv_r.nrmse()))
-                };
-                competitor = Some(Competitor { kind: lose.0, signal: lose.1, nrmse_cv: lose.2, lost_by: (lose.2 - win) / win });
+        // The best-ranked candidate of each signal, best first: a rejected one hands over to
+        // the next signal, up to `tries` per round (all of them count in the correction).
+        let mut tops: Vec<Candidate> = Vec::new();
+        for c in scored.iter().filter(|c| c.excluded.is_none()) {
+            let base = Feature::parse(&c.signal)?.base;
+            if !tops.iter().any(|t| Feature::parse(&t.signal).is_ok_and(|f| f.base == base)) {
+                tops.push(c.clone());
             }
         }
-        // Friction is a force step at reversal: the step itself (the raw sign or travel) must
-        // help significantly. When only a lagged version helps, the force lags the reversal —
-        // relaxation, a compliance — and the effect is named so.
-        let mut kind = kind_of(&cand);
-        let mut step_note = None;
-        if kind == "friction" && cand.transform != Transform::Raw {
-            let raw = Feature::raw(cand.base.clone());
-            let mut rtrial = features.clone();
-            rtrial.push(raw.clone());
-            let cv_raw = cross_validate(&d, &rtrial, opts)?;
-            let p_raw = (paired_p(&cv_current, &cv_raw).0 * tried.max(1) as f64).min(1.0);
-            let g_raw = (cv_current.nrmse() - cv_raw.nrmse()) / cv_current.nrmse();
-            if !(p_raw < opts.alpha && g_raw >= opts.min_gain) {
-                kind = "compliance";
-                step_note = Some(format!(
-                    "the force lags the velocity reversal rather than stepping at it: the step `{raw}` alone improves the cross-validated NRMSE by {:.1} % (corrected p = {p_raw:.2}), not significantly; so a relaxation (series compliance) with time constant {:.2} ms, not friction",
-                    g_raw * 100.0,
-                    match cand.transform {
-                        Transform::Lowpass(t) | Transform::Delay(t) => t * 1e3,
-                        Transform::Raw => 0.0,
-                    }
-                ));
-                competitor = Some(Competitor {
-                    kind: "friction",
-                    signal: raw.to_string(),
-                    nrmse_cv: cv_raw.nrmse(),
-                    lost_by: (cv_raw.nrmse() - cv_trial.nrmse()) / cv_trial.nrmse(),
-                });
-            }
-        }
-        let (cv_b, cv_a) = (cv_current.nrmse(), cv_trial.nrmse());
-        let gain = (cv_b - cv_a) / cv_b;
-        let (fb, fa) = (cv_current.fold_nrmse(), cv_trial.fold_nrmse());
-        let improved = fb.iter().zip(&fa).filter(|(b, a)| a < b).count();
-        let (p_raw, blocks) = paired_p(&cv_current, &cv_trial);
-        let p_value = (p_raw * tried.max(1) as f64).min(1.0);
-        let accepted = p_value < opts.alpha && gain >= opts.min_gain;
-        let folds_improved = format!("{improved}/{}", fb.len());
-        rounds.push(Round {
-            inputs: features.iter().map(|f| f.to_string()).collect(),
-            best: cand.to_string(),
-            kind,
-            screen_nrmse: top.nrmse_validation,
-            nrmse_cv_before: cv_b,
-            nrmse_cv_after: cv_a,
-            gain,
-            p_value,
-            folds_improved: folds_improved.clone(),
-            blocks,
-            tried,
-            accepted,
-            candidates: scored.iter().take(12).cloned().collect(),
-        });
-        if !accepted {
+        tops.truncate(opts.tries.max(1));
+        if tops.is_empty() {
             break;
         }
-        // The test part only reports: the refit on the whole training part, scored there.
-        let refit = fit(&trial)?;
-        if let Base::External(name) = &cand.base {
-            ext_used.push(fmu_input_for(name));
+        for top in tops {
+            let mut top = refine(&screen, &top, &opts.taus, &x0s);
+            // Friction and compliance explain a force that lags at reversals alike: the best of
+            // the other family is cross-validated too, and the better explanation is taken.
+            let mut cand = Feature::parse(&top.signal)?;
+            let mut trial = features.clone();
+            trial.push(cand.clone());
+            let mut cv_trial = cross_validate(&d, &trial, opts)?;
+            let mut competitor = None;
+            let rival_kind = match kind_of(&cand) {
+                "friction" => Some("compliance"),
+                "compliance" => Some("friction"),
+                _ => None,
+            };
+            if let Some(rk) = rival_kind {
+                let rival =
+                    scored.iter().find(|c| c.excluded.is_none() && Feature::parse(&c.signal).is_ok_and(|f| kind_of(&f) == rk)).cloned();
+                if let Some(r) = rival {
+                    let r = refine(&screen, &r, &opts.taus, &x0s);
+                    let rf = Feature::parse(&r.signal)?;
+                    let mut rtrial = features.clone();
+                    rtrial.push(rf.clone());
+                    let cv_r = cross_validate(&d, &rtrial, opts)?;
+                    let (win, lose) = if cv_r.nrmse() < cv_trial.nrmse() {
+                        let old = (kind_of(&cand), cand.to_string(), cv_trial.nrmse());
+                        cand = rf;
+                        trial = rtrial;
+                        cv_trial = cv_r;
+                        top = r;
+                        (cv_trial.nrmse(), old)
+                    } else {
+                        (cv_trial.nrmse(), (kind_of(&rf), rf.to_string(), cv_r.nrmse()))
+                    };
+                    competitor = Some(Competitor { kind: lose.0, signal: lose.1, nrmse_cv: lose.2, lost_by: (lose.2 - win) / win });
+                }
+            }
+            // Friction is a force step at reversal: the step itself (the raw sign or travel) must
+            // help significantly. When only a lagged version helps, the force lags the reversal —
+            // relaxation, a compliance — and the effect is named so.
+            let mut kind = kind_of(&cand);
+            let mut step_note = None;
+            if kind == "friction" && cand.transform != Transform::Raw {
+                let raw = Feature::raw(cand.base.clone());
+                let mut rtrial = features.clone();
+                rtrial.push(raw.clone());
+                let cv_raw = cross_validate(&d, &rtrial, opts)?;
+                let p_raw = (paired_p(&cv_current, &cv_raw).0 * tried.max(1) as f64).min(1.0);
+                let g_raw = (cv_current.nrmse() - cv_raw.nrmse()) / cv_current.nrmse();
+                if !(p_raw < opts.alpha && g_raw >= opts.min_gain) {
+                    kind = "compliance";
+                    let lag = match cand.transform {
+                        Transform::Lowpass(t) | Transform::Delay(t) => format!("time constant {:.2} ms", t * 1e3),
+                        Transform::Dahl(x) => format!("travel constant {:.3} mm", x * 1e3),
+                        Transform::Raw => String::new(),
+                    };
+                    step_note = Some(format!(
+                        "the force lags the velocity reversal rather than stepping at it: the step `{raw}` alone improves the cross-validated NRMSE by {:.1} % (corrected p = {p_raw:.2}), not significantly; so a relaxation (series compliance) with {lag}, not friction",
+                        g_raw * 100.0,
+                    ));
+                    competitor = Some(Competitor {
+                        kind: "friction",
+                        signal: raw.to_string(),
+                        nrmse_cv: cv_raw.nrmse(),
+                        lost_by: (cv_raw.nrmse() - cv_trial.nrmse()) / cv_trial.nrmse(),
+                    });
+                }
+            }
+            let (cv_b, cv_a) = (cv_current.nrmse(), cv_trial.nrmse());
+            let gain = (cv_b - cv_a) / cv_b;
+            let (fb, fa) = (cv_current.fold_nrmse(), cv_trial.fold_nrmse());
+            let improved = fb.iter().zip(&fa).filter(|(b, a)| a < b).count();
+            let (p_raw, blocks) = paired_p(&cv_current, &cv_trial);
+            let p_value = (p_raw * tried.max(1) as f64).min(1.0);
+            let accepted = p_value < opts.alpha && gain >= opts.min_gain;
+            let folds_improved = format!("{improved}/{}", fb.len());
+            rounds.push(Round {
+                inputs: features.iter().map(|f| f.to_string()).collect(),
+                best: cand.to_string(),
+                kind,
+                screen_nrmse: top.nrmse_validation,
+                nrmse_cv_before: cv_b,
+                nrmse_cv_after: cv_a,
+                gain,
+                p_value,
+                folds_improved: folds_improved.clone(),
+                blocks,
+                tried,
+                accepted,
+                candidates: scored.iter().take(12).cloned().collect(),
+            });
+            if !accepted {
+                continue;
+            }
+            // The test part only reports: the refit on the whole training part, scored there.
+            let refit = fit(&trial)?;
+            if let Base::External(name) = &cand.base {
+                ext_used.push((name.clone(), fmu_input_for(name)));
+            }
+            let (before, after) = (current.nrmse_validation.unwrap_or(f64::NAN), refit.nrmse_validation.unwrap_or(f64::NAN));
+            let mut description = step_note.unwrap_or_else(|| describe_effect(&cand));
+            if cand.base == Base::L && cand.transform == Transform::Raw {
+                let (ratio, which) = position_shape(&refit, &d, trial.len() - 1);
+                description = format!(
+                    "{description}; {which}: the force's slope in l at the ends of the stroke is {ratio:.1}× its slope over the middle half"
+                );
+            }
+            effects.push(Effect {
+                signal: cand.to_string(),
+                kind,
+                description,
+                p_value,
+                folds_improved,
+                nrmse_cv_before: cv_b,
+                nrmse_cv_after: cv_a,
+                nrmse_test_before: before,
+                nrmse_test_after: after,
+                competitor,
+                nrmse_validation_before: before,
+                nrmse_validation_after: after,
+                nrmse_train_before: current.nrmse_train,
+                nrmse_train_after: refit.nrmse_train,
+                feature: cand,
+                before: current,
+                after: refit.clone(),
+            });
+            features = trial;
+            current = refit;
+            cv_current = cv_trial;
+            continue 'rounds;
         }
-        let (before, after) = (current.nrmse_validation.unwrap_or(f64::NAN), refit.nrmse_validation.unwrap_or(f64::NAN));
-        let mut description = step_note.unwrap_or_else(|| describe_effect(&cand));
-        if cand.base == Base::L && cand.transform == Transform::Raw {
-            let (ratio, which) = position_shape(&refit, &d, trial.len() - 1);
-            description = format!(
-                "{description}; {which}: the force's slope in l at the ends of the stroke is {ratio:.1}× its slope over the middle half"
-            );
+        break;
+    }
+    // The inputs are settled: the final model's size, then the refit reported as `final`.
+    let model_size = match opts.final_models_max {
+        Some(max) if max > opts.models => Some(choose_size(&d, &features, max)?),
+        _ => None,
+    };
+    if let Some(s) = &model_size {
+        if s.chosen != opts.models {
+            let p = LolimotParams::new().max_models(s.chosen).check()?;
+            current = train(&d.split(&features), &features, &p, |_| {})?;
         }
-        effects.push(Effect {
-            signal: cand.to_string(),
-            kind,
-            description,
-            p_value,
-            folds_improved,
-            nrmse_cv_before: cv_b,
-            nrmse_cv_after: cv_a,
-            nrmse_test_before: before,
-            nrmse_test_after: after,
-            competitor,
-            nrmse_validation_before: before,
-            nrmse_validation_after: after,
-            nrmse_train_before: current.nrmse_train,
-            nrmse_train_after: refit.nrmse_train,
-            feature: cand,
-            before: current,
-            after: refit.clone(),
-        });
-        features = trial;
-        current = refit;
-        cv_current = cv_trial;
     }
     Ok(LoopOutcome {
         data: data.source.clone(),
@@ -756,6 +871,7 @@ pub fn run(data: &Prepared, validate: Option<&Prepared>, opts: &LoopOptions) -> 
         effects,
         final_model: summary(&current),
         rounds,
+        model_size,
         min_gain: opts.min_gain,
         alpha: opts.alpha,
         folds: opts.folds,
@@ -792,5 +908,9 @@ fn describe_effect(f: &Feature) -> String {
         (_, Transform::Raw) => what,
         (_, Transform::Lowpass(t)) => format!("{what}, acting through a first-order lag of {:.2} ms", t * 1e3),
         (_, Transform::Delay(t)) => format!("{what}, delayed by {:.2} ms", t * 1e3),
+        (_, Transform::Dahl(x)) => format!(
+            "{what}, building up over {:.3} mm of travel after each reversal whatever the speed (Dahl pre-sliding: a yield force with hysteresis)",
+            x * 1e3
+        ),
     }
 }

@@ -340,6 +340,10 @@ struct LoopArgs {
     /// blocked cross-validation folds of the training part
     #[arg(long, default_value_t = 5)]
     folds: usize,
+    /// the final model may grow up to this many local models, the count chosen on a held-out
+    /// block by the one-standard-error rule; 0 keeps --models
+    #[arg(long, default_value_t = 240)]
+    final_models_max: usize,
     #[arg(long)]
     json: PathBuf,
     /// folder for the report (Markdown), plots and the final parameter file
@@ -502,7 +506,14 @@ fn cmd_loop(a: LoopArgs) -> Result<()> {
     if a.folds < 3 {
         bail!("--folds {} must be at least 3 (a paired test over the folds needs them)", a.folds);
     }
-    let opts = idloop::LoopOptions { models: a.models, min_gain: a.min_gain, alpha: a.alpha, folds: a.folds, ..Default::default() };
+    let opts = idloop::LoopOptions {
+        models: a.models,
+        min_gain: a.min_gain,
+        alpha: a.alpha,
+        folds: a.folds,
+        final_models_max: (a.final_models_max > 0).then_some(a.final_models_max),
+        ..Default::default()
+    };
     let o = idloop::run(&data, validate.as_ref(), &opts)?;
     let mut prov = provenance(&a.data, "");
     prov.window_ms = Some(window_ms);
@@ -514,10 +525,11 @@ fn cmd_loop(a: LoopArgs) -> Result<()> {
     }
     write_json(&a.json, &json)?;
     println!(
-        "baseline F(v, a): validation NRMSE {:.4}; effects found: [{}]; final F({}): validation NRMSE {:.4} ({:.1} s) -> {}",
+        "baseline F(v, a): validation NRMSE {:.4}; effects found: [{}]; final F({}) with {} local models: validation NRMSE {:.4} ({:.1} s) -> {}",
         o.baseline.nrmse_validation,
         o.effect_names().join(", "),
         o.final_model.inputs.join(", "),
+        o.final_trained.fitted.model().n_models(),
         o.final_model.nrmse_validation,
         o.seconds,
         a.report.join("report.md").display()

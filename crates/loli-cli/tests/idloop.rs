@@ -51,6 +51,14 @@ fn check(effects: Effects, expect: &[(Base, &str)]) -> String {
         rep.baseline.nrmse_validation,
         rep.final_model.nrmse_validation
     );
+    // The final model's size: the smallest count within one standard error of the best.
+    let m = &json["model_size"];
+    let scan: Vec<(u64, f64)> = m["scan"].as_array().unwrap().iter().map(|p| (p[0].as_u64().unwrap(), p[1].as_f64().unwrap())).collect();
+    let thr = m["nrmse_threshold"].as_f64().unwrap();
+    let first_within = scan.iter().find(|p| p.1 <= thr).unwrap().0;
+    assert_eq!(m["chosen"].as_u64().unwrap(), first_within, "{m}");
+    assert!(thr >= m["nrmse_best"].as_f64().unwrap());
+    assert_eq!(rep.final_trained.fitted.model().n_models() as u64, first_within);
     // The report contract.
     let j = &json;
     for key in ["baseline", "candidates", "effects", "final", "params"] {

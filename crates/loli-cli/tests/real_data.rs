@@ -48,17 +48,24 @@ fn reads_the_rig_file_as_it_is_and_reconstructs_its_velocity() {
 }
 
 #[test]
-fn the_loop_finds_the_coil_voltage_through_a_lag_and_meets_the_target() {
+fn the_loop_finds_the_coil_voltage_through_a_lag_then_the_fluid_yield() {
     let p = record_path();
     let r = read_csv(&p, &map(Some(3004.8))).unwrap();
-    let prep = Prepared::new(&r, &Differentiator::default()).unwrap();
+    // As `loli loop` does: the window chosen by cross-validation first.
+    let scan = loli_cli::window::choose(&r, &Prepared::new(&r, &Differentiator::default()).unwrap()).unwrap();
+    let prep = Prepared::new(&r, &Differentiator { window_s: scan.window_ms * 1e-3, ..Default::default() }).unwrap();
     let dir = tempfile::tempdir().unwrap();
     let (rep, json) = run_loop(&prep, dir.path());
     let first = Feature::parse(&rep.effects[0].signal).unwrap();
     assert_eq!(first.base, Base::External("Y".into()));
     assert!(matches!(first.transform, Transform::Lowpass(t) if (0.001..0.03).contains(&t)));
     assert!(rep.baseline.nrmse_validation > 0.35, "{}", rep.baseline.nrmse_validation);
-    assert!(rep.final_model.nrmse_validation <= 0.19, "final validation NRMSE {}", rep.final_model.nrmse_validation);
+    // 0.107 measured: more than a fixed 21-model F(v, a, Y) can reach, short of the 0.10 goal.
+    assert!(rep.final_model.nrmse_validation <= 0.115, "final validation NRMSE {}", rep.final_model.nrmse_validation);
+    // The yield of MR fluid: a velocity-sign term, by a time or a travel lag.
+    assert!(rep.effects.iter().any(|e| e.signal.starts_with("vsign")), "{:?}", rep.effect_names());
+    let size = &json["model_size"];
+    assert!(size["chosen"].as_u64().unwrap() > 21, "{size}");
     // V and A echo the kinematics and are left out, not ranked as effects.
     let cands = json["candidates"].as_array().unwrap();
     let v = cands.iter().find(|c| c["signal"] == "V").unwrap();

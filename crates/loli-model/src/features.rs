@@ -3,7 +3,7 @@
 //! One implementation serves the rig data, the identification loop and both FMUs, so a feature
 //! means exactly the same thing in training and in simulation. A feature is a base signal with an
 //! optional dynamic transform, written `<base>[:<transform>]`, e.g. `v`, `energy`,
-//! `Y:lowpass(9.5ms)`, `l:delay(2ms)`.
+//! `Y:lowpass(9.5ms)`, `l:delay(2ms)`, `vsign:dahl(0.4mm)`.
 //!
 //! Stateful signals follow zero-order hold between samples: `value(raw)` reads the current state
 //! with the current raw inputs, `advance(raw, force, dt)` moves the state on by `dt`.
@@ -22,7 +22,9 @@ pub enum FeatureError {
     NotKindTau { feature: String, transform: String },
     #[error("feature '{feature}': time constant '{arg}' is not a positive time like 9.5ms")]
     BadTimeConstant { feature: String, arg: String },
-    #[error("feature '{feature}': unknown transform '{kind}' (expected delay or lowpass)")]
+    #[error("feature '{feature}': travel constant '{arg}' is not a positive length like 0.4mm")]
+    BadTravelConstant { feature: String, arg: String },
+    #[error("feature '{feature}': unknown transform '{kind}' (expected delay, lowpass or dahl)")]
     UnknownTransform { feature: String, kind: String },
 }
 
@@ -55,6 +57,10 @@ pub enum Transform {
     Delay(f64),
     /// first-order lag with time constant τ [s]
     Lowpass(f64),
+    /// first-order lag over travel instead of time, with travel constant x₀ [m]: Dahl's
+    /// pre-sliding model, where a yield force builds up over x₀ of stroke after a reversal
+    /// whatever the speed (hysteresis that a time lag cannot express)
+    Dahl(f64),
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -127,6 +133,26 @@ fn fmt_ms(tau: f64) -> String {
     format!("{r}ms")
 }
 
+fn fmt_mm(x0: f64) -> String {
+    // four significant digits: the name is parsed back into the feature
+    let mm = x0 * 1e3;
+    let prec = (3 - mm.abs().log10().floor() as i32).clamp(0, 12) as usize;
+    let r = format!("{mm:.prec$}");
+    let r = r.trim_end_matches('0').trim_end_matches('.').to_string();
+    format!("{r}mm")
+}
+
+fn parse_mm(arg: &str) -> Option<f64> {
+    let arg = arg.trim();
+    if let Some(mm) = arg.strip_suffix("mm") {
+        mm.trim().parse::<f64>().ok().map(|v| v * 1e-3)
+    } else if let Some(m) = arg.strip_suffix('m') {
+        m.trim().parse::<f64>().ok()
+    } else {
+        None
+    }
+}
+
 fn parse_ms(arg: &str) -> Option<f64> {
     let arg = arg.trim();
     if let Some(ms) = arg.strip_suffix("ms") {
@@ -143,7 +169,7 @@ impl Feature {
         Feature { base, transform: Transform::Raw }
     }
 
-    /// Parses `<base>[:delay(τ)|:lowpass(τ)]`, τ in `ms` or `s`.
+    /// Parses `<base>[:delay(τ)|:lowpass(τ)|:dahl(x₀)]`, τ in `ms` or `s`, x₀ in `mm` or `m`.
     pub fn parse(s: &str) -> Result<Feature, FeatureError> {
         let s = s.trim();
         if s.is_empty() {
@@ -153,6 +179,12 @@ impl Feature {
             Some((b, t)) if t.ends_with(')') => {
                 let (kind, arg) =
                     t[..t.len() - 1].split_once('(').ok_or_else(|| FeatureError::NotKindTau { feature: s.into(), transform: t.into() })?;
+                if kind == "dahl" {
+                    let x0 = parse_mm(arg)
+                        .filter(|x| x.is_finite() && *x > 0.0)
+                        .ok_or_else(|| FeatureError::BadTravelConstant { feature: s.into(), arg: arg.into() })?;
+                    return Ok(Feature { base: Base::parse(b), transform: Transform::Dahl(x0) });
+                }
                 let tau = parse_ms(arg)
                     .filter(|t| t.is_finite() && *t > 0.0)
                     .ok_or_else(|| FeatureError::BadTimeConstant { feature: s.into(), arg: arg.into() })?;
@@ -177,6 +209,7 @@ impl Feature {
             Transform::Raw => self.base.describe(),
             Transform::Delay(t) => format!("{}, delayed by {}", self.base.describe(), fmt_ms(t)),
             Transform::Lowpass(t) => format!("{}, through a first-order lag of {}", self.base.describe(), fmt_ms(t)),
+            Transform::Dahl(x) => format!("{}, through a first-order lag over {} of travel (Dahl)", self.base.describe(), fmt_mm(x)),
         }
     }
 }
@@ -187,6 +220,7 @@ impl fmt::Display for Feature {
             Transform::Raw => write!(f, "{}", self.base.name()),
             Transform::Delay(t) => write!(f, "{}:delay({})", self.base.name(), fmt_ms(t)),
             Transform::Lowpass(t) => write!(f, "{}:lowpass({})", self.base.name(), fmt_ms(t)),
+            Transform::Dahl(x) => write!(f, "{}:dahl({})", self.base.name(), fmt_mm(x)),
         }
     }
 }
@@ -207,6 +241,7 @@ enum TState {
     Raw,
     Delay { tau: f64, hist: VecDeque<(f64, f64)> },
     Lowpass { tau: f64, y: Option<f64> },
+    Dahl { x0: f64, y: Option<f64> },
 }
 
 /// Streaming state of a set of features. Clone + serde so that FMU states can be saved.
@@ -232,6 +267,7 @@ impl FeatureState {
                 Transform::Raw => TState::Raw,
                 Transform::Delay(tau) => TState::Delay { tau, hist: VecDeque::new() },
                 Transform::Lowpass(tau) => TState::Lowpass { tau, y: None },
+                Transform::Dahl(x0) => TState::Dahl { x0, y: None },
             })
             .collect();
         FeatureState { features: features.to_vec(), ext_index, tstates, energy: 0.0, last_sign: 0.0, l_rev: None, prev_a: None, jerk: 0.0 }
@@ -256,6 +292,7 @@ impl FeatureState {
                 (TState::Raw, Transform::Raw) => true,
                 (TState::Delay { tau, hist }, Transform::Delay(t)) => *tau == t && hist.iter().all(|(a, b)| a.is_finite() && b.is_finite()),
                 (TState::Lowpass { tau, y }, Transform::Lowpass(t)) => *tau == t && y.is_none_or(f64::is_finite),
+                (TState::Dahl { x0, y }, Transform::Dahl(x)) => *x0 == x && y.is_none_or(f64::is_finite),
                 _ => false,
             };
             if !ok {
@@ -273,7 +310,7 @@ impl FeatureState {
         let hist_ok = self.tstates.iter().all(|ts| match ts {
             TState::Raw => true,
             TState::Delay { hist, .. } => hist.iter().all(|(a, b)| a.is_finite() && b.is_finite()),
-            TState::Lowpass { y, .. } => y.is_none_or(f64::is_finite),
+            TState::Lowpass { y, .. } | TState::Dahl { y, .. } => y.is_none_or(f64::is_finite),
         });
         hist_ok
             && self.energy.is_finite()
@@ -318,7 +355,7 @@ impl FeatureState {
             let x = if self.features[k].base == Base::Energy { energy } else { self.base_value(k, raw) };
             out[k] = match &self.tstates[k] {
                 TState::Raw => x,
-                TState::Lowpass { y, .. } => y.unwrap_or(x),
+                TState::Lowpass { y, .. } | TState::Dahl { y, .. } => y.unwrap_or(x),
                 TState::Delay { tau, hist } => delayed(hist, raw.t - tau, (raw.t, x)),
             };
         }
@@ -333,6 +370,10 @@ impl FeatureState {
                 TState::Lowpass { tau, y } => {
                     let y0 = y.unwrap_or(x);
                     *y = Some(y0 + (x - y0) * (1.0 - (-dt / *tau).exp()));
+                }
+                TState::Dahl { x0, y } => {
+                    let y0 = y.unwrap_or(x);
+                    *y = Some(y0 + (x - y0) * (1.0 - (-(raw.v * dt).abs() / *x0).exp()));
                 }
                 TState::Delay { tau, hist } => {
                     hist.push_back((raw.t, x));
@@ -462,6 +503,30 @@ mod tests {
         for k in 1..200 {
             assert_relative_eq!(cols[0][k], 1.0 - (-((k - 1) as f64) * dt / 0.02).exp(), epsilon = 1e-12);
         }
+    }
+
+    #[test]
+    fn dahl_lag_follows_travel_not_time() {
+        // A reversal from -1 to +1: after travel s the state is 1 − 2·exp(−s/x₀), at any speed.
+        for speed in [0.01, 0.3] {
+            let dt = 1e-4;
+            let n = 400;
+            let t: Vec<f64> = (0..n).map(|k| k as f64 * dt).collect();
+            let v: Vec<f64> = (0..n).map(|k| if k < 100 { -speed } else { speed }).collect();
+            let z = vec![0.0; n];
+            let x0 = 2e-4;
+            let f = Feature::parse("vsign:dahl(0.2mm)").unwrap();
+            assert_eq!(f.transform, Transform::Dahl(x0));
+            assert_eq!(f.to_string(), "vsign:dahl(0.2mm)");
+            let cols = compute_columns(&[f], &Signals { t: &t, v: &v, a: &z, l: &z, f: &z, ext_names: &[], ext: &[] });
+            let s_neg = (speed / VSIGN_SCALE).tanh();
+            for k in 101..n {
+                let travel = (k - 100) as f64 * speed * dt;
+                let expect = s_neg - 2.0 * s_neg * (-travel / x0).exp();
+                assert_relative_eq!(cols[0][k], expect, epsilon = 1e-9);
+            }
+        }
+        assert!(Feature::parse("vsign:dahl(0ms)").unwrap_err().to_string().contains("positive length"));
     }
 
     #[test]

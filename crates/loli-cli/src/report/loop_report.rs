@@ -155,6 +155,18 @@ fn markdown(j: &serde_json::Value) -> String {
         f(&j["final"]["nrmse_train"]),
         f(&j["final"]["nrmse_validation"])
     );
+    if let Some(m) = j.get("model_size").filter(|m| !m.is_null()) {
+        let _ = writeln!(
+            s,
+            "Inputs are compared at {} local models; the final model has **{}** (grown to {} on the training part before its held-out block; best there {} models at NRMSE {}; the smallest count within one standard error, NRMSE ≤ {}).\n",
+            j["models"],
+            m["chosen"],
+            m["max"],
+            m["best"],
+            f(&m["nrmse_best"]),
+            f(&m["nrmse_threshold"])
+        );
+    }
     let effects = j["effects"].as_array().cloned().unwrap_or_default();
     if effects.is_empty() {
         let _ = writeln!(s, "**No effect found**: no candidate passes the significance rule; the final model is the baseline.\n");
