@@ -1,5 +1,6 @@
 """The data-quality screen through the CLI: each fault injected into a rig record is flagged
-where it was put and left out of fitting; a clean record gives an empty list."""
+where it was put and left out of fitting; a clean record gives an empty list. On three rig
+families, so that the screen's rules (ratios to what the record shows) are not the default rig's."""
 import csv
 import json
 import subprocess
@@ -10,10 +11,19 @@ import pytest
 from conftest import LOLI
 
 
-def rig(tmp_path, seed=2, duration=20.0):
+# (name, `loli rig` options, sampling rate): the default rig; a soft top mount with a linear valve
+# and twice the noise; a stiff mount sampled at 2 kHz with ten times less length noise
+FAMILIES = [
+    ("default", [], 1000.0),
+    ("soft", ["--k-series", "3e5", "--valve-linear", "3000", "--noise-length", "20e-6", "--noise-force", "10"], 1000.0),
+    ("stiff-2kHz", ["--k-series", "3e6", "--fs", "2000", "--noise-length", "1e-6", "--noise-force", "2"], 2000.0),
+]
+
+
+def rig(tmp_path, seed=2, duration=20.0, family=()):
     out = tmp_path / "rig.csv"
-    subprocess.run([str(LOLI), "rig", "--excitation", "random", "--duration", str(duration), "--seed", str(seed), "-o", str(out)],
-                   check=True, capture_output=True)
+    subprocess.run([str(LOLI), "rig", "--excitation", "random", "--duration", str(duration), "--seed", str(seed), "-o", str(out),
+                    *family], check=True, capture_output=True)
     with open(out) as f:
         rows = list(csv.reader(f))
     return rows[0], rows[1:]
@@ -34,50 +44,54 @@ def train(path, tmp_path, *extra):
     return r, (json.loads(j.read_text()) if r.returncode == 0 else None)
 
 
-def test_a_clean_rig_record_gives_an_empty_list(tmp_path):
-    header, rows = rig(tmp_path)
+@pytest.mark.parametrize("family", FAMILIES, ids=[f[0] for f in FAMILIES])
+def test_a_clean_rig_record_gives_an_empty_list(tmp_path, family):
+    header, rows = rig(tmp_path, family=family[1])
     r, j = train(write(tmp_path / "clean.csv", header, rows), tmp_path)
     assert r.returncode == 0, r.stderr
     assert j["data_quality"] == [] and j["data_quality_excluded"] == 0
     assert "data quality" not in r.stderr
 
 
-def inject_clip(header, rows):
+def inject_clip(header, rows, fs=1000.0):
     k = header.index("force_N")
     top = 0.6 * max(float(x[k]) for x in rows)
     for x in rows:
         x[k] = repr(min(float(x[k]), top))
 
 
-def inject_stuck(header, rows):
+def inject_stuck(header, rows, fs=1000.0):
     k = header.index("length_m")
-    for x in rows[9000:9400]:
-        x[k] = rows[9000][k]
+    a, b = int(9.0 * fs), int(9.4 * fs)
+    for x in rows[a:b]:
+        x[k] = rows[a][k]
 
 
-def inject_gap(header, rows):
+def inject_gap(header, rows, fs=1000.0):
     k = header.index("time_s")
-    for x in rows[12000:]:
+    for x in rows[int(12.0 * fs):]:
         x[k] = repr(float(x[k]) + 0.25)
 
 
-def inject_duplicate(header, rows):
-    rows.insert(12000, list(rows[12000]))
+def inject_duplicate(header, rows, fs=1000.0):
+    rows.insert(int(12.0 * fs), list(rows[int(12.0 * fs)]))
 
 
-def inject_backward(header, rows):
+def inject_backward(header, rows, fs=1000.0):
     k = header.index("time_s")
-    rows[12000][k], rows[12001][k] = rows[12001][k], rows[12000][k]
+    i = int(12.0 * fs)
+    rows[i][k], rows[i + 1][k] = rows[i + 1][k], rows[i][k]
 
 
-def inject_spike(header, rows):
+def inject_spike(header, rows, fs=1000.0):
     k = header.index("force_N")
-    rows[15000][k] = repr(float(rows[15000][k]) + 3000.0)
+    i = int(15.0 * fs)
+    rows[i][k] = repr(float(rows[i][k]) + 3000.0)
 
 
-def inject_nan(header, rows):
-    rows[7000][header.index("force_N")] = "NaN"
-    rows[7001][header.index("length_m")] = ""
+def inject_nan(header, rows, fs=1000.0):
+    rows[int(7.0 * fs)][header.index("force_N")] = "NaN"
+    rows[int(7.0 * fs) + 1][header.index("length_m")] = ""
 
 
 @pytest.mark.parametrize("kind, column, inject, t_near", [
@@ -89,9 +103,10 @@ def inject_nan(header, rows):
     ("outlier", "force_N", inject_spike, 15.0),
     ("gap", "force_N", inject_nan, 7.0),
 ])
-def test_each_fault_is_flagged_and_left_out(tmp_path, kind, column, inject, t_near):
-    header, rows = rig(tmp_path)
-    inject(header, rows)
+@pytest.mark.parametrize("family", FAMILIES, ids=[f[0] for f in FAMILIES])
+def test_each_fault_is_flagged_and_left_out(tmp_path, kind, column, inject, t_near, family):
+    header, rows = rig(tmp_path, family=family[1])
+    inject(header, rows, family[2])
     path = write(tmp_path / "faulty.csv", header, rows)
     r, j = train(path, tmp_path)
     assert r.returncode == 0, r.stderr

@@ -289,7 +289,9 @@ pub fn kind_of(f: &Feature) -> &'static str {
                 "control"
             }
         }
-        Base::Jerk => "other",
+        // F(t) ≈ g(v(t − τ)) = g − τ·g′·a + τ²/2·(g″·a² + g′·ȷ) …: a jerk term is the second
+        // order of a force lagging the kinematics, a relaxation like the memory terms.
+        Base::Jerk => "compliance",
     }
 }
 
@@ -820,7 +822,7 @@ pub fn run(data: &Prepared, validate: Option<&Prepared>, opts: &LoopOptions) -> 
             }
             let (before, after) = (current.nrmse_validation.unwrap_or(f64::NAN), refit.nrmse_validation.unwrap_or(f64::NAN));
             let mut description = step_note.unwrap_or_else(|| describe_effect(&cand));
-            if cand.base == Base::L && cand.transform == Transform::Raw {
+            if cand.base == Base::L {
                 let (ratio, which) = position_shape(&refit, &d, trial.len() - 1);
                 description = format!(
                     "{description}; {which}: the force's slope in l at the ends of the stroke is {ratio:.1}× its slope over the middle half"
@@ -890,7 +892,7 @@ fn describe_effect(f: &Feature) -> String {
         Base::Time => "slow drift over the record".into(),
         Base::VSign => "Coulomb-like friction".into(),
         Base::Travel => "seal friction with pre-sliding: the force depends on the travel since the last reversal".into(),
-        Base::Jerk => "higher-order dynamics (force depends on the jerk)".into(),
+        Base::Jerk => "internal relaxation, second order: the force depends on the jerk, as a force lagging the kinematics does to second order in its lag (series compliance)".into(),
         Base::External(n) => {
             if fmu_input_for(n) == "T" {
                 format!("temperature dependence through the measured column '{n}' (FMU input T)")

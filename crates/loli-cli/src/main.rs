@@ -6,7 +6,7 @@ use loli_cli::pipeline::PipelineError;
 use loli_cli::pipeline::{self, Kinematic, Prepared, Split};
 use loli_cli::record::{self, ColumnMap, Differentiator};
 use loli_cli::report::{self, write_json};
-use loli_cli::rig::{self, Effects, Excitation, RigConfig};
+use loli_cli::rig::{self, Effects, Excitation, RigConfig, Valve};
 use loli_cli::window::{self, WindowScan};
 use loli_cli::{bench, idloop, pack, study};
 use loli_model::features::Feature;
@@ -237,6 +237,18 @@ struct RigArgs {
     /// sampling rate [Hz]
     #[arg(long, default_value_t = 1000.0)]
     fs: f64,
+    /// series stiffness of oil, gas and top mount [N/m] (the rig family: 1e6 by default)
+    #[arg(long, default_value_t = 1.0e6)]
+    k_series: f64,
+    /// a linear valve with this damping coefficient [N·s/m] instead of the digressive one
+    #[arg(long)]
+    valve_linear: Option<f64>,
+    /// RMS length-sensor noise [m]
+    #[arg(long, default_value_t = 10e-6)]
+    noise_length: f64,
+    /// RMS force-sensor noise [N]
+    #[arg(long, default_value_t = 5.0)]
+    noise_force: f64,
     /// output CSV (time_s, length_m, force_N, …)
     #[arg(long, short)]
     out: PathBuf,
@@ -615,7 +627,26 @@ fn cmd_rig(a: RigArgs) -> Result<()> {
     if samples > MAX_RIG_SAMPLES {
         bail!("--duration {duration} s at --fs {} Hz is {samples:.3e} samples; at most {MAX_RIG_SAMPLES:e} are written", a.fs);
     }
-    let cfg = RigConfig { fs: a.fs, effects: fx, seed: a.seed, ..Default::default() };
+    for (flag, x) in [("--k-series", a.k_series), ("--valve-linear", a.valve_linear.unwrap_or(1.0))] {
+        if !(x.is_finite() && x > 0.0) {
+            bail!("{flag} {x} must be a positive number");
+        }
+    }
+    for (flag, x) in [("--noise-length", a.noise_length), ("--noise-force", a.noise_force)] {
+        if !(x.is_finite() && x >= 0.0) {
+            bail!("{flag} {x} must be a non-negative RMS value");
+        }
+    }
+    let cfg = RigConfig {
+        fs: a.fs,
+        effects: fx,
+        seed: a.seed,
+        k_series: a.k_series,
+        valve: a.valve_linear.map(Valve::linear).unwrap_or_default(),
+        noise_length: a.noise_length,
+        noise_force: a.noise_force,
+        ..Default::default()
+    };
     let ex = match a.excitation {
         ExcitationArg::Training => Excitation::Training,
         ExcitationArg::Random => Excitation::Random { duration: a.duration, v_rms: a.v_rms },

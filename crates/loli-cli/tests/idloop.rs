@@ -85,7 +85,7 @@ fn effect_free_data_yields_no_physical_effect_but_at_most_its_own_relaxation() {
         let dir = tempfile::tempdir().unwrap();
         let (rep, json) = run_loop(&record(Effects::default(), seed), dir.path());
         for e in &rep.effects {
-            assert!(matches!(e.kind, "compliance" | "other"), "seed {seed}: {} is {}", e.signal, e.kind);
+            assert!(e.kind == "compliance", "seed {seed}: {} is {}", e.signal, e.kind);
         }
         if let Some(e) = rep.effects.iter().find(|e| e.signal.starts_with("vsign")) {
             assert!(e.description.contains("not friction"), "{}", e.description);

@@ -29,28 +29,29 @@ fn record(effects: Effects) -> Prepared {
     base.rewindow(&r, &Differentiator { window_s: w.window_ms * 1e-3, ..Default::default() }).unwrap()
 }
 
-/// The effects found (signal, kind) and the test NRMSE before and after.
-fn found(effects: Effects) -> (Vec<(String, &'static str)>, f64, f64) {
+/// The effects found (signal, kind, description) and the test NRMSE before and after.
+fn found(effects: Effects) -> (Vec<(String, &'static str, String)>, f64, f64) {
     let o = run(&record(effects), None, &LoopOptions::default()).unwrap();
-    (o.effects.iter().map(|e| (e.signal.clone(), e.kind)).collect(), o.baseline.nrmse_test, o.final_model.nrmse_test)
+    (o.effects.iter().map(|e| (e.signal.clone(), e.kind, e.description.clone())).collect(), o.baseline.nrmse_test, o.final_model.nrmse_test)
 }
 
 #[test]
 fn a_soft_mount_linear_valve_family_names_each_effect() {
-    for (name, fx, kind) in [
-        ("gas", Effects { gas: Some(Default::default()), ..Default::default() }, "position"),
-        ("end stop", Effects { end_stop: Some(Default::default()), ..Default::default() }, "position"),
-        ("semi-active", Effects { semi_active: Some(Default::default()), ..Default::default() }, "control"),
+    for (name, fx, kind, shape) in [
+        ("gas", Effects { gas: Some(Default::default()), ..Default::default() }, "position", "gas spring"),
+        ("end stop", Effects { end_stop: Some(Default::default()), ..Default::default() }, "position", "end stop"),
+        ("semi-active", Effects { semi_active: Some(Default::default()), ..Default::default() }, "control", ""),
     ] {
         let (effects, before, after) = found(fx);
         eprintln!("{name}: {effects:?}, test NRMSE {before:.4} -> {after:.4}");
-        // the soft mount's own relaxation may come first; the switched-on effect must be found
-        assert!(effects.iter().any(|e| e.1 == kind), "{name}: {effects:?}");
+        // the soft mount's own relaxation may come first; the switched-on effect must be found,
+        // a position effect named by its shape in l
+        assert!(effects.iter().any(|e| e.1 == kind && e.2.contains(shape)), "{name}: {effects:?}");
         assert!(after < 0.7 * before, "{name}: {before} -> {after}");
     }
     let o = run(&record(Effects::default()), None, &LoopOptions::default()).unwrap();
     for e in &o.effects {
-        assert!(matches!(e.kind, "compliance" | "other"), "effect-free: {} is {}", e.signal, e.kind);
+        assert!(e.kind == "compliance", "effect-free: {} is {}", e.signal, e.kind);
     }
     eprintln!("effect-free: {:?}", o.effects.iter().map(|e| (e.signal.clone(), e.kind)).collect::<Vec<_>>());
 }

@@ -2,7 +2,7 @@
 
 use crate::kernels::{self, Gauss, Sums};
 use crate::{nrmse, Dataset, LolimotError, Termination, ValidLolimotParams};
-use loli_model::model::{LocalModel, LoliModel, MAX_INPUTS};
+use loli_model::model::{LocalModel, LoliModel, MAX_INPUTS, MIN_SIGMA};
 use nalgebra::{DMatrix, DVector};
 use rayon::prelude::*;
 
@@ -268,6 +268,25 @@ fn best_split_n<const D: usize, const P: usize>(tr: &Trainer, leaf: &Leaf, mu_p:
             .collect()
     };
     let need = P as f64;
+    // Each half must hold at least P samples inside its own box, not just validity spilled over
+    // from its neighbours: otherwise samples piled on one value (a held control input, a
+    // saturated sign) let the same leaf be halved again and again, down to a width whose
+    // validity underflows. And no half narrower than a parameter file may hold.
+    let inside: Vec<[usize; 2]> = tr
+        .ranges
+        .par_iter()
+        .map(|r| {
+            let mut c = vec![[0usize; 2]; D];
+            for k in r.clone() {
+                if (0..D).all(|j| tr.z[j][k] >= leaf.lo[j] && tr.z[j][k] <= leaf.hi[j]) {
+                    for (dim, cd) in c.iter_mut().enumerate() {
+                        cd[usize::from(tr.z[dim][k] >= 0.5 * (leaf.lo[dim] + leaf.hi[dim]))] += 1;
+                    }
+                }
+            }
+            c
+        })
+        .reduce(|| vec![[0usize; 2]; D], |a, b| a.iter().zip(&b).map(|(x, y)| [x[0] + y[0], x[1] + y[1]]).collect());
     let solved: Vec<Option<[[f64; P]; 2]>> = (0..D)
         .map(|dim| {
             let mut tot = [Sums::<P>::zero(); 2];
@@ -275,7 +294,9 @@ fn best_split_n<const D: usize, const P: usize>(tr: &Trainer, leaf: &Leaf, mu_p:
                 tot[0].add(&c[dim][0]);
                 tot[1].add(&c[dim][1]);
             }
-            (tot[0].g[0][0] >= need && tot[1].g[0][0] >= need).then(|| {
+            let wide = tr.k * 0.5 * (leaf.hi[dim] - leaf.lo[dim]) >= MIN_SIGMA;
+            let populated = inside[dim][0] >= P && inside[dim][1] >= P;
+            (wide && populated && tot[0].g[0][0] >= need && tot[1].g[0][0] >= need).then(|| {
                 let solve = |s: &Sums<P>| weights::<P>(&Gram::from_sums(s).solve(tr.ridge));
                 [solve(&tot[0]), solve(&tot[1])]
             })
