@@ -16,8 +16,11 @@ def semiactive_params(loli, tmp_path_factory):
     d = tmp_path_factory.mktemp("loop")
     subprocess.run([loli, "rig", "--excitation", "random", "--duration", "40", "--seed", "3", "--effects", "semiactive",
                     "-o", str(d / "rig.csv")], check=True, capture_output=True)
-    subprocess.run([loli, "loop", "--data", str(d / "rig.csv"), "--json", str(d / "loop.json"), "--report", str(d / "rep")],
-                   check=True, capture_output=True)
+    # 21 local models, not the size chosen on the data (168 here): the quarter car must prove its
+    # implicit equation over the model's box, and 168 models over six inputs exceed the proof's
+    # box budget, so that FMU would refuse the damper as unprovable rather than run it.
+    subprocess.run([loli, "loop", "--data", str(d / "rig.csv"), "--json", str(d / "loop.json"), "--report", str(d / "rep"),
+                    "--final-models-max", "0"], check=True, capture_output=True)
     rep = json.loads((d / "loop.json").read_text())
     assert rep["effects"][0]["signal"].startswith("u:lowpass(")
     return rep["params"]
@@ -43,14 +46,14 @@ def test_control_effect_is_an_input_of_the_damper_fmu(fmus, semiactive_params):
 
 
 def test_quarter_car_runs_the_improved_damper_with_its_control_input(fmus, semiactive_params):
-    # At full control the rig damper is 2.25x harder, and its identified dF/da reaches about
-    # -55 kg (the Maxwell lag c²/k_s grows with c²): with a 40 kg wheel 1 + mu*dF/da < 0 and the
-    # quarter car rightly refuses. A 120 kg (truck) wheel keeps the implicit equation well-posed.
+    # At full control the rig damper is 2.25x harder, and its identified dF/da is strongly
+    # negative (the Maxwell lag c²/k_s grows with c²): with a light enough wheel 1 + mu*dF/da < 0
+    # and the quarter car rightly refuses. A 120 kg (truck) wheel keeps it well-posed.
     log = LogCapture()
     with pytest.raises(FMICallException) as e:
-        simulate_logged(fmus["quarter_car"], log, stop_time=0.1, start_values={"parameterFile": semiactive_params})
+        simulate_logged(fmus["quarter_car"], log, stop_time=0.1, start_values={"parameterFile": semiactive_params, "m1": 10.0})
     assert e.value.function == "fmi2ExitInitializationMode" and e.value.status == 3
-    assert "ill-posed for m1 = 40 kg" in log.text(), log.text()
+    assert "ill-posed for m1 = 10 kg" in log.text(), log.text()
     out = {}
     for level in [0.0, 2.0]:
         t = np.linspace(0, 3, 31)
