@@ -142,26 +142,18 @@ fn fmt_mm(x0: f64) -> String {
     format!("{r}mm")
 }
 
-fn parse_mm(arg: &str) -> Option<f64> {
+/// A number with one of `units` (suffix, factor to SI), the longer suffixes first.
+fn parse_unit(arg: &str, units: &[(&str, f64)]) -> Option<f64> {
     let arg = arg.trim();
-    if let Some(mm) = arg.strip_suffix("mm") {
-        mm.trim().parse::<f64>().ok().map(|v| v * 1e-3)
-    } else if let Some(m) = arg.strip_suffix('m') {
-        m.trim().parse::<f64>().ok()
-    } else {
-        None
-    }
+    units.iter().find_map(|(suffix, factor)| arg.strip_suffix(suffix).map(|x| x.trim().parse::<f64>().ok().map(|v| v * factor)))?
+}
+
+fn parse_mm(arg: &str) -> Option<f64> {
+    parse_unit(arg, &[("mm", 1e-3), ("m", 1.0)])
 }
 
 fn parse_ms(arg: &str) -> Option<f64> {
-    let arg = arg.trim();
-    if let Some(ms) = arg.strip_suffix("ms") {
-        ms.trim().parse::<f64>().ok().map(|v| v * 1e-3)
-    } else if let Some(s) = arg.strip_suffix('s') {
-        s.trim().parse::<f64>().ok()
-    } else {
-        None
-    }
+    parse_unit(arg, &[("ms", 1e-3), ("s", 1.0)])
 }
 
 impl Feature {
