@@ -55,6 +55,10 @@ pub struct LoopOptions {
     /// fractions of the RMS stroke of the training part (a rig with a 1 mm stroke and one with
     /// 50 mm get the same grid relative to their motion)
     pub travels: Vec<f64>,
+    /// cooling time constants tried for the heat held in the oil (`energy:leak(τ)`), as
+    /// multiples of the training part's duration (a thermal time constant is only seen
+    /// relative to how long the record runs)
+    pub cooling: Vec<f64>,
     /// the final model may grow up to this many local models; how many it gets is chosen on
     /// the held-out block (`None`: keep `models`)
     pub final_models_max: Option<usize>,
@@ -76,6 +80,7 @@ impl Default for LoopOptions {
             screen_samples: 20_000,
             taus: vec![0.001, 0.002, 0.005, 0.01, 0.02, 0.05, 0.1],
             travels: vec![0.01, 0.02, 0.05, 0.1, 0.2, 0.5],
+            cooling: vec![0.125, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0],
             tries: 3,
             final_models_max: Some(240),
         }
@@ -257,6 +262,12 @@ fn rms_stroke(d: &Prepared, split_at: usize) -> f64 {
     (l.iter().map(|x| (x - m).powi(2)).sum::<f64>() / l.len().max(1) as f64).sqrt()
 }
 
+/// The heat held in the oil against Newton cooling: thermal fade when the record is long
+/// against the cooling time, where raw energy would let the oil heat without bound.
+fn leak_candidates(taus: &[f64], current: &[Feature]) -> Vec<Feature> {
+    taus.iter().map(|&t| Feature { base: Base::Energy, transform: Transform::Leak(t) }).filter(|f| !current.contains(f)).collect()
+}
+
 /// Kinematic memory: v and a lagged or delayed, the signature of internal relaxation (a
 /// series compliance), scored beside friction so the two explanations compete.
 fn memory_candidates(taus: &[f64], fs: f64, current: &[Feature]) -> Vec<Feature> {
@@ -424,6 +435,18 @@ fn position_shape(t: &Trained, d: &LoopData, j: usize) -> (f64, &'static str) {
     (ratio, if ratio > 3.0 { "end stop (threshold-like in l)" } else { "gas spring (smooth in l)" })
 }
 
+/// How a slow signal acts on the current model's out-of-fold residual r: R² of r on
+/// [F̂, s·F̂] (the force scales with s) and on [F̂, s] (an offset in s), s centred so that
+/// its product with F̂ is not F̂ again.
+fn slow_shape(d: &LoopData, cv: &Cv, slow: &Feature) -> (f64, f64) {
+    let s = d.split(std::slice::from_ref(slow)).train_x.swap_remove(0);
+    let m = mean(&s);
+    let sc: Vec<f64> = s.iter().map(|x| x - m).collect();
+    let r: Vec<f64> = cv.y.iter().zip(&cv.yhat).map(|(y, p)| y - p).collect();
+    let sf: Vec<f64> = sc.iter().zip(&cv.yhat).map(|(a, f)| a * f).collect();
+    (r_squared(&[&cv.yhat, &sf], &r), r_squared(&[&cv.yhat, &sc], &r))
+}
+
 fn mean(x: &[f64]) -> f64 {
     x.iter().sum::<f64>() / x.len() as f64
 }
@@ -572,12 +595,13 @@ fn variants(b: &Base, taus: &[f64], fs: f64) -> Vec<Feature> {
 
 /// Golden-section refinement of a dynamic candidate's time (or travel) constant, in log τ,
 /// between its neighbours on the grid it came from.
-fn refine(screen: &Screen, best: &Candidate, taus: &[f64], x0s: &[f64]) -> Candidate {
+fn refine(screen: &Screen, best: &Candidate, taus: &[f64], x0s: &[f64], leaks: &[f64]) -> Candidate {
     let f = Feature::parse(&best.signal).expect("own name");
     let (tau, make, taus): (f64, fn(f64) -> Transform, &[f64]) = match f.transform {
         Transform::Lowpass(t) => (t, Transform::Lowpass, taus),
         Transform::Delay(t) => (t, Transform::Delay, taus),
         Transform::Dahl(x) => (x, Transform::Dahl, x0s),
+        Transform::Leak(t) => (t, Transform::Leak, leaks),
         Transform::Raw => return best.clone(),
     };
     let i = taus.iter().position(|&t| (t - tau).abs() <= 1e-9 * t).unwrap_or(0);
@@ -690,6 +714,10 @@ pub fn run(data: &Prepared, validate: Option<&Prepared>, opts: &LoopOptions) -> 
         let s = rms_stroke(data, d.split_at);
         opts.travels.iter().map(|f| f * s).filter(|x| *x > 0.0).collect()
     };
+    let leaks: Vec<f64> = {
+        let span = data.t[d.split_at.min(n) - 1] - data.t[0];
+        opts.cooling.iter().map(|f| f * span).filter(|t| *t > 0.0).collect()
+    };
     'rounds: while effects.len() < opts.max_effects {
         let screen = Screen::new(opts, &d, &features);
         let mut bases = base_candidates(data);
@@ -703,6 +731,7 @@ pub fn run(data: &Prepared, validate: Option<&Prepared>, opts: &LoopOptions) -> 
             bases.iter().flat_map(|b| variants(b, &opts.taus, data.fs)).filter(|f| !features.contains(f)).collect();
         cands.extend(memory_candidates(&opts.taus, data.fs, &features));
         cands.extend(dahl_candidates(&x0s, &features));
+        cands.extend(leak_candidates(&leaks, &features));
         let mut scored: Vec<Candidate> = cands.par_iter().map(|c| screen.score(c)).collect();
         scored.sort_by(|a, b| (a.excluded.is_some(), a.nrmse_validation).partial_cmp(&(b.excluded.is_some(), b.nrmse_validation)).unwrap());
         let tried = scored.iter().filter(|c| c.excluded.is_none()).count();
@@ -723,7 +752,7 @@ pub fn run(data: &Prepared, validate: Option<&Prepared>, opts: &LoopOptions) -> 
             break;
         }
         for top in tops {
-            let mut top = refine(&screen, &top, &opts.taus, &x0s);
+            let mut top = refine(&screen, &top, &opts.taus, &x0s, &leaks);
             // Friction and compliance explain a force that lags at reversals alike: the best of
             // the other family is cross-validated too, and the better explanation is taken.
             let mut cand = Feature::parse(&top.signal)?;
@@ -740,7 +769,7 @@ pub fn run(data: &Prepared, validate: Option<&Prepared>, opts: &LoopOptions) -> 
                 let rival =
                     scored.iter().find(|c| c.excluded.is_none() && Feature::parse(&c.signal).is_ok_and(|f| kind_of(&f) == rk)).cloned();
                 if let Some(r) = rival {
-                    let r = refine(&screen, &r, &opts.taus, &x0s);
+                    let r = refine(&screen, &r, &opts.taus, &x0s, &leaks);
                     let rf = Feature::parse(&r.signal)?;
                     let mut rtrial = features.clone();
                     rtrial.push(rf.clone());
@@ -756,6 +785,73 @@ pub fn run(data: &Prepared, validate: Option<&Prepared>, opts: &LoopOptions) -> 
                         (cv_trial.nrmse(), (kind_of(&rf), rf.to_string(), cv_r.nrmse()))
                     };
                     competitor = Some(Competitor { kind: lose.0, signal: lose.1, nrmse_cv: lose.2, lost_by: (lose.2 - win) / win });
+                }
+            }
+            // Thermal fade against a drift in time: under a steady excitation the dissipated
+            // energy grows in step with time, and the two fit alike. The better one is taken when
+            // it is significantly better; otherwise the residual's shape decides: oil heating
+            // changes the viscosity and so scales the force, a drifting sensor adds an offset.
+            let mut slow_note = None;
+            if matches!(cand.base, Base::Time | Base::Energy) {
+                // Both sides by cross-validation: time, and the best heat signal (the raw energy
+                // or the heat held against cooling, over the cooling grid).
+                let with = |f: &Feature| {
+                    let mut t = features.clone();
+                    t.push(f.clone());
+                    t
+                };
+                let mut heat: Vec<(Feature, Cv)> = Vec::new();
+                if cand.base == Base::Energy {
+                    heat.push((cand.clone(), cv_trial.clone()));
+                }
+                for f in std::iter::once(Feature::raw(Base::Energy)).chain(leak_candidates(&leaks, &features)) {
+                    if f != cand && !features.contains(&f) {
+                        let cv = cross_validate(&d, &with(&f), opts)?;
+                        heat.push((f, cv));
+                    }
+                }
+                let time = Feature::raw(Base::Time);
+                let cv_time = if cand.base == Base::Time {
+                    Some(cv_trial.clone())
+                } else if features.contains(&time) {
+                    None
+                } else {
+                    Some(cross_validate(&d, &with(&time), opts)?)
+                };
+                heat.sort_by(|a, b| a.1.nrmse().total_cmp(&b.1.nrmse()));
+                if let (Some((hf, cv_heat)), Some(cv_time)) = (heat.into_iter().next(), cv_time) {
+                    let p_heat_better = paired_p(&cv_time, &cv_heat).0;
+                    let p_time_better = paired_p(&cv_heat, &cv_time).0;
+                    let (r2_scale, r2_offset) = slow_shape(&d, &cv_current, &time);
+                    let thermal = if p_heat_better < opts.alpha {
+                        true
+                    } else if p_time_better < opts.alpha {
+                        false
+                    } else {
+                        r2_scale > r2_offset
+                    };
+                    slow_note = Some(if p_heat_better.min(p_time_better) < opts.alpha {
+                        format!(
+                            "{} fits significantly better than {} (paired p = {:.1e})",
+                            if thermal { hf.to_string() } else { "time".into() },
+                            if thermal { "time".to_string() } else { hf.to_string() },
+                            p_heat_better.min(p_time_better)
+                        )
+                    } else {
+                        format!(
+                            "the heat `{hf}` and time fit alike here (paired p = {p_heat_better:.2} and {p_time_better:.2}); the residual {}: R² {r2_scale:.3} for a force scaling over the record against {r2_offset:.3} for an offset",
+                            if thermal { "scales the force, as oil heating does to the viscosity" } else { "is an offset, as a drifting sensor gives" },
+                        )
+                    });
+                    let (win, lose) = if thermal { ((hf, cv_heat), (time, cv_time)) } else { ((time, cv_time), (hf, cv_heat)) };
+                    let lost_by = (lose.1.nrmse() - win.1.nrmse()) / win.1.nrmse();
+                    competitor = Some(Competitor { kind: kind_of(&lose.0), signal: lose.0.to_string(), nrmse_cv: lose.1.nrmse(), lost_by });
+                    if win.0 != cand {
+                        cand = win.0;
+                        trial = with(&cand);
+                        cv_trial = win.1;
+                        top.signal = cand.to_string();
+                    }
                 }
             }
             // Friction is a force step at reversal: the step itself (the raw sign or travel) must
@@ -775,7 +871,7 @@ pub fn run(data: &Prepared, validate: Option<&Prepared>, opts: &LoopOptions) -> 
                     let lag = match cand.transform {
                         Transform::Lowpass(t) | Transform::Delay(t) => format!("time constant {:.2} ms", t * 1e3),
                         Transform::Dahl(x) => format!("travel constant {:.3} mm", x * 1e3),
-                        Transform::Raw => String::new(),
+                        Transform::Raw | Transform::Leak(_) => String::new(),
                     };
                     step_note = Some(format!(
                         "the force lags the velocity reversal rather than stepping at it: the step `{raw}` alone improves the cross-validated NRMSE by {:.1} % (corrected p = {p_raw:.2}), not significantly; so a relaxation (series compliance) with {lag}, not friction",
@@ -822,6 +918,9 @@ pub fn run(data: &Prepared, validate: Option<&Prepared>, opts: &LoopOptions) -> 
             }
             let (before, after) = (current.nrmse_validation.unwrap_or(f64::NAN), refit.nrmse_validation.unwrap_or(f64::NAN));
             let mut description = step_note.unwrap_or_else(|| describe_effect(&cand));
+            if let Some(note) = slow_note {
+                description = format!("{description}; {note}");
+            }
             if cand.base == Base::L {
                 let (ratio, which) = position_shape(&refit, &d, trial.len() - 1);
                 description = format!(
@@ -908,6 +1007,9 @@ fn describe_effect(f: &Feature) -> String {
         (Base::V | Base::A, Transform::Lowpass(t)) => format!("{what}; relaxation time {:.2} ms, ≈ c/k of the series compliance", t * 1e3),
         (Base::V | Base::A, Transform::Delay(t)) => format!("{what}; lag {:.2} ms, ≈ c/k of the series compliance", t * 1e3),
         (_, Transform::Raw) => what,
+        (_, Transform::Leak(t)) => format!(
+            "thermal fade: the force drifts with the heat held in the oil, the dissipated energy cooling with time constant {t:.1} s (Newton cooling)"
+        ),
         (_, Transform::Lowpass(t)) => format!("{what}, acting through a first-order lag of {:.2} ms", t * 1e3),
         (_, Transform::Delay(t)) => format!("{what}, delayed by {:.2} ms", t * 1e3),
         (_, Transform::Dahl(x)) => format!(

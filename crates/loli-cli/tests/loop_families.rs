@@ -1,8 +1,9 @@
 //! The loop on a rig family the project's own rig is not (a soft top mount, k_s = 0.3 MN/m, a
 //! linear valve, more noise): the effect switched on is found and named; the effect-free record
 //! gives at most its own relaxation (compliance), never friction, position, thermal or control.
-//! (Thermal fade is not found on this family yet: the dissipated energy grows through the
-//! record, so the last fold of the blocked CV extrapolates it, and the test rejects it.)
+//! Thermal fade here is the test of the heat held against cooling: over a 40 s record the
+//! soft family's oil cools noticeably, raw energy loses to time, and only `energy:leak(τ)`
+//! names the effect thermal.
 
 use loli_cli::idloop::{run, LoopOptions};
 use loli_cli::pipeline::Prepared;
@@ -41,6 +42,7 @@ fn a_soft_mount_linear_valve_family_names_each_effect() {
         ("gas", Effects { gas: Some(Default::default()), ..Default::default() }, "position", "gas spring"),
         ("end stop", Effects { end_stop: Some(Default::default()), ..Default::default() }, "position", "end stop"),
         ("semi-active", Effects { semi_active: Some(Default::default()), ..Default::default() }, "control", ""),
+        ("thermal", Effects { thermal: Some(Default::default()), ..Default::default() }, "thermal", "cooling with time constant"),
     ] {
         let (effects, before, after) = found(fx);
         eprintln!("{name}: {effects:?}, test NRMSE {before:.4} -> {after:.4}");

@@ -24,8 +24,10 @@ pub enum FeatureError {
     BadTimeConstant { feature: String, arg: String },
     #[error("feature '{feature}': travel constant '{arg}' is not a positive length like 0.4mm")]
     BadTravelConstant { feature: String, arg: String },
-    #[error("feature '{feature}': unknown transform '{kind}' (expected delay, lowpass or dahl)")]
+    #[error("feature '{feature}': unknown transform '{kind}' (expected delay, lowpass, dahl or leak)")]
     UnknownTransform { feature: String, kind: String },
+    #[error("feature '{feature}': leak(τ) is the heat of the dissipated energy kept against cooling; it applies to 'energy' only")]
+    LeakNeedsEnergy { feature: String },
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -61,6 +63,10 @@ pub enum Transform {
     /// pre-sliding model, where a yield force builds up over x₀ of stroke after a reversal
     /// whatever the speed (hysteresis that a time lag cannot express)
     Dahl(f64),
+    /// energy only: the dissipated heat still held, cooling with time constant τ [s]
+    /// (Newton's law, q̇ = F·v − q/τ) — the oil temperature rise times its heat capacity, where
+    /// the raw energy would let the oil heat without bound
+    Leak(f64),
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -133,13 +139,16 @@ fn fmt_ms(tau: f64) -> String {
     format!("{r}ms")
 }
 
-fn fmt_mm(x0: f64) -> String {
-    // four significant digits: the name is parsed back into the feature
-    let mm = x0 * 1e3;
-    let prec = (3 - mm.abs().log10().floor() as i32).clamp(0, 12) as usize;
-    let r = format!("{mm:.prec$}");
+/// Four significant digits (the name is parsed back into the feature), then the unit.
+fn fmt_sig4(x: f64, unit: &str) -> String {
+    let prec = (3 - x.abs().log10().floor() as i32).clamp(0, 12) as usize;
+    let r = format!("{x:.prec$}");
     let r = r.trim_end_matches('0').trim_end_matches('.').to_string();
-    format!("{r}mm")
+    format!("{r}{unit}")
+}
+
+fn fmt_mm(x0: f64) -> String {
+    fmt_sig4(x0 * 1e3, "mm")
 }
 
 /// A number with one of `units` (suffix, factor to SI), the longer suffixes first.
@@ -183,6 +192,8 @@ impl Feature {
                 let tr = match kind {
                     "delay" => Transform::Delay(tau),
                     "lowpass" => Transform::Lowpass(tau),
+                    "leak" if Base::parse(b) == Base::Energy => Transform::Leak(tau),
+                    "leak" => return Err(FeatureError::LeakNeedsEnergy { feature: s.into() }),
                     k => return Err(FeatureError::UnknownTransform { feature: s.into(), kind: k.into() }),
                 };
                 (b, tr)
@@ -202,6 +213,7 @@ impl Feature {
             Transform::Delay(t) => format!("{}, delayed by {}", self.base.describe(), fmt_ms(t)),
             Transform::Lowpass(t) => format!("{}, through a first-order lag of {}", self.base.describe(), fmt_ms(t)),
             Transform::Dahl(x) => format!("{}, through a first-order lag over {} of travel (Dahl)", self.base.describe(), fmt_mm(x)),
+            Transform::Leak(t) => format!("heat of the dissipated energy still held, cooling with time constant {}", fmt_sig4(t, "s")),
         }
     }
 }
@@ -213,6 +225,7 @@ impl fmt::Display for Feature {
             Transform::Delay(t) => write!(f, "{}:delay({})", self.base.name(), fmt_ms(t)),
             Transform::Lowpass(t) => write!(f, "{}:lowpass({})", self.base.name(), fmt_ms(t)),
             Transform::Dahl(x) => write!(f, "{}:dahl({})", self.base.name(), fmt_mm(x)),
+            Transform::Leak(t) => write!(f, "{}:leak({})", self.base.name(), fmt_sig4(t, "s")),
         }
     }
 }
@@ -234,6 +247,7 @@ enum TState {
     Delay { tau: f64, hist: VecDeque<(f64, f64)> },
     Lowpass { tau: f64, y: Option<f64> },
     Dahl { x0: f64, y: Option<f64> },
+    Leak { tau: f64, q: f64 },
 }
 
 /// Streaming state of a set of features. Clone + serde so that FMU states can be saved.
@@ -260,6 +274,7 @@ impl FeatureState {
                 Transform::Delay(tau) => TState::Delay { tau, hist: VecDeque::new() },
                 Transform::Lowpass(tau) => TState::Lowpass { tau, y: None },
                 Transform::Dahl(x0) => TState::Dahl { x0, y: None },
+                Transform::Leak(tau) => TState::Leak { tau, q: 0.0 },
             })
             .collect();
         FeatureState { features: features.to_vec(), ext_index, tstates, energy: 0.0, last_sign: 0.0, l_rev: None, prev_a: None, jerk: 0.0 }
@@ -285,6 +300,7 @@ impl FeatureState {
                 (TState::Delay { tau, hist }, Transform::Delay(t)) => *tau == t && hist.iter().all(|(a, b)| a.is_finite() && b.is_finite()),
                 (TState::Lowpass { tau, y }, Transform::Lowpass(t)) => *tau == t && y.is_none_or(f64::is_finite),
                 (TState::Dahl { x0, y }, Transform::Dahl(x)) => *x0 == x && y.is_none_or(f64::is_finite),
+                (TState::Leak { tau, q }, Transform::Leak(t)) => *tau == t && q.is_finite(),
                 _ => false,
             };
             if !ok {
@@ -303,6 +319,7 @@ impl FeatureState {
             TState::Raw => true,
             TState::Delay { hist, .. } => hist.iter().all(|(a, b)| a.is_finite() && b.is_finite()),
             TState::Lowpass { y, .. } | TState::Dahl { y, .. } => y.is_none_or(f64::is_finite),
+            TState::Leak { q, .. } => q.is_finite(),
         });
         hist_ok
             && self.energy.is_finite()
@@ -348,6 +365,7 @@ impl FeatureState {
             out[k] = match &self.tstates[k] {
                 TState::Raw => x,
                 TState::Lowpass { y, .. } | TState::Dahl { y, .. } => y.unwrap_or(x),
+                TState::Leak { q, .. } => *q,
                 TState::Delay { tau, hist } => delayed(hist, raw.t - tau, (raw.t, x)),
             };
         }
@@ -366,6 +384,11 @@ impl FeatureState {
                 TState::Dahl { x0, y } => {
                     let y0 = y.unwrap_or(x);
                     *y = Some(y0 + (x - y0) * (1.0 - (-(raw.v * dt).abs() / *x0).exp()));
+                }
+                TState::Leak { tau, q } => {
+                    // exact for the power held over the step
+                    let keep = (-dt / *tau).exp();
+                    *q = *q * keep + force * raw.v * *tau * (1.0 - keep);
                 }
                 TState::Delay { tau, hist } => {
                     hist.push_back((raw.t, x));
@@ -495,6 +518,35 @@ mod tests {
         for k in 1..200 {
             assert_relative_eq!(cols[0][k], 1.0 - (-((k - 1) as f64) * dt / 0.02).exp(), epsilon = 1e-12);
         }
+    }
+
+    #[test]
+    fn leaked_heat_settles_where_power_and_cooling_balance() {
+        // Constant power P: q(t) = P·τ·(1 − exp(−t/τ)) on an uneven time grid, where the raw
+        // energy grows as P·t without bound.
+        let (force, speed, tau) = (500.0, 0.2, 3.0);
+        let mut t = vec![0.0];
+        for k in 1..4000 {
+            t.push(t[k - 1] + if k % 3 == 0 { 4e-3 } else { 1e-3 });
+        }
+        let n = t.len();
+        let (v, z, f) = (vec![speed; n], vec![0.0; n], vec![force; n]);
+        let leak = Feature::parse("energy:leak(3s)").unwrap();
+        assert_eq!(leak.transform, Transform::Leak(tau));
+        assert_eq!(leak.to_string(), "energy:leak(3s)");
+        assert_eq!(
+            Feature::parse(&Feature { base: Base::Energy, transform: Transform::Leak(83.9234) }.to_string()).unwrap().to_string(),
+            "energy:leak(83.92s)"
+        );
+        let cols =
+            compute_columns(&[leak, Feature::raw(Base::Energy)], &Signals { t: &t, v: &v, a: &z, l: &z, f: &f, ext_names: &[], ext: &[] });
+        let p = force * speed;
+        for k in 0..n {
+            assert_relative_eq!(cols[0][k], p * tau * (1.0 - (-t[k] / tau).exp()), max_relative = 1e-9, epsilon = 1e-9);
+            assert_relative_eq!(cols[1][k], p * t[k], max_relative = 1e-9, epsilon = 1e-9);
+        }
+        let e = Feature::parse("v:leak(3s)").unwrap_err().to_string();
+        assert!(e.contains("'energy' only"), "{e}");
     }
 
     #[test]
