@@ -8,7 +8,7 @@ import pytest
 from fmpy import simulate_fmu
 from fmpy.fmi1 import FMICallException
 
-from conftest import LogCapture, simulate_logged
+from conftest import LogCapture, simulate_logged, slave
 
 
 @pytest.fixture(scope="module")
@@ -89,3 +89,62 @@ def test_length_effect_is_computed_by_the_quarter_car(fmus, loli, tmp_path):
     W = res["W_road"][-1]
     bal = W - (res["E_stored"][-1] + res["E_damper"][-1] - res["F_d"][0] * res["l"][-1])
     assert abs(bal) <= 1e-6 * abs(W)
+
+
+@pytest.fixture(scope="module")
+def thermal_params(loli, tmp_path_factory):
+    d = tmp_path_factory.mktemp("thermal")
+    subprocess.run([loli, "rig", "--excitation", "random", "--duration", "40", "--seed", "5", "--effects", "thermal",
+                    "-o", str(d / "rig.csv")], check=True, capture_output=True)
+    # the 10 % floor and 21 local models keep the model to the thermal term and the large ones
+    subprocess.run([loli, "loop", "--data", str(d / "rig.csv"), "--json", str(d / "loop.json"), "--report", str(d / "rep"),
+                    "--min-gain", "0.1", "--final-models-max", "0"], check=True, capture_output=True)
+    rep = json.loads((d / "loop.json").read_text())
+    first = rep["effects"][0]
+    assert first["kind"] == "thermal" and first["signal"].startswith("energy:leak("), first
+    return rep["params"], d / "rig.csv"
+
+
+def test_thermal_effect_heats_the_damper_fmu_as_loli_eval_does(fmus, loli, thermal_params, tmp_path):
+    """The heat held against cooling is a state of the damper FMU fed by its own force: the FMU
+    gives `loli eval`'s force on the record, and a steady drive fades the force as it heats."""
+    params, rig = thermal_params
+    out = tmp_path / "pred.csv"
+    r = subprocess.run([loli, "eval", "--params", params, "--data", str(rig), "--csv", str(out)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    d = np.genfromtxt(out, delimiter=",", names=True)[:10001]
+    # Step by step (simulate_fmu reads F after the step, with the heat already moved on): the
+    # inputs of sample k set, F read, then one step.
+    fmu, vrs = slave(fmus["damper"])
+    fmu.setupExperiment(startTime=0.0)
+    fmu.setString([vrs["parameterFile"]], [params])
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    F = np.empty(len(d))
+    for k in range(len(d)):
+        fmu.setReal([vrs["v"], vrs["a"]], [d["v_m_per_s"][k], d["a_m_per_s2"][k]])
+        F[k] = fmu.getReal([vrs["F"]])[0]
+        fmu.doStep(d["time_s"][k], 1e-3)
+    fmu.terminate()
+    fmu.freeInstance()
+    np.testing.assert_allclose(F, d["force_model_N"], rtol=1e-9, atol=1e-9)
+    # A steady 3 Hz drive for 20 s: the force amplitude fades as the oil heats.
+    t = np.arange(0, 20.0005, 1e-3)
+    w = 2 * np.pi * 3
+    sig = np.array(list(zip(t, 0.2 * np.sin(w * t), 0.2 * w * np.cos(w * t))), dtype=[("time", float), ("v", float), ("a", float)])
+    F = simulate_fmu(fmus["damper"], input=sig, stop_time=20.0, output_interval=1e-3, output=["F"],
+                     start_values={"parameterFile": params})["F"]
+    early, late = np.ptp(F[(t > 1) & (t < 3)]), np.ptp(F[t > 18])
+    assert late < 0.95 * early, (early, late)
+
+
+def test_quarter_car_balances_energy_with_the_thermal_damper(fmus, thermal_params):
+    params, _ = thermal_params
+    res = simulate_fmu(fmus["quarter_car"], stop_time=3.0, output_interval=0.001,
+                       start_values={"parameterFile": params, "road_frequency": 3.0},
+                       output=["l", "F_d", "W_road", "E_stored", "E_damper"])
+    for name in res.dtype.names:
+        assert np.all(np.isfinite(res[name])), name
+    W = res["W_road"][-1]
+    bal = W - (res["E_stored"][-1] + res["E_damper"][-1] - res["F_d"][0] * res["l"][-1])
+    assert W > 0 and abs(bal) <= 1e-6 * abs(W), (W, bal)

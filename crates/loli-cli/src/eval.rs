@@ -35,7 +35,7 @@ pub struct Segment {
 
 pub fn run(damper: &Damper, data: &Prepared) -> Result<EvalOutcome, PipelineError> {
     data.check_features(&damper.features)?;
-    let cols = data.columns(&damper.features);
+    let cols = data.columns_free_run(&damper.features, &damper.model);
     let x: Vec<&[f64]> = cols.iter().map(|c| c.as_slice()).collect();
     let predicted = predict(&damper.model, &x);
     let mut row = vec![0.0; cols.len()];

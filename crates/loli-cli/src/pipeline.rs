@@ -3,7 +3,7 @@
 
 use crate::quality::{self, Quality};
 use crate::record::{DiffError, Differentiator, Record};
-use loli_model::features::{compute_columns, Base, Feature, FeatureError, Signals};
+use loli_model::features::{compute_columns, stream_columns, Base, Feature, FeatureError, Signals};
 use loli_model::params::{ParamsFile, Provenance};
 use lolimot::{nrmse, predict, Dataset, Fitted, LolimotError, ValidLolimotParams};
 use thiserror::Error;
@@ -156,6 +156,16 @@ impl Prepared {
         compute_columns(
             features,
             &Signals { t: &self.t, v: &self.v, a: &self.a, l: &self.l, f: &self.f, ext_names: &self.ext_names, ext: &self.ext },
+        )
+    }
+
+    /// Feature columns as the FMU computes them with `model`: the heat of the dissipated
+    /// energy comes from the model's own force, not the measured one.
+    pub fn columns_free_run(&self, features: &[Feature], model: &loli_model::model::LoliModel) -> Vec<Vec<f64>> {
+        stream_columns(
+            features,
+            &Signals { t: &self.t, v: &self.v, a: &self.a, l: &self.l, f: &self.f, ext_names: &self.ext_names, ext: &self.ext },
+            |_, row| model.eval(row),
         )
     }
 

@@ -453,8 +453,15 @@ pub struct Signals<'a> {
     pub ext: &'a [Vec<f64>],
 }
 
-/// Runs the streaming computation over a whole record: one column per feature.
+/// Runs the streaming computation over a whole record: one column per feature, the energy
+/// states fed by the measured force (as training sees them).
 pub fn compute_columns(features: &[Feature], s: &Signals) -> Vec<Vec<f64>> {
+    stream_columns(features, s, |k, _| s.f[k])
+}
+
+/// The same, the energy states fed by `force(k, row)` of each sample's feature row: with the
+/// model itself there, the heat is the model's own, as in the FMUs.
+pub fn stream_columns(features: &[Feature], s: &Signals, mut force: impl FnMut(usize, &[f64]) -> f64) -> Vec<Vec<f64>> {
     let ext_index = features
         .iter()
         .map(|f| match &f.base {
@@ -478,7 +485,7 @@ pub fn compute_columns(features: &[Feature], s: &Signals) -> Vec<Vec<f64>> {
             cols[j].push(out[j]);
         }
         let dt = if k + 1 < n { s.t[k + 1] - s.t[k] } else { 0.0 };
-        st.advance(&raw, s.f[k], dt);
+        st.advance(&raw, force(k, &out), dt);
     }
     cols
 }
