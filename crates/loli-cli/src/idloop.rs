@@ -988,7 +988,7 @@ fn describe_effect(f: &Feature) -> String {
     let what = match &f.base {
         Base::L => "position-dependent force (gas spring, end stop): the force depends on the damper length".to_string(),
         Base::Energy => "thermal fade: the force drifts with the dissipated energy (oil heating)".into(),
-        Base::Time => "slow drift over the record".into(),
+        Base::Time => "slow drift over the record: an offset growing in time, as a sensor's zero drift gives".into(),
         Base::VSign => "Coulomb-like friction".into(),
         Base::Travel => "seal friction with pre-sliding: the force depends on the travel since the last reversal".into(),
         Base::Jerk => "internal relaxation, second order: the force depends on the jerk, as a force lagging the kinematics does to second order in its lag (series compliance)".into(),

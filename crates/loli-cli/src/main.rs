@@ -226,7 +226,7 @@ struct RigArgs {
     /// RMS velocity of the random excitation [m/s]
     #[arg(long, default_value_t = 0.15)]
     v_rms: f64,
-    /// physical effects to switch on: gas, thermal, endstop, friction, delay, semiactive
+    /// physical effects to switch on: gas, thermal, endstop, friction, delay, semiactive, drift (force-sensor zero drift, 5 N/s)
     #[arg(long, value_delimiter = ',')]
     effects: Vec<String>,
     /// with thermal: also write the oil temperature column T_oil
@@ -609,8 +609,9 @@ fn cmd_rig(a: RigArgs) -> Result<()> {
             "friction" => fx.friction = Some(Default::default()),
             "delay" => fx.sensor_delay = Some(0.002),
             "semiactive" => fx.semi_active = Some(Default::default()),
+            "drift" => fx.sensor_drift = Some(5.0),
             "" | "none" => {}
-            other => bail!("--effects: unknown effect '{other}' (expected gas, thermal, endstop, friction, delay, semiactive)"),
+            other => bail!("--effects: unknown effect '{other}' (expected gas, thermal, endstop, friction, delay, semiactive, drift)"),
         }
     }
     fx.temperature_column = a.temperature_column;

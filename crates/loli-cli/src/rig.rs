@@ -142,6 +142,9 @@ pub struct Effects {
     /// force-sensor delay [s]
     pub sensor_delay: Option<f64>,
     pub semi_active: Option<SemiActive>,
+    /// force-sensor zero drift [N/s]: an offset growing in time (a warming bridge amplifier),
+    /// added to the measured force — the additive counterpart of thermal fade
+    pub sensor_drift: Option<f64>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -447,7 +450,9 @@ pub fn simulate(cfg: &RigConfig, ex: Excitation) -> RigOutput {
         Some(d) if d > 0.0 => out.t.iter().map(|&t| interp(&out.t, &out.f_true, t - d)).collect(),
         _ => out.f_true.clone(),
     };
-    out.f = delayed.iter().map(|f| f + noise_f.sample(&mut rng) * (cfg.noise_force > 0.0) as i32 as f64).collect();
+    let drift = fx.sensor_drift.unwrap_or(0.0);
+    out.f =
+        delayed.iter().zip(&out.t).map(|(f, t)| f + drift * t + noise_f.sample(&mut rng) * (cfg.noise_force > 0.0) as i32 as f64).collect();
     if fx.semi_active.is_some() {
         out.columns.push(("u".into(), u_meas));
         out.states.push(("u_filtered".into(), uf));

@@ -120,6 +120,14 @@ fn thermal_fade_with_a_temperature_column_is_traced_to_that_column() {
     );
 }
 
+/// The rivals of thermal fade: an offset that grows in time (force-sensor zero drift) is named
+/// a drift, not thermal, though the dissipated heat grows through the record as time does.
+#[test]
+fn force_sensor_drift_is_a_drift_not_thermal_fade() {
+    let d = check(Effects { sensor_drift: Some(5.0), ..Default::default() }, &[(Base::Time, "drift")]);
+    assert!(d.contains("time fits significantly better than energy") || d.contains("is an offset"), "{d}");
+}
+
 #[test]
 fn semi_active_damper_is_traced_to_its_control_column_through_a_lag() {
     let dir = tempfile::tempdir().unwrap();

@@ -43,6 +43,7 @@ fn a_soft_mount_linear_valve_family_names_each_effect() {
         ("end stop", Effects { end_stop: Some(Default::default()), ..Default::default() }, "position", "end stop"),
         ("semi-active", Effects { semi_active: Some(Default::default()), ..Default::default() }, "control", ""),
         ("thermal", Effects { thermal: Some(Default::default()), ..Default::default() }, "thermal", "cooling with time constant"),
+        ("sensor drift", Effects { sensor_drift: Some(5.0), ..Default::default() }, "drift", ""),
     ] {
         let (effects, before, after) = found(fx);
         eprintln!("{name}: {effects:?}, test NRMSE {before:.4} -> {after:.4}");
