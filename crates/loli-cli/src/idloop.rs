@@ -190,6 +190,9 @@ pub struct LoopOutcome {
     /// the final model's number of local models and how it was chosen
     #[serde(skip_serializing_if = "Option::is_none")]
     pub model_size: Option<ModelSize>,
+    /// the differentiation window chosen again for the final inputs (see [`rewindow_final`])
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub final_window: Option<FinalWindow>,
     pub min_gain: f64,
     pub alpha: f64,
     pub folds: usize,
@@ -680,6 +683,77 @@ fn choose_size(d: &LoopData, features: &[Feature], max: usize) -> Result<ModelSi
     Ok(ModelSize { chosen, max, best: best_count, nrmse_best: e_best, nrmse_threshold: threshold, scan })
 }
 
+/// The window for the final inputs: the F(v, a) scan chooses the window for a static map,
+/// where smoothing trades noise against bias in v and a alone; memory inputs (lags, Dahl
+/// terms) filter for themselves and may want less of it. So once the inputs are settled the
+/// windows of the same grid, up to twice the selection window, are cross-validated again with
+/// those inputs (the blocked K-fold of the training part, at the selection's model count),
+/// and the best one gives the final model.
+#[derive(Debug, Clone, Serialize)]
+pub struct FinalWindow {
+    /// the window the inputs were selected with (the F(v, a) scan's)
+    pub selection_ms: f64,
+    pub window_ms: f64,
+    /// (window ms, CV NRMSE with the final inputs)
+    pub scan: Vec<(f64, f64)>,
+}
+
+/// Re-chooses the differentiation window for the loop's final inputs (see [`FinalWindow`]);
+/// `prepare(ms)` gives the record and the optional validation record with that window. When
+/// another window wins, the final model is refitted there (its size chosen again) and the
+/// records it was fitted on are returned, for the report.
+pub fn rewindow_final<E>(
+    o: &mut LoopOutcome,
+    opts: &LoopOptions,
+    selection_ms: f64,
+    grid: &[f64],
+    mut prepare: impl FnMut(f64) -> Result<(Prepared, Option<Prepared>), E>,
+) -> Result<Option<(Prepared, Option<Prepared>)>, E>
+where
+    E: From<LoopError>,
+{
+    if o.effects.is_empty() {
+        return Ok(None);
+    }
+    let start = std::time::Instant::now();
+    let features = o.final_trained.features.clone();
+    let mut scan: Vec<(f64, f64)> = Vec::new();
+    let mut best: Option<(f64, Prepared, Option<Prepared>)> = None;
+    let mut best_cv = f64::INFINITY;
+    let mut windows: Vec<f64> = grid.iter().copied().filter(|&w| w <= 2.0 * selection_ms).collect();
+    if !windows.iter().any(|&w| (w - selection_ms).abs() < 1e-9) {
+        windows.push(selection_ms);
+    }
+    windows.sort_by(f64::total_cmp);
+    for ms in windows {
+        let (p, v) = prepare(ms)?;
+        let d = loop_data(&p, v.as_ref(), opts);
+        let cv = cross_validate(&d, &features, opts)?.nrmse();
+        scan.push((ms, cv));
+        if cv < best_cv {
+            best_cv = cv;
+            best = Some((ms, p, v));
+        }
+    }
+    let Some((ms, p, v)) = best else { return Ok(None) };
+    o.final_window = Some(FinalWindow { selection_ms, window_ms: ms, scan });
+    if (ms - selection_ms).abs() < 1e-9 {
+        o.seconds += start.elapsed().as_secs_f64();
+        return Ok(None);
+    }
+    let d = loop_data(&p, v.as_ref(), opts);
+    o.model_size = match opts.final_models_max {
+        Some(max) if max > opts.models => Some(choose_size(&d, &features, max)?),
+        _ => None,
+    };
+    let m = o.model_size.as_ref().map_or(opts.models, |s| s.chosen);
+    let params = LolimotParams::new().max_models(m).check().map_err(LoopError::from)?;
+    o.final_trained = train(&d.split(&features), &features, &params, |_| {}).map_err(LoopError::from)?;
+    o.final_model = summary(&o.final_trained);
+    o.seconds += start.elapsed().as_secs_f64();
+    Ok(Some((p, v)))
+}
+
 fn summary(t: &Trained) -> ModelSummary {
     ModelSummary {
         inputs: t.features.iter().map(|f| f.to_string()).collect(),
@@ -965,6 +1039,7 @@ pub fn run(data: &Prepared, validate: Option<&Prepared>, opts: &LoopOptions) -> 
         }
     }
     Ok(LoopOutcome {
+        final_window: None,
         data: data.source.clone(),
         validation,
         baseline: summary(&baseline),

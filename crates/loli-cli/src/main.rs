@@ -526,11 +526,38 @@ fn cmd_loop(a: LoopArgs) -> Result<()> {
         final_models_max: (a.final_models_max > 0).then_some(a.final_models_max),
         ..Default::default()
     };
-    let o = idloop::run(&data, validate.as_ref(), &opts)?;
+    let mut o = idloop::run(&data, validate.as_ref(), &opts)?;
+    // A chosen window was chosen for F(v, a): with the final inputs it is chosen again.
+    let refit = if scan.is_some() {
+        let rec = a.data_args.read(&a.data)?;
+        let vrec = a.validate.as_ref().map(|p| a.data_args.read(p)).transpose()?;
+        let prepare = |ms: f64| -> Result<(Prepared, Option<Prepared>)> {
+            let diff = Differentiator { window_s: ms * 1e-3, ..Default::default() };
+            let p = a.data_args.prepare(&rec, &diff)?;
+            p.check_enough()?;
+            Ok((p, vrec.as_ref().map(|r| a.data_args.prepare(r, &diff)).transpose()?))
+        };
+        idloop::rewindow_final(&mut o, &opts, window_ms, &window::GRID_MS, prepare)?
+    } else {
+        None
+    };
+    if let Some(w) = &o.final_window {
+        let scan: Vec<String> = w.scan.iter().map(|(ms, e)| format!("{ms}: {e:.4}")).collect();
+        eprintln!(
+            "final window: {} ms for the final inputs (selection used {} ms), by {}-fold blocked cross-validation [{}]",
+            w.window_ms,
+            w.selection_ms,
+            opts.folds,
+            scan.join(", ")
+        );
+    }
+    let final_ms = o.final_window.as_ref().map_or(window_ms, |w| w.window_ms);
     let mut prov = provenance(&a.data, "");
-    prov.window_ms = Some(window_ms);
-    let mut json = report::loop_report::write(&o, &data, validate.as_ref(), &opts, prov, &a.report)?;
-    json["window_ms"] = serde_json::json!(window_ms);
+    prov.window_ms = Some(final_ms);
+    let final_data = refit.as_ref().map(|(p, v)| (p, v.as_ref()));
+    let mut json = report::loop_report::write(&o, &data, validate.as_ref(), &opts, prov, &a.report, final_data)?;
+    // the window of the final parameter file; the selection's is in `final_window`
+    json["window_ms"] = serde_json::json!(final_ms);
     json["window_scan"] = serde_json::json!(scan.as_ref().map(|s| &s.scan));
     if let Some(s) = &scan {
         report::plot_window_scan(s, &a.report.join("window_scan.png"))?;

@@ -13,7 +13,7 @@ use std::path::Path;
 fn run_loop(p: &Prepared, dir: &Path) -> (LoopOutcome, serde_json::Value) {
     let opts = LoopOptions::default();
     let o = run(p, None, &opts).unwrap();
-    let j = loli_cli::report::loop_report::write(&o, p, None, &opts, Provenance::default(), dir).unwrap();
+    let j = loli_cli::report::loop_report::write(&o, p, None, &opts, Provenance::default(), dir, None).unwrap();
     (o, j)
 }
 

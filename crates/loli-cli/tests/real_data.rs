@@ -13,7 +13,7 @@ use std::path::PathBuf;
 fn run_loop(p: &Prepared, dir: &Path) -> (LoopOutcome, serde_json::Value) {
     let opts = LoopOptions::default();
     let o = run(p, None, &opts).unwrap();
-    let j = loli_cli::report::loop_report::write(&o, p, None, &opts, Provenance::default(), dir).unwrap();
+    let j = loli_cli::report::loop_report::write(&o, p, None, &opts, Provenance::default(), dir, None).unwrap();
     (o, j)
 }
 
@@ -55,13 +55,14 @@ fn the_loop_finds_the_coil_voltage_through_a_lag_then_the_fluid_yield() {
     let scan = loli_cli::window::choose(&r, &Prepared::new(&r, &Differentiator::default()).unwrap()).unwrap();
     let prep = Prepared::new(&r, &Differentiator { window_s: scan.window_ms * 1e-3, ..Default::default() }).unwrap();
     let dir = tempfile::tempdir().unwrap();
-    let (rep, json) = run_loop(&prep, dir.path());
+    let (mut rep, json) = run_loop(&prep, dir.path());
     let first = Feature::parse(&rep.effects[0].signal).unwrap();
     assert_eq!(first.base, Base::External("Y".into()));
     assert!(matches!(first.transform, Transform::Lowpass(t) if (0.001..0.03).contains(&t)));
     assert!(rep.baseline.nrmse_validation > 0.35, "{}", rep.baseline.nrmse_validation);
-    // 0.107 measured: more than a fixed 21-model F(v, a, Y) can reach, short of the 0.10 goal.
+    // 0.107 measured at the selection window: more than a fixed 21-model F(v, a, Y) reaches.
     assert!(rep.final_model.nrmse_validation <= 0.115, "final validation NRMSE {}", rep.final_model.nrmse_validation);
+    let at_selection = rep.final_model.nrmse_validation;
     // The yield of MR fluid: a velocity-sign term, by a time or a travel lag.
     assert!(rep.effects.iter().any(|e| e.signal.starts_with("vsign")), "{:?}", rep.effect_names());
     let size = &json["model_size"];
@@ -70,4 +71,23 @@ fn the_loop_finds_the_coil_voltage_through_a_lag_then_the_fluid_yield() {
     let cands = json["candidates"].as_array().unwrap();
     let v = cands.iter().find(|c| c["signal"] == "V").unwrap();
     assert!(v["excluded"].as_str().unwrap_or("").contains("echoes"), "{v}");
+    // The window chosen again for the final inputs, as `loli loop` does: by CV on the training
+    // part only, and the test part (never seen) reaches the goal (0.093 measured).
+    let opts = LoopOptions::default();
+    let refit = loli_cli::idloop::rewindow_final(
+        &mut rep,
+        &opts,
+        scan.window_ms,
+        &loli_cli::window::GRID_MS,
+        |ms| -> Result<_, Box<dyn std::error::Error>> {
+            Ok((Prepared::new(&r, &Differentiator { window_s: ms * 1e-3, ..Default::default() })?, None))
+        },
+    )
+    .unwrap();
+    let w = rep.final_window.clone().expect("the final window is reported");
+    let best = w.scan.iter().min_by(|a, b| a.1.total_cmp(&b.1)).unwrap();
+    assert_eq!(best.0, w.window_ms, "{w:?}");
+    assert!(w.window_ms < scan.window_ms && refit.is_some(), "{w:?}");
+    let final_test = rep.final_model.nrmse_validation;
+    assert!(final_test <= 0.10 && final_test < at_selection, "final test NRMSE {final_test} (at the selection window {at_selection})");
 }

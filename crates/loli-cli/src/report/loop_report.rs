@@ -18,9 +18,12 @@ pub fn write(
     opts: &LoopOptions,
     provenance: Provenance,
     dir: &Path,
+    final_data: Option<(&Prepared, Option<&Prepared>)>,
 ) -> Result<serde_json::Value, ReportError> {
     std::fs::create_dir_all(dir).map_err(|source| ReportError::Write { path: dir.to_path_buf(), source })?;
     let d = loop_data(data, validate, opts);
+    // the final model's own records when it was refitted with another window
+    let df = final_data.map(|(p, v)| loop_data(p, v, opts));
     let params_path = dir.join("damper_final.json");
     let mut prov = provenance;
     prov.note = Some(format!("identification loop: effects [{}]", o.effect_names().join(", ")));
@@ -32,7 +35,7 @@ pub fn write(
         residual_plots.push(plot);
     }
     let loops_plot = dir.join("force_velocity.png");
-    plot_loops(&d, &o.baseline_trained, &o.final_trained, &loops_plot)?;
+    plot_loops(&d, df.as_ref().unwrap_or(&d), &o.baseline_trained, &o.final_trained, &loops_plot)?;
     let mut json = serde_json::to_value(o).expect("plain data");
     for (e, p) in json["effects"].as_array_mut().into_iter().flatten().zip(&residual_plots) {
         e["plot"] = serde_json::json!(p);
@@ -86,22 +89,28 @@ fn plot_residual(d: &LoopData, e: &Effect, path: &Path) -> Result<(), PlotError>
     )
 }
 
-fn plot_loops(d: &LoopData, base: &Trained, after: &Trained, path: &Path) -> Result<(), PlotError> {
+/// `d` holds the records the baseline was fitted on, `df` the final model's (the same unless
+/// the final window differs; then each panel shows its own measured points).
+fn plot_loops(d: &LoopData, df: &LoopData, base: &Trained, after: &Trained, path: &Path) -> Result<(), PlotError> {
     let af = &after.features;
     let sb = d.split(&base.features);
-    let sa = d.split(af);
-    let (vcol, y, xb, xa) = if sb.has_validation() {
-        (&sb.val_x[0], &sb.val_y, &sb.val_x, &sa.val_x)
-    } else {
-        (&sb.train_x[0], &sb.train_y, &sb.train_x, &sa.train_x)
+    let sa = df.split(af);
+    let pick = |s: &crate::pipeline::Split| {
+        if s.has_validation() {
+            (s.val_x.clone(), s.val_y.clone())
+        } else {
+            (s.train_x.clone(), s.train_y.clone())
+        }
     };
-    let mb = predict_cols(base.fitted.model(), xb);
-    let ma = predict_cols(after.fitted.model(), xa);
+    let ((xb, yb), (xa, ya)) = (pick(&sb), pick(&sa));
+    let mb = predict_cols(base.fitted.model(), &xb);
+    let ma = predict_cols(after.fitted.model(), &xa);
     // A window of two seconds (or the whole validation part if shorter).
-    let len = ((2.0 * d.train.fs) as usize).min(y.len());
-    let meas: Vec<(f64, f64)> = (0..len).map(|k| (vcol[k], y[k])).collect();
-    let pb: Vec<(f64, f64)> = (0..len).map(|k| (vcol[k], mb[k])).collect();
-    let pa: Vec<(f64, f64)> = (0..len).map(|k| (vcol[k], ma[k])).collect();
+    let len = ((2.0 * d.train.fs) as usize).min(yb.len()).min(ya.len());
+    let meas: Vec<(f64, f64)> = (0..len).map(|k| (xb[0][k], yb[k])).collect();
+    let meas_f: Vec<(f64, f64)> = (0..len).map(|k| (xa[0][k], ya[k])).collect();
+    let pb: Vec<(f64, f64)> = (0..len).map(|k| (xb[0][k], mb[k])).collect();
+    let pa: Vec<(f64, f64)> = (0..len).map(|k| (xa[0][k], ma[k])).collect();
     let names: Vec<String> = af.iter().map(|f| f.to_string()).collect();
     let t1 = "Force-velocity: measured and baseline F(v, a) (validation, first 2 s)".to_string();
     let t2 = format!("Force-velocity: measured and final F({})", names.join(", "));
@@ -123,7 +132,7 @@ fn plot_loops(d: &LoopData, base: &Trained, after: &Trained, path: &Path) -> Res
                 "v [m/s]",
                 "F [N]",
                 vec![
-                    Series { name: "measured".into(), points: &meas, dots: true },
+                    Series { name: "measured".into(), points: &meas_f, dots: true },
                     Series { name: "final".into(), points: &pa, dots: true },
                 ],
             ),
@@ -165,6 +174,16 @@ fn markdown(j: &serde_json::Value) -> String {
             m["best"],
             f(&m["nrmse_best"]),
             f(&m["nrmse_threshold"])
+        );
+    }
+    if let Some(w) = j.get("final_window").filter(|w| !w.is_null()) {
+        let scan: Vec<String> = w["scan"].as_array().into_iter().flatten().map(|p| format!("{} ms: {}", p[0], f(&p[1]))).collect();
+        let _ = writeln!(
+            s,
+            "Inputs were selected with the {} ms window chosen for F(v, a); with the final inputs the windows up to twice that were cross-validated again (5-fold blocked, training part: {}), and the final model uses **{} ms**.\n",
+            w["selection_ms"],
+            scan.join(", "),
+            w["window_ms"]
         );
     }
     let effects = j["effects"].as_array().cloned().unwrap_or_default();
