@@ -825,6 +825,8 @@ pub fn run(data: &Prepared, validate: Option<&Prepared>, opts: &LoopOptions) -> 
         if tops.is_empty() {
             break;
         }
+        // a try whose rival won may land on a candidate an earlier try already decided on
+        let mut decided: Vec<Feature> = Vec::new();
         for top in tops {
             let mut top = refine(&screen, &top, &opts.taus, &x0s, &leaks);
             // Friction and compliance explain a force that lags at reversals alike: the best of
@@ -928,6 +930,10 @@ pub fn run(data: &Prepared, validate: Option<&Prepared>, opts: &LoopOptions) -> 
                     }
                 }
             }
+            if decided.contains(&cand) {
+                continue;
+            }
+            decided.push(cand.clone());
             // Friction is a force step at reversal: the step itself (the raw sign or travel) must
             // help significantly. When only a lagged version helps, the force lags the reversal —
             // relaxation, a compliance — and the effect is named so.
