@@ -11,17 +11,21 @@ from fmpy.fmi1 import FMICallException
 from conftest import LogCapture, simulate_logged, slave
 
 
+def rig_loop(loli, d, effect, seed, *loop_args):
+    """A 40 s random rig record with `effect` switched on, and `loli loop` on it: its JSON."""
+    subprocess.run([loli, "rig", "--excitation", "random", "--duration", "40", "--seed", str(seed), "--effects", effect,
+                    "-o", str(d / "rig.csv")], check=True, capture_output=True)
+    subprocess.run([loli, "loop", "--data", str(d / "rig.csv"), "--json", str(d / "loop.json"), "--report", str(d / "rep"),
+                    *loop_args], check=True, capture_output=True)
+    return json.loads((d / "loop.json").read_text())
+
+
 @pytest.fixture(scope="module")
 def semiactive_params(loli, tmp_path_factory):
-    d = tmp_path_factory.mktemp("loop")
-    subprocess.run([loli, "rig", "--excitation", "random", "--duration", "40", "--seed", "3", "--effects", "semiactive",
-                    "-o", str(d / "rig.csv")], check=True, capture_output=True)
     # 21 local models, not the size chosen on the data (168 here): the quarter car must prove its
     # implicit equation over the model's box, and 168 models over six inputs exceed the proof's
     # box budget, so that FMU would refuse the damper as unprovable rather than run it.
-    subprocess.run([loli, "loop", "--data", str(d / "rig.csv"), "--json", str(d / "loop.json"), "--report", str(d / "rep"),
-                    "--final-models-max", "0"], check=True, capture_output=True)
-    rep = json.loads((d / "loop.json").read_text())
+    rep = rig_loop(loli, tmp_path_factory.mktemp("loop"), "semiactive", 3, "--final-models-max", "0")
     assert rep["effects"][0]["signal"].startswith("u:lowpass(")
     # the window chosen again for the final inputs: the scan's best, and the parameter file's
     w = rep["final_window"]
@@ -75,13 +79,9 @@ def test_quarter_car_runs_the_improved_damper_with_its_control_input(fmus, semia
 
 
 def test_length_effect_is_computed_by_the_quarter_car(fmus, loli, tmp_path):
-    subprocess.run([loli, "rig", "--excitation", "random", "--duration", "40", "--seed", "3", "--effects", "gas",
-                    "-o", str(tmp_path / "rig.csv")], check=True, capture_output=True)
     # A 10 % floor keeps the model to the gas spring and the large terms: each further small
     # memory term (the 3 % default takes up to five) widens the box the FMU must prove.
-    subprocess.run([loli, "loop", "--data", str(tmp_path / "rig.csv"), "--json", str(tmp_path / "loop.json"),
-                    "--report", str(tmp_path / "rep"), "--min-gain", "0.1"], check=True, capture_output=True)
-    rep = json.loads((tmp_path / "loop.json").read_text())
+    rep = rig_loop(loli, tmp_path, "gas", 3, "--min-gain", "0.1")
     # the gas spring: a force of the length (plain, or lagged a little: a position effect either way)
     assert rep["final"]["inputs"][:2] == ["v", "a"] and rep["final"]["inputs"][2].split(":")[0] == "l"
     assert rep["final"]["nrmse_validation"] < 0.5 * rep["baseline"]["nrmse_validation"]
@@ -99,12 +99,8 @@ def test_length_effect_is_computed_by_the_quarter_car(fmus, loli, tmp_path):
 @pytest.fixture(scope="module")
 def thermal_params(loli, tmp_path_factory):
     d = tmp_path_factory.mktemp("thermal")
-    subprocess.run([loli, "rig", "--excitation", "random", "--duration", "40", "--seed", "5", "--effects", "thermal",
-                    "-o", str(d / "rig.csv")], check=True, capture_output=True)
     # the 10 % floor and 21 local models keep the model to the thermal term and the large ones
-    subprocess.run([loli, "loop", "--data", str(d / "rig.csv"), "--json", str(d / "loop.json"), "--report", str(d / "rep"),
-                    "--min-gain", "0.1", "--final-models-max", "0"], check=True, capture_output=True)
-    rep = json.loads((d / "loop.json").read_text())
+    rep = rig_loop(loli, d, "thermal", 5, "--min-gain", "0.1", "--final-models-max", "0")
     first = rep["effects"][0]
     assert first["kind"] == "thermal" and first["signal"].startswith("energy:leak("), first
     return rep["params"], d / "rig.csv"

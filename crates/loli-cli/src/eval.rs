@@ -3,7 +3,7 @@
 
 use crate::pipeline::{PipelineError, Prepared};
 use loli_model::params::Damper;
-use lolimot::{nrmse, predict};
+use lolimot::nrmse;
 use serde::Serialize;
 
 /// What the model does on the record.
@@ -35,9 +35,7 @@ pub struct Segment {
 
 pub fn run(damper: &Damper, data: &Prepared) -> Result<EvalOutcome, PipelineError> {
     data.check_features(&damper.features)?;
-    let cols = data.columns_free_run(&damper.features, &damper.model);
-    let x: Vec<&[f64]> = cols.iter().map(|c| c.as_slice()).collect();
-    let predicted = predict(&damper.model, &x);
+    let (cols, predicted) = data.columns_free_run(&damper.features, &damper.model);
     let mut row = vec![0.0; cols.len()];
     let outside_box = (0..data.len())
         .filter(|&k| {

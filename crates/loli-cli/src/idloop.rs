@@ -198,6 +198,9 @@ pub struct LoopOutcome {
     pub folds: usize,
     pub models: usize,
     pub seconds: f64,
+    /// the final inputs' cross-validated NRMSE at `models`, with the selection window
+    #[serde(skip)]
+    pub nrmse_cv_final: f64,
     #[serde(skip)]
     pub baseline_trained: Trained,
     #[serde(skip)]
@@ -726,6 +729,15 @@ where
     }
     windows.sort_by(f64::total_cmp);
     for ms in windows {
+        // the loop itself cross-validated the final inputs with the selection window
+        if (ms - selection_ms).abs() < 1e-9 {
+            scan.push((ms, o.nrmse_cv_final));
+            if o.nrmse_cv_final < best_cv {
+                best_cv = o.nrmse_cv_final;
+                best = None;
+            }
+            continue;
+        }
         let (p, v) = prepare(ms)?;
         let d = loop_data(&p, v.as_ref(), opts);
         let cv = cross_validate(&d, &features, opts)?.nrmse();
@@ -735,12 +747,13 @@ where
             best = Some((ms, p, v));
         }
     }
-    let Some((ms, p, v)) = best else { return Ok(None) };
-    o.final_window = Some(FinalWindow { selection_ms, window_ms: ms, scan });
-    if (ms - selection_ms).abs() < 1e-9 {
+    // None: the selection window is best, and the final model stands
+    let Some((ms, p, v)) = best else {
+        o.final_window = Some(FinalWindow { selection_ms, window_ms: selection_ms, scan });
         o.seconds += start.elapsed().as_secs_f64();
         return Ok(None);
-    }
+    };
+    o.final_window = Some(FinalWindow { selection_ms, window_ms: ms, scan });
     let d = loop_data(&p, v.as_ref(), opts);
     o.model_size = match opts.final_models_max {
         Some(max) if max > opts.models => Some(choose_size(&d, &features, max)?),
@@ -1046,6 +1059,7 @@ pub fn run(data: &Prepared, validate: Option<&Prepared>, opts: &LoopOptions) -> 
     }
     Ok(LoopOutcome {
         final_window: None,
+        nrmse_cv_final: cv_current.nrmse(),
         data: data.source.clone(),
         validation,
         baseline: summary(&baseline),

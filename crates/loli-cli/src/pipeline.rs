@@ -159,14 +159,20 @@ impl Prepared {
         )
     }
 
-    /// Feature columns as the FMU computes them with `model`: the heat of the dissipated
-    /// energy comes from the model's own force, not the measured one.
-    pub fn columns_free_run(&self, features: &[Feature], model: &loli_model::model::LoliModel) -> Vec<Vec<f64>> {
-        stream_columns(
+    /// Feature columns as the FMU computes them with `model`, and the model's force on them:
+    /// the heat of the dissipated energy comes from that force, not the measured one.
+    pub fn columns_free_run(&self, features: &[Feature], model: &loli_model::model::LoliModel) -> (Vec<Vec<f64>>, Vec<f64>) {
+        let mut force = Vec::with_capacity(self.len());
+        let cols = stream_columns(
             features,
             &Signals { t: &self.t, v: &self.v, a: &self.a, l: &self.l, f: &self.f, ext_names: &self.ext_names, ext: &self.ext },
-            |_, row| model.eval(row),
-        )
+            |_, row| {
+                let f = model.eval(row);
+                force.push(f);
+                f
+            },
+        );
+        (cols, force)
     }
 
     /// Checks that every external feature names a column of the record.
