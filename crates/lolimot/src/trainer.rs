@@ -37,23 +37,6 @@ impl Fitted {
     }
 }
 
-/// Evaluates a model on columns.
-pub fn predict(model: &LoliModel, x: &[&[f64]]) -> Vec<f64> {
-    let n = x.first().map_or(0, |c| c.len());
-    let d = x.len();
-    (0..n)
-        .into_par_iter()
-        .with_min_len(4096)
-        .map(|k| {
-            let mut row = [0.0; MAX_INPUTS];
-            for j in 0..d {
-                row[j] = x[j][k];
-            }
-            model.eval(&row[..d])
-        })
-        .collect()
-}
-
 /// Points per parallel task: one chunk's arrays stay in a core's L2 cache through the passes of
 /// a trial split. A fixed partition makes the result independent of the number of threads.
 const CHUNK: usize = 2048;
@@ -209,6 +192,54 @@ macro_rules! by_inputs {
         }
     };
 }
+
+/// Evaluates a model on columns: chunk by chunk on the threads, each local model's Gaussian in
+/// SIMD vectors over the chunk (the point loops' own kernel), the sums as the trainer keeps
+/// them. A point whose validities all underflow falls back to `LoliModel::eval`, which shifts
+/// the exponents; so the result equals the scalar evaluation to rounding.
+pub fn predict(model: &LoliModel, x: &[&[f64]]) -> Vec<f64> {
+    let d = x.len();
+    if d == 0 || d > MAX_INPUTS || d != model.n_inputs() {
+        let n = x.first().map_or(0, |c| c.len());
+        return (0..n).map(|k| model.eval(&x.iter().map(|c| c[k]).collect::<Vec<_>>())).collect();
+    }
+    by_inputs!(d, predict_n(model, x))
+}
+
+fn predict_n<const D: usize, const P: usize>(model: &LoliModel, x: &[&[f64]]) -> Vec<f64> {
+    let n = x[0].len();
+    let (lo, hi) = (model.lo(), model.hi());
+    let locals: Vec<(Gauss<D>, [f64; P])> = model
+        .locals()
+        .iter()
+        .map(|m| (Gauss { c: std::array::from_fn(|j| m.centre[j]), h: std::array::from_fn(|j| 0.5 / (m.sigma[j] * m.sigma[j])) }, weights(&m.weights)))
+        .collect();
+    let mut out = vec![0.0; n];
+    out.par_chunks_mut(CHUNK).enumerate().for_each(|(c, o)| {
+        let r = c * CHUNK..c * CHUNK + o.len();
+        let z: [Vec<f64>; D] = std::array::from_fn(|j| x[j][r.clone()].iter().map(|v| (v - lo[j]) / (hi[j] - lo[j])).collect());
+        let zc: [Vec<f64>; D] = std::array::from_fn(|j| z[j].iter().map(|v| v.clamp(0.0, 1.0)).collect());
+        let len = o.len();
+        let (mut s, mut num, mut mu) = (vec![0.0; len], vec![0.0; len], vec![0.0; len]);
+        for (g, w) in &locals {
+            kernels::gaussian::<D>(std::array::from_fn(|j| zc[j].as_slice()), g, &mut mu);
+            for k in 0..len {
+                let mut yi = w[0];
+                for j in 0..D {
+                    yi += w[j + 1] * z[j][k];
+                }
+                s[k] += mu[k];
+                num[k] += mu[k] * yi;
+            }
+        }
+        for k in 0..len {
+            let y = num[k] / s[k];
+            o[k] = if s[k] > 1e-200 && y.is_finite() { y } else { model.eval(&std::array::from_fn::<f64, D, _>(|j| x[j][r.start + k])) };
+        }
+    });
+    out
+}
+
 
 impl<'a> Trainer<'a> {
     fn row(&self, k: usize) -> [f64; MAX_INPUTS] {
@@ -435,6 +466,11 @@ impl ValidLolimotParams {
             by_inputs!(d, apply_n(&tr, &leaves, &mus, [&mus[0], &zeros, &zeros], [&leaves[0].w, &wz, &wz], &mut st));
         }
 
+        // The validation points' sums Σμ and Σμŷ, kept split by split as the training points'
+        // are: each count's validation error costs three Gaussians a point, not a prediction
+        // over every local model (which made a 240-model size scan quadratic in the count).
+        let mut val = validation.map(|v| ValSums::new(v, &lo, &hi, &tr, &leaves[0]));
+
         let make_model = |leaves: &[Leaf]| -> LoliModel {
             let locals = leaves
                 .iter()
@@ -447,12 +483,9 @@ impl ValidLolimotParams {
         };
         let mut history = Vec::new();
         let mut snapshots: Vec<Vec<Leaf>> = Vec::new();
-        let record = |leaves: &[Leaf], mus: &[Vec<f64>], st: &State, history: &mut Vec<HistoryEntry>| {
+        let record = |leaves: &[Leaf], mus: &[Vec<f64>], st: &State, val: Option<&ValSums>, history: &mut Vec<HistoryEntry>| {
             let nrmse_train = (st.sse / n as f64 / var).sqrt();
-            let nrmse_validation = validation.map(|v| {
-                let m = make_model(leaves);
-                nrmse(v.y, &predict(&m, &v.x))
-            });
+            let nrmse_validation = val.map(|v| v.nrmse(|| make_model(leaves)));
             let aicc = (p.termination == Termination::Aicc).then(|| {
                 let pe = tr_effective_parameters(&tr, mus, &st.s, p.ridge);
                 let nf = n as f64;
@@ -460,7 +493,7 @@ impl ValidLolimotParams {
             });
             history.push(HistoryEntry { models: leaves.len(), nrmse_train, nrmse_validation, aicc });
         };
-        record(&leaves, &mus, &st, &mut history);
+        record(&leaves, &mus, &st, val.as_ref(), &mut history);
         snapshots.push(leaves.clone());
         progress(1);
 
@@ -486,7 +519,10 @@ impl ValidLolimotParams {
                 apply_n(&tr, &leaves, &mus, [&mus[worst], &mus[last], &mu_parent], [&leaves[worst].w, &leaves[last].w, &parent.w], &mut st)
             );
             pool.give(mu_parent);
-            record(&leaves, &mus, &st, &mut history);
+            if let Some(v) = val.as_mut() {
+                v.replace(&parent, [&leaves[worst], &leaves[last]]);
+            }
+            record(&leaves, &mus, &st, val.as_ref(), &mut history);
             snapshots.push(leaves.clone());
             progress(leaves.len());
         }
@@ -500,6 +536,69 @@ impl ValidLolimotParams {
             },
         };
         Ok(Fitted { model: make_model(&snapshots[pick]), history, k_sigma: p.k_sigma })
+    }
+}
+
+/// A validation record's per-point sums over the current local models (see `fit_in_pool`).
+struct ValSums<'a> {
+    /// the Gaussians' points: inputs scaled by the training box and clamped to it, as
+    /// `LoliModel::eval` takes them
+    tr: Trainer<'a>,
+    /// the local models' points: scaled, not clamped (they extrapolate linearly)
+    z: Vec<Vec<f64>>,
+    s: Vec<f64>,
+    num: Vec<f64>,
+    mu: Vec<f64>,
+}
+
+impl<'a> ValSums<'a> {
+    fn new(v: &Dataset<'a>, lo: &[f64], hi: &[f64], train: &Trainer, root: &Leaf) -> Self {
+        let d = lo.len();
+        let n = v.y.len();
+        let z: Vec<Vec<f64>> = (0..d).map(|j| v.x[j].iter().map(|x| (x - lo[j]) / (hi[j] - lo[j])).collect()).collect();
+        let zc = z.iter().map(|c| c.iter().map(|x| x.clamp(0.0, 1.0)).collect()).collect();
+        let ranges = (0..n.div_ceil(CHUNK)).map(|c| c * CHUNK..((c + 1) * CHUNK).min(n)).collect();
+        let tr = Trainer { d, n, z: zc, y: v.y, k: train.k, ridge: train.ridge, ranges };
+        let mut out = ValSums { tr, z, s: vec![0.0; n], num: vec![0.0; n], mu: vec![0.0; n] };
+        out.add(root, 1.0);
+        out
+    }
+    /// Adds `sign` times the leaf's validity and weighted output to the sums.
+    fn add(&mut self, leaf: &Leaf, sign: f64) {
+        by_inputs!(self.tr.d, gaussian_n(&self.tr, leaf, &mut self.mu));
+        let d = self.tr.d;
+        let (z, mu, w) = (&self.z, &self.mu, &leaf.w);
+        self.s.par_iter_mut().zip(self.num.par_iter_mut()).enumerate().with_min_len(CHUNK).for_each(|(k, (s, num))| {
+            let mut yi = w[0];
+            for j in 0..d {
+                yi += w[j + 1] * z[j][k];
+            }
+            *s += sign * mu[k];
+            *num += sign * mu[k] * yi;
+        });
+    }
+    fn replace(&mut self, parent: &Leaf, children: [&Leaf; 2]) {
+        self.add(parent, -1.0);
+        for c in children {
+            self.add(c, 1.0);
+        }
+    }
+    /// The NRMSE of the current model; where a point's validities have all underflowed (a
+    /// point far outside every Gaussian), the model itself evaluates it.
+    fn nrmse(&self, model: impl FnOnce() -> LoliModel) -> f64 {
+        let tiny = 1e-200;
+        let mut yhat: Vec<f64> = self.num.iter().zip(&self.s).map(|(n, s)| n / s).collect();
+        let far: Vec<usize> = (0..yhat.len()).filter(|&k| !(self.s[k] > tiny && yhat[k].is_finite())).collect();
+        if !far.is_empty() {
+            let m = model();
+            let lo = m.lo().to_vec();
+            let hi = m.hi().to_vec();
+            for k in far {
+                let x: Vec<f64> = (0..self.tr.d).map(|j| lo[j] + self.z[j][k] * (hi[j] - lo[j])).collect();
+                yhat[k] = m.eval(&x);
+            }
+        }
+        nrmse(self.tr.y, &yhat)
     }
 }
 
@@ -646,6 +745,33 @@ mod tests {
         let chosen = f.history().iter().find(|h| h.models == f.model().n_models()).unwrap();
         let best = f.history().iter().map(|h| h.nrmse_validation.unwrap()).fold(f64::INFINITY, f64::min);
         assert_eq!(chosen.nrmse_validation.unwrap(), best);
+    }
+
+    #[test]
+    fn the_kept_validation_error_equals_a_prediction_at_every_model_count() {
+        // a validation record that reaches outside the training box (the Gaussians see it
+        // clamped, the local models extrapolate)
+        let n = 3000;
+        let x1: Vec<f64> = (0..n).map(|k| (k as f64 * 0.37).sin()).collect();
+        let x2: Vec<f64> = (0..n).map(|k| (k as f64 * 0.11).cos()).collect();
+        let y: Vec<f64> = x1.iter().zip(&x2).map(|(a, b)| (3.0 * a).tanh() * b + 0.3 * a * a).collect();
+        let v1: Vec<f64> = (0..700).map(|k| 1.3 * (k as f64 * 0.53).sin()).collect();
+        let v2: Vec<f64> = (0..700).map(|k| 1.2 * (k as f64 * 0.29).cos()).collect();
+        let vy: Vec<f64> = v1.iter().zip(&v2).map(|(a, b)| (3.0 * a).tanh() * b + 0.3 * a * a).collect();
+        let names = vec!["a".to_string(), "b".to_string()];
+        let ds = Dataset::new(names.clone(), vec![&x1, &x2], &y);
+        let vs = Dataset::new(names, vec![&v1, &v2], &vy);
+        for m in [1, 2, 7, 30] {
+            let f = LolimotParams::new().max_models(m).check().unwrap().fit(&ds, Some(&vs)).unwrap();
+            let direct = nrmse(&vy, &predict(f.model(), &[&v1, &v2]));
+            let kept = f.history().last().unwrap().nrmse_validation.unwrap();
+            assert_relative_eq!(kept, direct, max_relative = 1e-9);
+            // the vectorized prediction is the model's own scalar evaluation
+            for k in (0..700).step_by(13) {
+                let p = predict(f.model(), &[&v1[k..k + 1], &v2[k..k + 1]])[0];
+                assert_relative_eq!(p, f.model().eval(&[v1[k], v2[k]]), max_relative = 1e-12, epsilon = 1e-12);
+            }
+        }
     }
 
     #[test]
