@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Builds the FMU runtime for the platforms beyond the host build, so that `loli pack` puts
 # each into its FMI folder:
-#   linux64  against a glibc 2.17 baseline (RHEL 7+, Ubuntu 14.04+): cargo-zigbuild, with zig
-#            from the `ziglang` Python package
+#   linux64  against a glibc 2.17 baseline (RHEL 7+, Ubuntu 14.04+): cargo-zigbuild and zig,
+#            both from their Python wheels
 #   win64    x86_64-pc-windows-gnu with Debian's mingw-w64
 # Each missing tool is installed from the package registries; where one cannot be, the script
 # says so and goes on with the others (the host build is always there).
@@ -13,11 +13,10 @@ clang_inc=$(ls -d /usr/lib/llvm-*/lib/clang/*/include 2>/dev/null | sort -V | ta
 export PATH="$PWD/.venv/bin:$HOME/.cargo/bin:$PATH"
 
 # linux64, glibc 2.17
-if ! command -v cargo-zigbuild >/dev/null; then
-  cargo install --locked --quiet cargo-zigbuild --version 0.24.1 || echo "build-platforms: cannot install cargo-zigbuild; linux64 stays the host build (glibc of this machine)"
-fi
-if ! .venv/bin/python -c "import ziglang" 2>/dev/null; then
-  .venv/bin/pip install -q --disable-pip-version-check ziglang==0.17.1 || echo "build-platforms: cannot install ziglang"
+# cargo-zigbuild and zig come from their wheels (requirements.txt), prebuilt
+if ! command -v cargo-zigbuild >/dev/null || ! .venv/bin/python -c "import ziglang" 2>/dev/null; then
+  .venv/bin/pip install -q --disable-pip-version-check "$(grep -m1 '^cargo-zigbuild==' requirements.txt)" "$(grep -m1 '^ziglang==' requirements.txt)" ||
+    echo "build-platforms: cannot install cargo-zigbuild and zig; linux64 stays the host build (glibc of this machine)"
 fi
 if command -v cargo-zigbuild >/dev/null && .venv/bin/python -c "import ziglang" 2>/dev/null; then
   # bindgen (fmi-sys) runs clang for the target: it needs clang's own and the C library's headers.

@@ -8,7 +8,7 @@ bash scripts/setup.sh
 
 OUT=${OUT:-out}
 L=target/release/loli
-MR=${MR_DATA:-../shared/data/mr_damper_ranran_50.csv}
+MR=${MR_DATA:-tests/data/mr_damper_ranran_50.csv}   # the measured record the repository carries
 mkdir -p "$OUT/data"
 
 echo "== rig data (physics-based damper rig, 1 kHz)"

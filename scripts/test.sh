@@ -1,8 +1,15 @@
 #!/usr/bin/env bash
-# Every test: set-up (apt packages, Python venv with pinned fmpy, release build), the Rust tests,
-# then the FMUs through fmpy and libcosim.
+# Every test: the test set-up (scripts/setup.sh test: the main job's tools, pytest, the other
+# masters, Wine, Chromium), the Rust tests (unit, C API, loop), then the FMUs through fmpy,
+# libcosim, fmi-sim and Wine, pytest spread over the cores. Prints each phase's seconds.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-bash scripts/setup.sh
-cargo test --release --workspace --quiet 2>&1
-.venv/bin/python -m pytest -q tests/python
+phase() {
+  local name=$1 t0=$SECONDS
+  shift
+  "$@"
+  echo "phase: $name $((SECONDS - t0)) s"
+}
+phase set-up bash scripts/setup.sh test
+phase "cargo test" cargo test --release --workspace --quiet
+phase pytest .venv/bin/python -m pytest -q -n auto --durations=15 tests/python

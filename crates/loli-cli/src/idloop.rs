@@ -767,6 +767,26 @@ where
     Ok(Some((p, v)))
 }
 
+/// The loop as `loli loop` runs it: selection at the window `selection_ms`, then, when the
+/// window was chosen from the data (`prepare` given), the window chosen again for the final
+/// inputs (see [`rewindow_final`]). Returns the outcome and, when another window won, the
+/// records the final model was fitted on.
+#[allow(clippy::type_complexity)]
+pub fn run_with_window<E: From<LoopError>>(
+    data: &Prepared,
+    validate: Option<&Prepared>,
+    opts: &LoopOptions,
+    selection_ms: f64,
+    prepare: Option<impl FnMut(f64) -> Result<(Prepared, Option<Prepared>), E>>,
+) -> Result<(LoopOutcome, Option<(Prepared, Option<Prepared>)>), E> {
+    let mut o = run(data, validate, opts)?;
+    let refit = match prepare {
+        Some(p) => rewindow_final(&mut o, opts, selection_ms, &crate::window::GRID_MS, p)?,
+        None => None,
+    };
+    Ok((o, refit))
+}
+
 fn summary(t: &Trained) -> ModelSummary {
     ModelSummary {
         inputs: t.features.iter().map(|f| f.to_string()).collect(),

@@ -32,8 +32,6 @@ pub enum PackError {
     NoParams,
     #[error("--params: at most {max} parameter files, {n} given")]
     TooManyParams { n: usize, max: usize },
-    #[error("{dir}: no licence list (index.tsv); `bash scripts/licenses.sh` gathers the licences of the crates linked into the FMU")]
-    Licenses { dir: PathBuf },
     #[error(transparent)]
     Params(#[from] ParamsError),
     #[error("zip: {0}")]
@@ -157,7 +155,7 @@ pub const MAX_PARAMS: usize = 99;
 
 /// Writes `<out>/<id>.fmu` for every model; returns their paths. The first parameter file is
 /// the default (`damper` = 1, resources/damper.json).
-pub fn pack(binaries: &[Binary], params: &[PathBuf], licenses: &Path, out: &Path) -> Result<Vec<PathBuf>, PackError> {
+pub fn pack(binaries: &[Binary], params: &[PathBuf], out: &Path) -> Result<Vec<PathBuf>, PackError> {
     if params.is_empty() {
         return Err(PackError::NoParams);
     }
@@ -183,7 +181,7 @@ pub fn pack(binaries: &[Binary], params: &[PathBuf], licenses: &Path, out: &Path
         );
         packed.push(Packed { item, description, resource: packed_params(k as i32 + 1), json, damper, source: p.clone() });
     }
-    let license_files = model_card::license_files(licenses).ok_or_else(|| PackError::Licenses { dir: licenses.into() })?;
+    let license_files = crate::licenses::files();
     let date = crate::report::now_iso8601();
     let png = model_card::force_map_png(&packed[0].damper, out)?;
     std::fs::create_dir_all(out).map_err(|source| ReportError::Write { path: out.into(), source })?;

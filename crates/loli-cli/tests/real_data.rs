@@ -1,4 +1,4 @@
-//! The real MR damper record (../shared/data, read through column mapping and unit options,
+//! The real MR damper record (tests/data, read through column mapping and unit options,
 //! never edited): v reconstruction against the authors' velocity column, and the loop target.
 
 use loli_cli::idloop::{run, LoopOptions, LoopOutcome};
@@ -17,12 +17,12 @@ fn run_loop(p: &Prepared, dir: &Path) -> (LoopOutcome, serde_json::Value) {
     (o, j)
 }
 
-/// The record: `$LOLI_MR_DATA`, or `shared/data/` beside the repository, as CI lays it out.
+/// The record: `$LOLI_MR_DATA`, or the repository's own copy in `tests/data/`.
 /// Missing, the tests fail: a real-record test that passes on no data proves nothing.
 fn record_path() -> PathBuf {
     let p = std::env::var_os("LOLI_MR_DATA")
         .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/mr_damper_ranran_50.csv"));
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../tests/data/mr_damper_ranran_50.csv"));
     assert!(p.exists(), "the measured record is expected at {} (set LOLI_MR_DATA to its path)", p.display());
     p
 }

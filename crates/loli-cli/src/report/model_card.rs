@@ -28,22 +28,6 @@ pub struct Card<'a> {
     pub licenses: &'a [(String, Vec<u8>)],
 }
 
-/// The licence folder gathered at build time (`scripts/licenses.sh`): `index.tsv` (crate,
-/// version, licence expression, files) and the crates' own licence texts. `None` without the
-/// index.
-pub fn license_files(dir: &Path) -> Option<Vec<(String, Vec<u8>)>> {
-    std::fs::metadata(dir.join("index.tsv")).ok()?;
-    let mut files = Vec::new();
-    for e in std::fs::read_dir(dir).ok()?.flatten() {
-        let p = e.path();
-        if p.is_file() {
-            files.push((e.file_name().to_string_lossy().into_owned(), std::fs::read(&p).ok()?));
-        }
-    }
-    files.sort();
-    Some(files)
-}
-
 fn esc(s: &str) -> String {
     s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
 }
