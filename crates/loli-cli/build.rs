@@ -41,7 +41,9 @@ fn linked(meta: &Value, root: &str) -> BTreeSet<String> {
         .as_array()
         .into_iter()
         .flatten()
-        .filter(|p| p["targets"].as_array().into_iter().flatten().any(|t| t["kind"].as_array().into_iter().flatten().any(|k| k == "proc-macro")))
+        .filter(|p| {
+            p["targets"].as_array().into_iter().flatten().any(|t| t["kind"].as_array().into_iter().flatten().any(|k| k == "proc-macro"))
+        })
         .filter_map(|p| p["id"].as_str())
         .collect();
     let mut seen = BTreeSet::new();

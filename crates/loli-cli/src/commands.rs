@@ -694,9 +694,8 @@ pub fn train(a: TrainArgs) -> Result<()> {
 pub fn pack(a: PackArgs) -> Result<()> {
     let lib = match a.lib {
         Some(l) => l,
-        None => packing::default_library().with_context(|| {
-            format!("cannot find {} next to loli; build with `cargo build --release` or give --lib", packing::LIBRARY)
-        })?,
+        None => packing::default_library()
+            .with_context(|| format!("cannot find {} next to loli; build with `cargo build --release` or give --lib", packing::LIBRARY))?,
     };
     let bins = packing::binaries(&lib, a.platforms.as_deref())?;
     for p in packing::pack(&bins, &a.params, &a.out)? {

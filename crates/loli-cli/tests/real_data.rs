@@ -60,7 +60,7 @@ fn the_loop_finds_the_coil_voltage_through_a_lag_then_the_fluid_yield() {
     assert_eq!(first.base, Base::External("Y".into()));
     assert!(matches!(first.transform, Transform::Lowpass(t) if (0.001..0.03).contains(&t)));
     assert!(rep.baseline.nrmse_validation > 0.35, "{}", rep.baseline.nrmse_validation);
-    // 0.107 measured at the selection window: more than a fixed 21-model F(v, a, Y) reaches.
+    // at the selection window: more than a fixed 21-model F(v, a, Y) reaches
     assert!(rep.final_model.nrmse_validation <= 0.115, "final validation NRMSE {}", rep.final_model.nrmse_validation);
     let at_selection = rep.final_model.nrmse_validation;
     // The yield of MR fluid: a velocity-sign term, by a time or a travel lag.
@@ -72,7 +72,7 @@ fn the_loop_finds_the_coil_voltage_through_a_lag_then_the_fluid_yield() {
     let v = cands.iter().find(|c| c["signal"] == "V").unwrap();
     assert!(v["excluded"].as_str().unwrap_or("").contains("echoes"), "{v}");
     // The window chosen again for the final inputs, as `loli loop` does: by CV on the training
-    // part only, and the test part (never seen) reaches the goal (0.093 measured).
+    // part only, and the test part (never seen) reaches the goal of 0.10.
     let opts = LoopOptions::default();
     let refit = loli_cli::idloop::rewindow_final(
         &mut rep,

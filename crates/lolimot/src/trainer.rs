@@ -212,7 +212,12 @@ fn predict_n<const D: usize, const P: usize>(model: &LoliModel, x: &[&[f64]]) ->
     let locals: Vec<(Gauss<D>, [f64; P])> = model
         .locals()
         .iter()
-        .map(|m| (Gauss { c: std::array::from_fn(|j| m.centre[j]), h: std::array::from_fn(|j| 0.5 / (m.sigma[j] * m.sigma[j])) }, weights(&m.weights)))
+        .map(|m| {
+            (
+                Gauss { c: std::array::from_fn(|j| m.centre[j]), h: std::array::from_fn(|j| 0.5 / (m.sigma[j] * m.sigma[j])) },
+                weights(&m.weights),
+            )
+        })
         .collect();
     let mut out = vec![0.0; n];
     out.par_chunks_mut(CHUNK).enumerate().for_each(|(c, o)| {
@@ -239,7 +244,6 @@ fn predict_n<const D: usize, const P: usize>(model: &LoliModel, x: &[&[f64]]) ->
     });
     out
 }
-
 
 impl<'a> Trainer<'a> {
     fn row(&self, k: usize) -> [f64; MAX_INPUTS] {
