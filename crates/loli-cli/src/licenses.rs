@@ -26,7 +26,12 @@ mod tests {
         let index = String::from_utf8(files.iter().find(|(n, _)| n == "index.tsv").unwrap().1.clone()).unwrap();
         let rows: Vec<Vec<&str>> = index.lines().skip(1).map(|l| l.split('\t').collect()).collect();
         let row = |c: &str| rows.iter().find(|r| r[0] == c).unwrap_or_else(|| panic!("{c} missing from\n{index}"));
+        // every runtime crate is listed with its licence expression; those whose package
+        // carries its licence files travel with them (fmi-sys's package has none)
         for c in ["nalgebra", "serde_json", "fmi-sys", "thiserror", "rust-std"] {
+            assert!(row(c)[2].contains("MIT") || row(c)[2].contains("Apache"), "{c}: {:?}", row(c));
+        }
+        for c in ["nalgebra", "serde_json", "thiserror", "rust-std"] {
             assert!(!row(c)[3].is_empty(), "{c} has no licence text");
         }
         // only what the FMU binary links: not the command line's crates, nor build tools

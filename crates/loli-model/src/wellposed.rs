@@ -57,17 +57,18 @@ struct Node {
 }
 
 /// Centres, widths and weights in flat arrays, and a k-d tree over the centres.
-struct Index<'a> {
+#[derive(Debug)]
+struct Index {
     d: usize,
-    m: &'a LoliModel,
+    m: LoliModel,
     perm: Vec<usize>,
     nodes: Vec<Node>,
 }
 
-impl<'a> Index<'a> {
-    fn new(m: &'a LoliModel) -> Self {
+impl Index {
+    fn new(m: &LoliModel) -> Self {
         let d = m.n_inputs();
-        let mut ix = Index { d, m, perm: (0..m.n_models()).collect(), nodes: Vec::new() };
+        let mut ix = Index { d, m: m.clone(), perm: (0..m.n_models()).collect(), nodes: Vec::new() };
         ix.build(0, m.n_models());
         ix
     }
@@ -189,8 +190,9 @@ fn mul(a: (f64, f64), b: (f64, f64)) -> (f64, f64) {
     (p.iter().cloned().fold(f64::INFINITY, f64::min), p.iter().cloned().fold(f64::NEG_INFINITY, f64::max))
 }
 
-struct Problem<'a> {
-    ix: Index<'a>,
+#[derive(Debug)]
+struct Problem {
+    ix: Index,
     a: usize,
     kappa: f64,
     /// lower bound of t over every pair and the whole box (for the lumped negligible models)
@@ -222,17 +224,25 @@ impl Ord for Cell {
     }
 }
 
-impl Problem<'_> {
-    /// (lower bound over the box, margin at its centre).
-    fn bound(&self, zl: &[f64], zh: &[f64]) -> (f64, f64) {
+impl Problem {
+    /// (lower bound over the box, margin at its centre, work: the pairs weighed).
+    fn bound(&self, zl: &[f64], zh: &[f64]) -> (f64, f64, f64) {
         let locals = self.ix.m.locals();
         let a = self.a;
         let e_star = self.ix.best_floor(zl, zh);
-        let (act, rest) = self.ix.active(zl, zh, e_star);
+        let (mut act, mut rest) = self.ix.active(zl, zh, e_star);
         let zc: Vec<f64> = zl.iter().zip(zh).map(|(l, h)| 0.5 * (l + h)).collect();
         let centre = self.point_margin(&zc, &act);
         if act.len() > MAX_ACTIVE {
-            return (f64::NEG_INFINITY, centre);
+            // Beyond MAX_ACTIVE the models that can weigh least are lumped with the negligible
+            // rest (their validity at its upper bound, their pairs at the global floor of t): a
+            // bound that stays sound, and tightens as the box shrinks, where in many inputs
+            // wide local models all overlap and no box would ever hold few enough of them.
+            act.sort_by(|x, y| y.2.total_cmp(&x.2));
+            for &(_, _, hi) in &act[MAX_ACTIVE..] {
+                rest += hi.exp();
+            }
+            act.truncate(MAX_ACTIVE);
         }
         // Validities relative to the largest possible one, so none overflows (a lower one that
         // underflows to 0 only makes the bound more cautious).
@@ -289,7 +299,7 @@ impl Problem<'_> {
         }
         // A NaN anywhere proves nothing.
         let bound = if base.is_nan() { f64::NEG_INFINITY } else { base.min(centre) };
-        (bound, centre)
+        (bound, centre, items.len() as f64)
     }
 
     /// The margin at z from the models `act` that matter around it (the others weigh below
@@ -328,63 +338,209 @@ impl Problem<'_> {
 /// Proves (or refutes) `1 + mu·∂F/∂x_a ≥ threshold` over the whole training box of `m`.
 /// `budget` caps the boxes examined; an unproven result is not a proof.
 pub fn certify(m: &LoliModel, a: usize, mu: f64, threshold: f64, budget: usize) -> Certificate {
+    certify_within(m, a, mu, threshold, Budget { boxes: budget, work: f64::INFINITY })
+}
+
+/// What one proof may spend: boxes examined, and work (the pairs of local models weighed, a
+/// box costing the square of the models that matter on it).
+#[derive(Debug, Clone, Copy)]
+pub struct Budget {
+    pub boxes: usize,
+    pub work: f64,
+}
+
+/// [`certify`] with a budget of boxes and work.
+pub fn certify_within(m: &LoliModel, a: usize, mu: f64, threshold: f64, budget: Budget) -> Certificate {
+    let p = Problem::new(m, a, mu);
     let d = m.n_inputs();
-    let kappa = mu / (m.hi()[a] - m.lo()[a]);
-    let locals = m.locals();
-    let gmax = locals.iter().map(|l| 1.0 / l.sigma[a].powi(2)).fold(0.0, f64::max);
-    let ymax = locals
-        .iter()
-        .map(|l| {
-            let up: f64 = l.weights[1..].iter().map(|w| w.max(0.0)).sum();
-            let dn: f64 = l.weights[1..].iter().map(|w| w.min(0.0)).sum();
-            (l.weights[0] + up).abs().max((l.weights[0] + dn).abs())
-        })
-        .fold(0.0, f64::max);
-    let wmin = locals.iter().map(|l| l.weights[a + 1]).fold(f64::INFINITY, f64::min);
-    let t_floor = 1.0 + kappa * wmin - 2.0 * kappa * gmax * ymax;
-    let p = Problem { ix: Index::new(m), a, kappa, t_floor };
-    let to_phys = |z: &[f64]| -> Vec<f64> { (0..d).map(|j| m.lo()[j] + (m.hi()[j] - m.lo()[j]) * z[j]).collect() };
-    let mut heap = BinaryHeap::new();
-    let (zl, zh) = (vec![0.0; d], vec![1.0; d]);
-    let (b, c) = p.bound(&zl, &zh);
-    let mut worst = (c, vec![0.5; d]);
-    // The corners too: extreme accelerations are where a negative ∂F/∂a is largest.
-    for k in 0..(1usize << d.min(8)) {
-        let z: Vec<f64> = (0..d).map(|j| ((k >> j) & 1) as f64).collect();
-        let v = p.margin_at(&z);
-        if v < worst.0 {
-            worst = (v, z);
+    let mut c = p.branch_and_bound(vec![0.0; d], vec![1.0; d], threshold, budget, true);
+    c.worst_point = p.to_phys(&c.worst_point);
+    c
+}
+
+impl Problem {
+    fn new(m: &LoliModel, a: usize, mu: f64) -> Self {
+        let kappa = mu / (m.hi()[a] - m.lo()[a]);
+        let locals = m.locals();
+        let gmax = locals.iter().map(|l| 1.0 / l.sigma[a].powi(2)).fold(0.0, f64::max);
+        let ymax = locals
+            .iter()
+            .map(|l| {
+                let up: f64 = l.weights[1..].iter().map(|w| w.max(0.0)).sum();
+                let dn: f64 = l.weights[1..].iter().map(|w| w.min(0.0)).sum();
+                (l.weights[0] + up).abs().max((l.weights[0] + dn).abs())
+            })
+            .fold(0.0, f64::max);
+        let wmin = locals.iter().map(|l| l.weights[a + 1]).fold(f64::INFINITY, f64::min);
+        let t_floor = 1.0 + kappa * wmin - 2.0 * kappa * gmax * ymax;
+        Problem { ix: Index::new(m), a, kappa, t_floor }
+    }
+
+    fn to_phys(&self, z: &[f64]) -> Vec<f64> {
+        let m = &self.ix.m;
+        (0..self.ix.d).map(|j| m.lo()[j] + (m.hi()[j] - m.lo()[j]) * z[j]).collect()
+    }
+
+    /// Branch and bound over the box [zl, zh] (scaled coordinates; a degenerate side is a fixed
+    /// input). `worst_point` comes back scaled. With `corners`, the box's corners are
+    /// evaluated first (extreme accelerations are where a negative ∂F/∂a is largest).
+    fn branch_and_bound(&self, zl: Vec<f64>, zh: Vec<f64>, threshold: f64, budget: Budget, corners: bool) -> Certificate {
+        let d = self.ix.d;
+        let mut heap = BinaryHeap::new();
+        let (b, c, mut work) = self.bound(&zl, &zh);
+        let mut worst = (c, zl.iter().zip(&zh).map(|(l, h)| 0.5 * (l + h)).collect::<Vec<f64>>());
+        if corners {
+            // the corners of the sides that are not a fixed input
+            let free: Vec<usize> = (0..d).filter(|&j| zh[j] > zl[j]).take(8).collect();
+            for k in 0..(1usize << free.len()) {
+                let mut z = zl.clone();
+                for (bit, &j) in free.iter().enumerate() {
+                    if (k >> bit) & 1 == 1 {
+                        z[j] = zh[j];
+                    }
+                }
+                let v = self.margin_at(&z);
+                if v < worst.0 {
+                    worst = (v, z);
+                }
+            }
+        }
+        heap.push(Cell { zl, zh, bound: b });
+        let mut boxes = 1;
+        let bound = loop {
+            let Some(cell) = heap.pop() else { break worst.0 };
+            // Refine until the bound is within a tenth of the way from the worst value found down
+            // to the threshold (or 1e-3): tight enough to report, without chasing the last digit.
+            let tol = (1e-3 * (1.0 + worst.0.abs())).max(0.1 * (worst.0 - threshold));
+            if worst.0 < threshold || cell.bound >= worst.0 - tol || boxes >= budget.boxes || work >= budget.work {
+                break cell.bound;
+            }
+            let j = (0..d).max_by(|&x, &y| (cell.zh[x] - cell.zl[x]).total_cmp(&(cell.zh[y] - cell.zl[y]))).unwrap_or(0);
+            let mid = 0.5 * (cell.zl[j] + cell.zh[j]);
+            for half in 0..2 {
+                let (mut zl, mut zh) = (cell.zl.clone(), cell.zh.clone());
+                if half == 0 {
+                    zh[j] = mid;
+                } else {
+                    zl[j] = mid;
+                }
+                let (b, c, w) = self.bound(&zl, &zh);
+                boxes += 1;
+                work += w;
+                if c < worst.0 {
+                    worst = (c, zl.iter().zip(&zh).map(|(l, h)| 0.5 * (l + h)).collect());
+                }
+                heap.push(Cell { zl, zh, bound: b.max(cell.bound) });
+            }
+        };
+        let bound = bound.min(worst.0);
+        Certificate { bound, worst: worst.0, worst_point: worst.1, boxes, proven: bound > threshold }
+    }
+}
+
+/// The guarantee at every solve, for models whose whole box is beyond the proof's budget: the
+/// other inputs are known when the implicit acceleration is solved, so the margin need only be
+/// proven along the acceleration's whole range at those inputs. Proofs are kept per cell of a
+/// dyadic grid over the other inputs (the cell × the whole a-range, proven once, serves every
+/// later solve inside it); where no cell up to the finest level can be proven, the margin is
+/// proven on the exact line through the current inputs, which is the statement needed.
+#[derive(Debug)]
+pub struct SolveCertifier {
+    p: Problem,
+    threshold: f64,
+    /// proven (level, cell) keys
+    proven: std::collections::HashSet<(u8, Vec<u32>)>,
+    /// cells whose proof ran out of budget or met a point below the threshold
+    failed: std::collections::HashSet<(u8, Vec<u32>)>,
+    /// proofs run: cells proven, cells failed, exact lines proven
+    pub stats: SolveStats,
+}
+
+/// What the per-solve certificate did.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct SolveStats {
+    pub checks: u64,
+    pub cells_proven: u64,
+    pub cells_failed: u64,
+    pub lines_proven: u64,
+    /// checks whose other inputs were outside the training box (the root's own ∂R/∂l̈ > 0
+    /// check guards those)
+    pub outside: u64,
+    /// the smallest certified bound of the proofs that passed
+    pub min_bound: f64,
+}
+
+/// Finest level of the cell grid (cells 2⁻⁸ of the box wide per input).
+const MAX_LEVEL: u8 = 8;
+/// Work a cell's proof may spend before the next finer level is tried.
+const CELL_WORK: f64 = 2e5;
+/// Work the exact line's proof may spend.
+const LINE_WORK: f64 = 2e6;
+
+impl SolveCertifier {
+    pub fn new(m: &LoliModel, a: usize, mu: f64, threshold: f64) -> Self {
+        SolveCertifier {
+            p: Problem::new(m, a, mu),
+            threshold,
+            proven: Default::default(),
+            failed: Default::default(),
+            stats: SolveStats { min_bound: f64::INFINITY, ..Default::default() },
         }
     }
-    heap.push(Cell { zl, zh, bound: b });
-    let mut boxes = 1;
-    let bound = loop {
-        let Some(cell) = heap.pop() else { break worst.0 };
-        // Refine until the bound is within a tenth of the way from the worst value found down to
-        // the threshold (or 1e-3): tight enough to report, without chasing the last digit.
-        let tol = (1e-3 * (1.0 + worst.0.abs())).max(0.1 * (worst.0 - threshold));
-        if worst.0 < threshold || cell.bound >= worst.0 - tol || boxes >= budget {
-            break cell.bound;
+
+    /// Proves `1 + μ·∂F/∂a ≥ threshold` for every acceleration of the box, the other model
+    /// inputs at `x` (physical units; x's own acceleration is ignored). Err: the exact line's
+    /// certificate, with a point below the threshold (physical units) or an unproven bound.
+    pub fn check(&mut self, x: &[f64]) -> Result<(), Certificate> {
+        let (d, a) = (self.p.ix.d, self.p.a);
+        let m = &self.p.ix.m;
+        self.stats.checks += 1;
+        let z: Vec<f64> = (0..d).map(|j| (x[j] - m.lo()[j]) / (m.hi()[j] - m.lo()[j])).collect();
+        if (0..d).any(|j| j != a && !(0.0..=1.0).contains(&z[j])) {
+            self.stats.outside += 1;
+            return Ok(());
         }
-        let j = (0..d).max_by(|&x, &y| (cell.zh[x] - cell.zl[x]).total_cmp(&(cell.zh[y] - cell.zl[y]))).unwrap_or(0);
-        let mid = 0.5 * (cell.zl[j] + cell.zh[j]);
-        for half in 0..2 {
-            let (mut zl, mut zh) = (cell.zl.clone(), cell.zh.clone());
-            if half == 0 {
-                zh[j] = mid;
-            } else {
-                zl[j] = mid;
-            }
-            let (b, c) = p.bound(&zl, &zh);
-            boxes += 1;
-            if c < worst.0 {
-                worst = (c, zl.iter().zip(&zh).map(|(l, h)| 0.5 * (l + h)).collect());
-            }
-            heap.push(Cell { zl, zh, bound: b.max(cell.bound) });
+        let key = |level: u8| -> (u8, Vec<u32>) {
+            let n = 1u32 << level;
+            (level, (0..d).filter(|&j| j != a).map(|j| ((z[j] * n as f64) as u32).min(n - 1)).collect())
+        };
+        if (1..=MAX_LEVEL).any(|l| self.proven.contains(&key(l))) {
+            return Ok(());
         }
-    };
-    let bound = bound.min(worst.0);
-    Certificate { bound, worst: worst.0, worst_point: to_phys(&worst.1), boxes, proven: bound > threshold }
+        for level in 1..=MAX_LEVEL {
+            let k = key(level);
+            if self.failed.contains(&k) {
+                continue;
+            }
+            let w = 1.0 / (1u32 << level) as f64;
+            let (mut zl, mut zh) = (vec![0.0; d], vec![1.0; d]);
+            for (i, j) in (0..d).filter(|&j| j != a).enumerate() {
+                zl[j] = k.1[i] as f64 * w;
+                zh[j] = zl[j] + w;
+            }
+            let c = self.p.branch_and_bound(zl, zh, self.threshold, Budget { boxes: usize::MAX, work: CELL_WORK }, false);
+            if c.proven {
+                self.stats.cells_proven += 1;
+                self.stats.min_bound = self.stats.min_bound.min(c.bound);
+                self.proven.insert(k);
+                return Ok(());
+            }
+            self.stats.cells_failed += 1;
+            self.failed.insert(k);
+        }
+        let (mut zl, mut zh) = (z.clone(), z.clone());
+        zl[a] = 0.0;
+        zh[a] = 1.0;
+        let mut c = self.p.branch_and_bound(zl, zh, self.threshold, Budget { boxes: usize::MAX, work: LINE_WORK }, true);
+        c.worst_point = self.p.to_phys(&c.worst_point);
+        if c.proven {
+            self.stats.lines_proven += 1;
+            self.stats.min_bound = self.stats.min_bound.min(c.bound);
+            Ok(())
+        } else {
+            Err(c)
+        }
+    }
 }
 
 #[cfg(test)]
@@ -444,6 +600,77 @@ mod tests {
         let mut g = [0.0; 2];
         m.eval_grad(&c.worst_point, &mut g);
         assert!((1.0 + mu * g[1] - c.worst).abs() < 1e-9 * (1.0 + c.worst.abs()));
+    }
+
+    /// A hundred local models that all overlap (wide Gaussians on a 10 × 10 grid): more than
+    /// MAX_ACTIVE matter on every box, so the proof must lump the least of them and stay sound.
+    fn crowded() -> LoliModel {
+        let mut locals = Vec::new();
+        for i in 0..10 {
+            for k in 0..10 {
+                let (cv, ca) = ((i as f64 + 0.5) / 10.0, (k as f64 + 0.5) / 10.0);
+                let wobble = ((i * 7 + k * 3) % 5) as f64 - 2.0;
+                locals.push(LocalModel {
+                    centre: vec![cv, ca],
+                    sigma: vec![0.1, 0.1],
+                    weights: vec![100.0 * wobble, 800.0 + 50.0 * wobble, -4.0 + 0.5 * wobble],
+                });
+            }
+        }
+        LoliModel::new(vec![-1.0, -50.0], vec![1.0, 50.0], locals).unwrap()
+    }
+
+    #[test]
+    fn a_crowded_model_is_bounded_soundly_and_proven() {
+        let m = crowded();
+        let mu = 1.0 / 40.0 + 1.0 / 300.0;
+        let c = certify(&m, 1, mu, 0.02, 200_000);
+        let sampled = grid_min(&m, 1, mu, 400);
+        assert!(c.bound <= sampled + 1e-12, "bound {} above the sampled minimum {sampled}", c.bound);
+        assert!(c.proven, "{c:?} (sampled minimum {sampled})");
+    }
+
+    /// The margin along the acceleration at a fixed velocity, sampled finely.
+    fn line_min(m: &LoliModel, mu: f64, v: f64, n: usize) -> f64 {
+        let mut g = [0.0; 2];
+        (0..=n)
+            .map(|k| {
+                m.eval_grad(&[v, m.lo()[1] + (m.hi()[1] - m.lo()[1]) * k as f64 / n as f64], &mut g);
+                1.0 + mu * g[1]
+            })
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    #[test]
+    fn the_per_solve_certificate_passes_only_lines_that_hold_and_names_a_point_on_the_others() {
+        let mu = 1.0 / 40.0 + 1.0 / 300.0;
+        for m in [model(0.002, -4.0), model(0.2, -4.0), crowded()] {
+            let mut sc = SolveCertifier::new(&m, 1, mu, 0.02);
+            let (mut ok, mut refused) = (0, 0);
+            for k in 0..=40 {
+                let v = m.lo()[0] + (m.hi()[0] - m.lo()[0]) * k as f64 / 40.0;
+                let sampled = line_min(&m, mu, v, 20_000);
+                match sc.check(&[v, 0.0]) {
+                    Ok(()) => {
+                        ok += 1;
+                        assert!(sampled >= 0.02, "v = {v}: passed, but the sampled margin falls to {sampled}");
+                    }
+                    Err(c) => {
+                        refused += 1;
+                        // a refusal names a point on this very line whose margin is below the threshold
+                        assert!(!c.proven && c.worst < 0.02, "{c:?}");
+                        assert!((c.worst_point[0] - v).abs() < 1e-12, "{c:?}");
+                        let mut g = [0.0; 2];
+                        m.eval_grad(&c.worst_point, &mut g);
+                        assert!((1.0 + mu * g[1] - c.worst).abs() < 1e-9 * (1.0 + c.worst.abs()));
+                    }
+                }
+            }
+            assert_eq!(sc.stats.checks, 41);
+            assert!(ok > 0, "{:?}", sc.stats);
+            // the narrow model spoils the lines near its centre, the smooth ones none
+            assert_eq!(refused > 0, m.locals()[1].sigma[1] < 0.01, "{:?}", sc.stats);
+        }
     }
 
     #[test]
