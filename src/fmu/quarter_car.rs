@@ -3,7 +3,7 @@
 
 use super::{finite, DamperSource, FmuError, FmuModel};
 use crate::registry::quarter_car::{integer, real, string};
-use loli_model::quarter_car::{Integrator, QcOutputs, QcParams, QcState, QuarterCar, RoadKind, EDAMP, WROAD};
+use loli_model::quarter_car::{Guarantee, Integrator, QcOutputs, QcParams, QcState, QuarterCar, RoadKind, EDAMP, WROAD};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -293,12 +293,16 @@ impl FmuModel for QuarterCarFmu {
 
     fn exit_initialization(&mut self) -> Result<Vec<String>, FmuError> {
         let qc = self.build()?;
-        let proof = match qc.certificate() {
-            Some(c) => format!(
+        let proof = match (qc.guarantee(), qc.certificate()) {
+            (Guarantee::Box, Some(c)) => format!(
                 "well-posedness proven over the model's box: 1 + mu*dF/da >= {:.4} (certified lower bound, {} boxes; smallest value found {:.4})",
                 c.bound, c.boxes, c.worst
             ),
-            None => "the damper does not depend on the acceleration: the equation is explicit".into(),
+            (Guarantee::PerSolve(_), Some(c)) => format!(
+                "well-posedness proven at every solve along the acceleration: the damper has derived or memory inputs, whose product box holds input combinations no trajectory reaches (there 1 + mu*dF/da falls to {:.4}), so each solve proves 1 + mu*dF/da > 0 over the acceleration's whole range at its own inputs (a unique root; proofs kept per cell of the other inputs), and a solve where it cannot be is refused",
+                c.worst
+            ),
+            _ => "the damper does not depend on the acceleration: the equation is explicit".into(),
         };
         let note = format!("{}; {proof} for m1 = {} kg, m2 = {} kg", self.src.describe(), qc.p.m1, qc.p.m2);
         if self.me {

@@ -1,5 +1,6 @@
 """The identification loop's improved damper runs in both FMUs: a control-input effect becomes
 an FMU input, a length effect is computed by the quarter car."""
+import re
 import json
 import subprocess
 
@@ -57,12 +58,17 @@ def test_control_effect_is_an_input_of_the_damper_fmu(fmus, semiactive_params):
 def test_quarter_car_runs_the_improved_damper_with_its_control_input(fmus, semiactive_params):
     # At full control the rig damper is 2.25x harder, and its identified dF/da is strongly
     # negative (the Maxwell lag c²/k_s grows with c²): with a light enough wheel 1 + mu*dF/da < 0
-    # and the quarter car rightly refuses. A 120 kg (truck) wheel keeps it well-posed.
+    # and the quarter car rightly refuses at full control. A 120 kg (truck) wheel keeps it well-posed. With memory
+    # inputs the guarantee is proven at every solve (their product box holds input combinations
+    # no trajectory reaches): the refusal comes at the first solve that cannot be proven unique,
+    # with its point, or at initialization when the whole box is refuted.
     log = LogCapture()
     with pytest.raises(FMICallException) as e:
-        simulate_logged(fmus["quarter_car"], log, stop_time=0.1, start_values={"parameterFile": semiactive_params, "m1": 10.0})
-    assert e.value.function == "fmi2ExitInitializationMode" and e.value.status == 3
-    assert "ill-posed for m1 = 10 kg" in log.text(), log.text()
+        simulate_logged(fmus["quarter_car"], log, stop_time=0.5, start_values={"parameterFile": semiactive_params, "m1": 10.0, "u": 2.0})
+    assert e.value.status == 3
+    assert "every solve" in log.text() or e.value.function == "fmi2ExitInitializationMode", log.text()
+    text = log.text()
+    assert "m1 = 10 kg" in text and re.search(r"ill-posed for m1|cannot be proven unique for m1|lost its unique root", text), text
     out = {}
     for level in [0.0, 2.0]:
         t = np.linspace(0, 3, 31)

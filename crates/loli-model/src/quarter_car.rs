@@ -13,9 +13,10 @@ use crate::features::{Base, FeatureState, Raw, Transform};
 use crate::model::MAX_INPUTS;
 use crate::newton::{self, Convergence, NewtonError};
 use crate::params::Damper;
-use crate::wellposed::{self, Certificate};
+use crate::wellposed::{self, Budget, Certificate, SolveCertifier};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
+use std::sync::{Arc, Mutex};
 use thiserror::Error;
 
 #[derive(Debug, Error, Clone, PartialEq)]
@@ -26,7 +27,9 @@ pub enum QcError {
     IllPosed { m1: f64, m2: f64, margin: f64, at: String, min: f64 },
     #[error("the implicit acceleration equation cannot be proven well-posed for m1 = {m1} kg, m2 = {m2} kg: the certified lower bound of 1 + μ·∂F/∂a over the model's box is {bound:.4} after {boxes} boxes (it must be > {min}; the smallest margin found is {worst:.4} at {at})")]
     Unproven { m1: f64, m2: f64, bound: f64, worst: f64, at: String, boxes: usize, min: f64 },
-    #[error("at t = {t} s the acceleration equation has lost its unique root: ∂R/∂l̈ = 1 + μ·∂F/∂a = {margin:.4} ≤ 0 at the solution (the damper inputs left the certified box)")]
+    #[error("at t = {t} s the implicit acceleration cannot be proven unique for m1 = {m1} kg, m2 = {m2} kg at the damper's inputs: the certified lower bound of 1 + μ·∂F/∂a over the acceleration's range is {bound:.4} (the smallest value found {margin:.4} at {at})")]
+    NotProvenHere { t: f64, m1: f64, m2: f64, bound: f64, margin: f64, at: String },
+    #[error("at t = {t} s the acceleration equation has lost its unique root: ∂R/∂l̈ = 1 + μ·∂F/∂a = {margin:.4} ≤ 0 at the solution")]
     NotUnique { t: f64, margin: f64 },
     #[error("at t = {t} s (l = {l:e} m, l̇ = {l_dot:e} m/s, z1 − z0 = {tyre:e} m): {source}")]
     Newton { t: f64, l: f64, l_dot: f64, tyre: f64, source: NewtonError },
@@ -323,6 +326,9 @@ pub struct QuarterCar {
     fsal_ok: bool,
     f_d0: f64,
     certificate: Option<Certificate>,
+    /// the guarantee at every solve, when the box proof does not hold (see [`Guarantee`]);
+    /// its cache of proven cells is shared by clones (it depends on the model and masses only)
+    per_solve: Option<SharedCertifier>,
     pub conv: Convergence,
     pub state: QcState,
 }
@@ -362,6 +368,27 @@ pub enum Integrator {
 pub const MIN_MARGIN: f64 = 0.02;
 /// Boxes the branch and bound of the well-posedness proof may examine.
 pub const CERTIFY_BUDGET: usize = 200_000;
+/// Work (pairs of local models weighed) the box proof of a model with memory inputs may spend
+/// at initialization before the guarantee moves to every solve (about 0.2 s).
+pub const MEMORY_BOX_WORK: f64 = 5e6;
+
+/// The per-solve certificate's cache, shared by clones of one quarter car.
+type SharedCertifier = Arc<Mutex<SolveCertifier>>;
+
+/// The well-posedness guarantee that holds.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Guarantee {
+    /// F does not depend on l̈: nothing to solve
+    Explicit,
+    /// 1 + μ·∂F/∂a > MIN_MARGIN proven over the model's whole box at initialization
+    Box,
+    /// the model has memory inputs (lags, delays, Dahl or heat states): the product box of its
+    /// inputs holds combinations no trajectory reaches (v now against v 20 ms ago), where the
+    /// margin may fall; so at every solve the margin is proven over the whole acceleration
+    /// range at the inputs the solve has (cached per cell of the other inputs), and a solve
+    /// where it cannot be is refused with its point
+    PerSolve(wellposed::SolveStats),
+}
 
 impl QuarterCar {
     pub fn new(p: QcParams, damper: Damper) -> Result<Self, QcError> {
@@ -416,6 +443,7 @@ impl QuarterCar {
             fsal_ok,
             f_d0: 0.0,
             certificate: None,
+            per_solve: None,
             conv: Convergence::default(),
             state: QcState {
                 t: 0.0,
@@ -436,7 +464,7 @@ impl QuarterCar {
                 fsal: None,
             },
         };
-        qc.certificate = qc.check_well_posed()?;
+        (qc.certificate, qc.per_solve) = qc.check_well_posed()?;
         qc.f_d0 = qc.damper_force(0.0, 0.0, 0.0, 0.0, 0.0, &qc.state).f;
         if qc.p.integrator == Integrator::FixedRk4 {
             // The steepest damping met at rest and in the proof's worst point: a first estimate
@@ -459,40 +487,71 @@ impl QuarterCar {
         self.f_d0
     }
 
-    /// The certified well-posedness bound (None when the damper does not depend on l̈).
+    /// The certified well-posedness bound over the model's whole box (None when the damper does
+    /// not depend on l̈); under [`Guarantee::PerSolve`] the box attempt that did not hold.
     pub fn certificate(&self) -> Option<&Certificate> {
         self.certificate.as_ref()
     }
 
-    /// Proves 1 + μ·∂F/∂a > MIN_MARGIN over the damper model's whole box, or refuses.
-    fn check_well_posed(&self) -> Result<Option<Certificate>, QcError> {
-        let Some(ia) = self.a_index else { return Ok(None) };
+    /// Which well-posedness guarantee holds for this damper and these masses.
+    pub fn guarantee(&self) -> Guarantee {
+        match (&self.certificate, &self.per_solve) {
+            (None, _) => Guarantee::Explicit,
+            (Some(_), None) => Guarantee::Box,
+            (Some(_), Some(pc)) => Guarantee::PerSolve(pc.lock().map(|g| g.stats).unwrap_or_default()),
+        }
+    }
+
+    /// Proves 1 + μ·∂F/∂a > MIN_MARGIN over the damper model's whole box, or refuses; for a
+    /// model with memory inputs whose box is beyond the proof, the guarantee moves to every
+    /// solve (see [`Guarantee`]).
+    fn check_well_posed(&self) -> Result<(Option<Certificate>, Option<SharedCertifier>), QcError> {
+        let Some(ia) = self.a_index else { return Ok((None, None)) };
         let m = &self.damper.model;
-        let c = wellposed::certify(m, ia, self.mu(), MIN_MARGIN, CERTIFY_BUDGET);
-        let at = self
+        let memory = self
             .damper
             .features
             .iter()
-            .zip(&c.worst_point)
-            .map(|(f, x)| format!("{f} = {x:.4e} {}", f.unit()))
-            .collect::<Vec<_>>()
-            .join(", ");
+            .any(|f| f.transform != Transform::Raw || !matches!(f.base, Base::V | Base::A | Base::L | Base::External(_)));
+        let budget = if memory {
+            Budget { boxes: CERTIFY_BUDGET, work: MEMORY_BOX_WORK }
+        } else {
+            Budget { boxes: CERTIFY_BUDGET, work: f64::INFINITY }
+        };
+        let c = wellposed::certify_within(m, ia, self.mu(), MIN_MARGIN, budget);
+        if c.proven {
+            return Ok((Some(c), None));
+        }
+        if memory {
+            // at a solve's own inputs uniqueness itself is proven: 1 + μ·∂F/∂a > 0 over the
+            // whole acceleration range
+            return Ok((Some(c), Some(Arc::new(Mutex::new(SolveCertifier::new(m, ia, self.mu(), 0.0))))));
+        }
+        let at = self.describe_point(&c.worst_point);
         let (m1, m2) = (self.p.m1, self.p.m2);
         if c.worst <= MIN_MARGIN {
             return Err(QcError::IllPosed { m1, m2, margin: c.worst, at, min: MIN_MARGIN });
         }
-        if !c.proven {
-            return Err(QcError::Unproven { m1, m2, bound: c.bound, worst: c.worst, at, boxes: c.boxes, min: MIN_MARGIN });
-        }
-        Ok(Some(c))
+        Err(QcError::Unproven { m1, m2, bound: c.bound, worst: c.worst, at, boxes: c.boxes, min: MIN_MARGIN })
+    }
+
+    fn describe_point(&self, x: &[f64]) -> String {
+        self.damper.features.iter().zip(x).map(|(f, x)| format!("{f} = {x:.4e} {}", f.unit())).collect::<Vec<_>>().join(", ")
+    }
+
+    /// The damper model's inputs for the given kinematics, with the feature states of `st`.
+    fn features_at(&self, t: f64, l: f64, l_dot: f64, x: f64, energy: f64, st: &QcState) -> [f64; MAX_INPUTS] {
+        let d = self.damper.n_inputs();
+        let mut feat = [0.0; MAX_INPUTS];
+        let raw = Raw { t, v: l_dot, a: x, l: l + self.p.damper_length_offset, ext: &st.ext };
+        st.features.values_with_energy(&raw, energy, &mut feat[..d]);
+        feat
     }
 
     /// F_d and ∂F_d/∂a for the given kinematics, with the feature states of `st`.
     fn damper_force(&self, t: f64, l: f64, l_dot: f64, x: f64, energy: f64, st: &QcState) -> DamperEval {
         let d = self.damper.n_inputs();
-        let mut feat = [0.0; MAX_INPUTS];
-        let raw = Raw { t, v: l_dot, a: x, l: l + self.p.damper_length_offset, ext: &st.ext };
-        st.features.values_with_energy(&raw, energy, &mut feat[..d]);
+        let feat = self.features_at(t, l, l_dot, x, energy, st);
         let mut g = [0.0; MAX_INPUTS];
         let f = self.damper.model.eval_grad(&feat[..d], &mut g[..d]);
         DamperEval { f, df_dv: self.v_index.map_or(0.0, |i| g[i]), df_da: self.a_index.map_or(0.0, |i| g[i]) }
@@ -535,6 +594,31 @@ impl QuarterCar {
         // outside the certified box (extrapolation) the proof does not reach.
         if !(sol.derivative > 0.0) {
             return Err(QcError::NotUnique { t, margin: sol.derivative });
+        }
+        if let Some(pc) = &self.per_solve {
+            let feat = self.features_at(t, l, l_dot, sol.x, energy, st);
+            let d = self.damper.n_inputs();
+            let checked = pc
+                .lock()
+                .map_err(|_| QcError::NotProvenHere {
+                    t,
+                    m1: self.p.m1,
+                    m2: self.p.m2,
+                    bound: f64::NAN,
+                    margin: f64::NAN,
+                    at: "a poisoned proof cache".into(),
+                })?
+                .check(&feat[..d]);
+            if let Err(c) = checked {
+                return Err(QcError::NotProvenHere {
+                    t,
+                    m1: self.p.m1,
+                    m2: self.p.m2,
+                    bound: c.bound,
+                    margin: c.worst,
+                    at: self.describe_point(&c.worst_point),
+                });
+            }
         }
         let e = if last.0 == sol.x { last.1 } else { self.damper_force(t, l, l_dot, sol.x, energy, st) };
         Ok(AccSolution { l_ddot: sol.x, f_d: e.f, df_dv: e.df_dv, margin: sol.derivative, iterations: sol.iterations })
@@ -751,9 +835,11 @@ impl QuarterCar {
 
     /// The most negative ∂F/∂a over the model's box, from the proof (the margin's bound).
     fn min_df_da(&self) -> f64 {
-        match &self.certificate {
-            Some(c) => (c.bound - 1.0) / self.mu(),
-            None => 0.0,
+        match (&self.certificate, &self.per_solve) {
+            (Some(c), None) => (c.bound - 1.0) / self.mu(),
+            // the box attempt's smallest value found: a first estimate that steps raise
+            (Some(c), Some(_)) => (c.worst.min(1.0) - 1.0) / self.mu(),
+            (None, _) => 0.0,
         }
     }
 

@@ -226,13 +226,15 @@ impl Ord for Cell {
 
 impl Problem {
     /// (lower bound over the box, margin at its centre, work: the pairs weighed).
-    fn bound(&self, zl: &[f64], zh: &[f64]) -> (f64, f64, f64) {
+    /// `shift`: added to z where the local models are evaluated (not the Gaussians): an input
+    /// outside the box sits on its edge for the validities and extrapolates linearly.
+    fn bound(&self, zl: &[f64], zh: &[f64], shift: &[f64]) -> (f64, f64, f64) {
         let locals = self.ix.m.locals();
         let a = self.a;
         let e_star = self.ix.best_floor(zl, zh);
         let (mut act, mut rest) = self.ix.active(zl, zh, e_star);
         let zc: Vec<f64> = zl.iter().zip(zh).map(|(l, h)| 0.5 * (l + h)).collect();
-        let centre = self.point_margin(&zc, &act);
+        let centre = self.point_margin(&zc, &act, shift);
         if act.len() > MAX_ACTIVE {
             // Beyond MAX_ACTIVE the models that can weigh least are lumped with the negligible
             // rest (their validity at its upper bound, their pairs at the global floor of t): a
@@ -270,7 +272,9 @@ impl Problem {
                     let (u, v) = (slope * zl[a] + off, slope * zh[a] + off);
                     (u.min(v), u.max(v))
                 };
-                let dy = affine(wp[0] - wq[0], (0..self.ix.d).map(|j| wp[j + 1] - wq[j + 1]), zl, zh);
+                let yl: Vec<f64> = zl.iter().zip(shift).map(|(z, s)| z + s).collect();
+                let yh: Vec<f64> = zh.iter().zip(shift).map(|(z, s)| z + s).collect();
+                let dy = affine(wp[0] - wq[0], (0..self.ix.d).map(|j| wp[j + 1] - wq[j + 1]), &yl, &yh);
                 let prod = mul(dg, dy);
                 let t_lo = 1.0 + 0.5 * self.kappa * (wp[a + 1] + wq[a + 1] + prod.0);
                 // The pair (p, q) and (q, p): twice the weight.
@@ -304,7 +308,7 @@ impl Problem {
 
     /// The margin at z from the models `act` that matter around it (the others weigh below
     /// e^−36 of the largest): O(n) instead of a full evaluation over every model.
-    fn point_margin(&self, z: &[f64], act: &[(usize, f64, f64)]) -> f64 {
+    fn point_margin(&self, z: &[f64], act: &[(usize, f64, f64)], shift: &[f64]) -> f64 {
         let locals = self.ix.m.locals();
         let (d, a) = (self.ix.d, self.a);
         let e: Vec<f64> = act
@@ -316,7 +320,7 @@ impl Problem {
         for (k, &(i, _, _)) in act.iter().enumerate() {
             let mu = (e[k] - emax).exp();
             let w = &locals[i].weights;
-            let y = w[0] + (0..d).map(|j| w[j + 1] * z[j]).sum::<f64>();
+            let y = w[0] + (0..d).map(|j| w[j + 1] * (z[j] + shift[j])).sum::<f64>();
             let g = -(z[a] - locals[i].centre[a]) / locals[i].sigma[a].powi(2);
             s += mu;
             sw += mu * w[a + 1];
@@ -328,10 +332,10 @@ impl Problem {
     }
 
     /// The margin at z, with the models that matter there.
-    fn margin_at(&self, z: &[f64]) -> f64 {
+    fn margin_at(&self, z: &[f64], shift: &[f64]) -> f64 {
         let e_star = self.ix.best_floor(z, z);
         let (act, _) = self.ix.active(z, z, e_star);
-        self.point_margin(z, &act)
+        self.point_margin(z, &act, shift)
     }
 }
 
@@ -353,7 +357,7 @@ pub struct Budget {
 pub fn certify_within(m: &LoliModel, a: usize, mu: f64, threshold: f64, budget: Budget) -> Certificate {
     let p = Problem::new(m, a, mu);
     let d = m.n_inputs();
-    let mut c = p.branch_and_bound(vec![0.0; d], vec![1.0; d], threshold, budget, true);
+    let mut c = p.branch_and_bound(vec![0.0; d], vec![1.0; d], &vec![0.0; d], threshold, budget, true);
     c.worst_point = p.to_phys(&c.worst_point);
     c
 }
@@ -384,10 +388,10 @@ impl Problem {
     /// Branch and bound over the box [zl, zh] (scaled coordinates; a degenerate side is a fixed
     /// input). `worst_point` comes back scaled. With `corners`, the box's corners are
     /// evaluated first (extreme accelerations are where a negative ∂F/∂a is largest).
-    fn branch_and_bound(&self, zl: Vec<f64>, zh: Vec<f64>, threshold: f64, budget: Budget, corners: bool) -> Certificate {
+    fn branch_and_bound(&self, zl: Vec<f64>, zh: Vec<f64>, shift: &[f64], threshold: f64, budget: Budget, corners: bool) -> Certificate {
         let d = self.ix.d;
         let mut heap = BinaryHeap::new();
-        let (b, c, mut work) = self.bound(&zl, &zh);
+        let (b, c, mut work) = self.bound(&zl, &zh, shift);
         let mut worst = (c, zl.iter().zip(&zh).map(|(l, h)| 0.5 * (l + h)).collect::<Vec<f64>>());
         if corners {
             // the corners of the sides that are not a fixed input
@@ -399,7 +403,7 @@ impl Problem {
                         z[j] = zh[j];
                     }
                 }
-                let v = self.margin_at(&z);
+                let v = self.margin_at(&z, shift);
                 if v < worst.0 {
                     worst = (v, z);
                 }
@@ -424,7 +428,7 @@ impl Problem {
                 } else {
                     zl[j] = mid;
                 }
-                let (b, c, w) = self.bound(&zl, &zh);
+                let (b, c, w) = self.bound(&zl, &zh, shift);
                 boxes += 1;
                 work += w;
                 if c < worst.0 {
@@ -463,8 +467,8 @@ pub struct SolveStats {
     pub cells_proven: u64,
     pub cells_failed: u64,
     pub lines_proven: u64,
-    /// checks whose other inputs were outside the training box (the root's own ∂R/∂l̈ > 0
-    /// check guards those)
+    /// checks whose other inputs were outside the training box (proven on their own line, the
+    /// validities at the box's edge, the local models extrapolating)
     pub outside: u64,
     /// the smallest certified bound of the proofs that passed
     pub min_bound: f64,
@@ -496,18 +500,18 @@ impl SolveCertifier {
         let m = &self.p.ix.m;
         self.stats.checks += 1;
         let z: Vec<f64> = (0..d).map(|j| (x[j] - m.lo()[j]) / (m.hi()[j] - m.lo()[j])).collect();
-        if (0..d).any(|j| j != a && !(0.0..=1.0).contains(&z[j])) {
+        let outside = (0..d).any(|j| j != a && !(0.0..=1.0).contains(&z[j]));
+        if outside {
             self.stats.outside += 1;
-            return Ok(());
         }
         let key = |level: u8| -> (u8, Vec<u32>) {
             let n = 1u32 << level;
             (level, (0..d).filter(|&j| j != a).map(|j| ((z[j] * n as f64) as u32).min(n - 1)).collect())
         };
-        if (1..=MAX_LEVEL).any(|l| self.proven.contains(&key(l))) {
+        if !outside && (1..=MAX_LEVEL).any(|l| self.proven.contains(&key(l))) {
             return Ok(());
         }
-        for level in 1..=MAX_LEVEL {
+        for level in (1..=MAX_LEVEL).filter(|_| !outside) {
             let k = key(level);
             if self.failed.contains(&k) {
                 continue;
@@ -518,7 +522,7 @@ impl SolveCertifier {
                 zl[j] = k.1[i] as f64 * w;
                 zh[j] = zl[j] + w;
             }
-            let c = self.p.branch_and_bound(zl, zh, self.threshold, Budget { boxes: usize::MAX, work: CELL_WORK }, false);
+            let c = self.p.branch_and_bound(zl, zh, &vec![0.0; d], self.threshold, Budget { boxes: usize::MAX, work: CELL_WORK }, false);
             if c.proven {
                 self.stats.cells_proven += 1;
                 self.stats.min_bound = self.stats.min_bound.min(c.bound);
@@ -528,11 +532,16 @@ impl SolveCertifier {
             self.stats.cells_failed += 1;
             self.failed.insert(k);
         }
-        let (mut zl, mut zh) = (z.clone(), z.clone());
+        // the line through the inputs: an input outside the box is on its edge for the
+        // validities, at its own value for the local models
+        let zc: Vec<f64> = z.iter().map(|v| v.clamp(0.0, 1.0)).collect();
+        let shift: Vec<f64> = (0..d).map(|j| if j == a { 0.0 } else { z[j] - zc[j] }).collect();
+        let (mut zl, mut zh) = (zc.clone(), zc);
         zl[a] = 0.0;
         zh[a] = 1.0;
-        let mut c = self.p.branch_and_bound(zl, zh, self.threshold, Budget { boxes: usize::MAX, work: LINE_WORK }, true);
-        c.worst_point = self.p.to_phys(&c.worst_point);
+        let mut c = self.p.branch_and_bound(zl, zh, &shift, self.threshold, Budget { boxes: usize::MAX, work: LINE_WORK }, true);
+        let worst: Vec<f64> = c.worst_point.iter().zip(&shift).map(|(z, s)| z + s).collect();
+        c.worst_point = self.p.to_phys(&worst);
         if c.proven {
             self.stats.lines_proven += 1;
             self.stats.min_bound = self.stats.min_bound.min(c.bound);
@@ -647,7 +656,8 @@ mod tests {
         for m in [model(0.002, -4.0), model(0.2, -4.0), crowded()] {
             let mut sc = SolveCertifier::new(&m, 1, mu, 0.02);
             let (mut ok, mut refused) = (0, 0);
-            for k in 0..=40 {
+            // beyond the box too: the validities at its edge, the local models extrapolating
+            for k in -4..=44 {
                 let v = m.lo()[0] + (m.hi()[0] - m.lo()[0]) * k as f64 / 40.0;
                 let sampled = line_min(&m, mu, v, 20_000);
                 match sc.check(&[v, 0.0]) {
@@ -666,7 +676,7 @@ mod tests {
                     }
                 }
             }
-            assert_eq!(sc.stats.checks, 41);
+            assert_eq!((sc.stats.checks, sc.stats.outside), (49, 8));
             assert!(ok > 0, "{:?}", sc.stats);
             // the narrow model spoils the lines near its centre, the smooth ones none
             assert_eq!(refused > 0, m.locals()[1].sigma[1] < 0.01, "{:?}", sc.stats);

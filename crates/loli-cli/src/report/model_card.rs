@@ -5,7 +5,7 @@ use super::plot::{self, Series};
 use super::ReportError;
 use loli_model::features::{Base, Transform};
 use loli_model::params::Damper;
-use loli_model::quarter_car::{QcParams, QuarterCar};
+use loli_model::quarter_car::{Guarantee, QcParams, QuarterCar};
 use std::fmt::Write as _;
 use std::path::Path;
 
@@ -134,12 +134,16 @@ th{{background:#eee}}code{{background:#f4f4f4}}</style></head><body>\n<h1>{}</h1
         }
         let bound = QuarterCar::new(QcParams::default(), d.damper.clone());
         let wp = match &bound {
-            Ok(qc) => match qc.certificate() {
-                Some(c) => format!(
+            Ok(qc) => match (qc.guarantee(), qc.certificate()) {
+                (Guarantee::Box, Some(c)) => format!(
                     "1 + μ·∂F/∂a ≥ {:.4} over the training box, certified ({} boxes), for the default masses m1 = {} kg, m2 = {} kg",
                     c.bound, c.boxes, qc.p.m1, qc.p.m2
                 ),
-                None => "F does not depend on the acceleration: the equation is explicit".into(),
+                (Guarantee::PerSolve(_), Some(c)) => format!(
+                    "proven at every solve along the acceleration, for the default masses m1 = {} kg, m2 = {} kg: the derived and memory inputs make a product box with combinations no trajectory reaches (1 + μ·∂F/∂a falls to {:.4} there), so the quarter car proves 1 + μ·∂F/∂a > 0 (a unique root) over the whole acceleration range at each solve's own inputs and refuses a solve where it cannot",
+                    qc.p.m1, qc.p.m2, c.worst
+                ),
+                _ => "F does not depend on the acceleration: the equation is explicit".into(),
             },
             Err(e) => format!("not well-posed at the default masses: {e}"),
         };

@@ -1,0 +1,59 @@
+"""What `loli loop` writes for the measured MR damper runs in the quarter car as it is (all its
+local models and memory inputs, none shrunk to fit a proof), co-simulation and Model Exchange,
+under the guarantee that holds for it: uniqueness proven at every solve."""
+import json
+import subprocess
+
+import numpy as np
+import pytest
+
+from fmpy import simulate_fmu
+
+from conftest import ROOT, LogCapture, pack, simulate_logged
+
+MR = ROOT / "tests" / "data" / "mr_damper_ranran_50.csv"
+
+
+@pytest.fixture(scope="module")
+def mr_loop(loli, tmp_path_factory):
+    d = tmp_path_factory.mktemp("mr")
+    subprocess.run([loli, "loop", "--data", str(MR), "--time", "t", "--length", "D", "--force", "F", "--length-scale", "0.01",
+                    "--fs", "3004.8", "--json", str(d / "loop.json"), "--report", str(d / "rep")], check=True, capture_output=True)
+    return json.loads((d / "loop.json").read_text())
+
+
+def test_the_measured_dampers_loop_model_runs_in_the_quarter_car(mr_loop, tmp_path):
+    params = json.loads(open(mr_loop["params"]).read())
+    assert len(params["inputs"]) >= 6 and len(params["local_models"]) > 100, "the loop's own model, not a smaller one"
+    assert any(i.get("fmu_input") == "u" for i in params["inputs"]), "the coil voltage is the FMU's control input"
+    fmus = pack(mr_loop["params"], tmp_path / "fmu")
+    out = {}
+    for fmi_type in ["CoSimulation", "ModelExchange"]:
+        # a step of the coil driver from 0 to 1 V at 0.3 s (the record's voltages lie in 0–2.3 V; at
+        # 0 V the damper's lagged-voltage inputs sit below their box and extrapolate), the default
+        # 2 Hz road; the static force F_d0 that the springs carry is the one at rest, at 0 V
+        step = np.array([(0.0, 0.0), (0.3, 0.0), (0.3, 1.0), (1.0, 1.0)], dtype=[("time", float), ("u", float)])
+        kwargs = dict(fmi_type=fmi_type, stop_time=1.0, output_interval=1e-3, input=step,
+                      output=["z2", "l", "F_d", "W_road", "E_stored", "E_damper", "newton_iterations_mean"])
+        if fmi_type == "CoSimulation":
+            log = LogCapture()
+            r = simulate_logged(fmus["quarter_car"], log, **kwargs)
+            assert "proven at every solve along the acceleration" in log.text(), log.text()
+        else:
+            r = simulate_fmu(fmus["quarter_car"], **kwargs)
+        for name in r.dtype.names:
+            assert np.all(np.isfinite(r[name])), name
+        late = r["time"] > 0.5
+        assert np.ptp(r["F_d"][late]) > 1.5 * np.ptp(r["F_d"][(r["time"] > 0.05) & (r["time"] < 0.3)]), "the voltage stiffens the damper"
+        W = r["W_road"][-1]
+        bal = W - (r["E_stored"][-1] + r["E_damper"][-1] - r["F_d"][0] * r["l"][-1])
+        # co-simulation integrates the energies with the state; CVode to its own tolerance
+        assert abs(bal) <= (1e-6 if fmi_type == "CoSimulation" else 1e-3) * abs(W), (fmi_type, bal, W)
+        out[fmi_type] = r
+    cs, me = out["CoSimulation"], out["ModelExchange"]
+    n = min(len(cs), len(me))
+    # The memory inputs (lags, delays, the Dahl state) are discrete states that Model Exchange
+    # moves at each completed CVode step and co-simulation at each internal step: the two
+    # discretize them on different step sequences, so they agree to a few per cent, not to the
+    # solver tolerance as a model without memory does (measured 1.2 %).
+    assert np.max(np.abs(cs["z2"][:n] - me["z2"][:n])) <= 3e-2 * np.max(np.abs(cs["z2"])), "CS and ME agree"
