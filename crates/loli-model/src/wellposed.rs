@@ -257,7 +257,11 @@ impl Problem {
         let n = act.len();
         let phi_lo: Vec<f64> = (0..n).map(|k| mu_lo[k] / (mu_lo[k] + (s_hi - mu_hi[k]))).collect();
         let phi_hi: Vec<f64> = (0..n).map(|k| (mu_hi[k] / (mu_hi[k] + (s_lo - mu_lo[k]))).min(1.0)).collect();
-        let mut items: Vec<(f64, f64, f64)> = Vec::with_capacity(n * n + 1); // (t_lo, w_lo, w_hi)
+        // (t_lo, w_lo, w_hi) per pair
+        let mut items: Vec<(f64, f64, f64)> = Vec::with_capacity(n * n + 1);
+        // the box where the local models are evaluated
+        let yl: Vec<f64> = zl.iter().zip(shift).map(|(z, s)| z + s).collect();
+        let yh: Vec<f64> = zh.iter().zip(shift).map(|(z, s)| z + s).collect();
         for p in 0..n {
             let (ip, wp) = (act[p].0, &locals[act[p].0].weights);
             items.push((1.0 + self.kappa * wp[a + 1], phi_lo[p] * phi_lo[p], phi_hi[p] * phi_hi[p]));
@@ -272,8 +276,6 @@ impl Problem {
                     let (u, v) = (slope * zl[a] + off, slope * zh[a] + off);
                     (u.min(v), u.max(v))
                 };
-                let yl: Vec<f64> = zl.iter().zip(shift).map(|(z, s)| z + s).collect();
-                let yh: Vec<f64> = zh.iter().zip(shift).map(|(z, s)| z + s).collect();
                 let dy = affine(wp[0] - wq[0], (0..self.ix.d).map(|j| wp[j + 1] - wq[j + 1]), &yl, &yh);
                 let prod = mul(dg, dy);
                 let t_lo = 1.0 + 0.5 * self.kappa * (wp[a + 1] + wq[a + 1] + prod.0);
