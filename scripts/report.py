@@ -53,7 +53,12 @@ def main():
               f"| baseline | {', '.join(j['baseline']['inputs'])} | {f4(j['baseline']['nrmse_train'])} | {f4(j['baseline']['nrmse_validation'])} |"]
         for e in j["effects"]:
             L.append(f"| + `{e['signal']}` | {e['description']} | {f4(e['nrmse_train_after'])} | {f4(e['nrmse_validation_after'])} |")
-        L += ["", f"Loop time {j['seconds']:.1f} s. Full report: [{d}/report.md]({d}/report.md).", "",
+        fs = j["final_stage"]
+        L.append(f"| final stage: {fs['alternative']} | {'accepted' if fs['accepted'] else 'rejected (the model after the last effect stays)'}: "
+                 f"CV NRMSE {f4(fs['nrmse_cv_before'])} → {f4(fs['nrmse_cv_after'])}, paired p = {fs['p_value']:.1e} | "
+                 f"{f4(j['final']['nrmse_train'])} | {f4(j['final']['nrmse_validation'])} |")
+        s_ = j["seconds"]
+        L += ["", f"Loop time {s_['total']:.1f} s (ranking {s_['ranking']:.1f} s, acceptance {s_['acceptance']:.1f} s, final stage {s_['final_stage']:.1f} s). Full report: [{d}/report.md]({d}/report.md).", "",
               f"![force-velocity before and after]({d}/force_velocity.png)", ""]
         for p in j["plots"]["residuals"]:
             L += [f"![residual]({d}/{Path(p).name})", ""]

@@ -30,9 +30,11 @@ def semiactive_params(loli, tmp_path_factory):
     assert rep["effects"][0]["signal"].startswith("u:lowpass(")
     # the window chosen again for the final inputs: the scan's best, and the parameter file's
     w = rep["final_window"]
-    assert w["window_ms"] == min(w["scan"], key=lambda p: p[1])[0] == rep["window_ms"]
+    assert w["window_ms"] == min(w["scan"], key=lambda p: p[1])[0]
+    # the final model takes that window only when the final stage passes its test
+    assert rep["window_ms"] == (w["window_ms"] if rep["final_stage"]["accepted"] else w["selection_ms"])
     assert w["selection_ms"] in [p[0] for p in w["scan"]] and all(p[0] <= 2 * w["selection_ms"] for p in w["scan"])
-    assert json.loads(open(rep["params"]).read())["provenance"]["window_ms"] == w["window_ms"]
+    assert json.loads(open(rep["params"]).read())["provenance"]["window_ms"] == rep["window_ms"]
     return rep["params"]
 
 

@@ -447,15 +447,15 @@ pub fn run_loop(a: LoopArgs) -> Result<()> {
         Some(_) => Some((a.data_args.read(&a.data)?, a.validate.as_ref().map(|p| a.data_args.read(p)).transpose()?)),
         None => None,
     };
-    let rewindow = records.as_ref().map(|(rec, vrec)| {
-        move |ms: f64| -> Result<(Prepared, Option<Prepared>)> {
-            let diff = Differentiator { window_s: ms * 1e-3, ..Default::default() };
-            let p = a.data_args.prepare(rec, &diff)?;
-            p.check_enough()?;
-            Ok((p, vrec.as_ref().map(|r| a.data_args.prepare(r, &diff)).transpose()?))
-        }
-    });
-    let (o, refit) = idloop::run_with_window(&data, validate.as_ref(), &opts, window_ms, rewindow)?;
+    let mut prepare = |ms: f64| -> Result<(Prepared, Option<Prepared>)> {
+        let (rec, vrec) = records.as_ref().expect("a chosen window has its records");
+        let diff = Differentiator { window_s: ms * 1e-3, ..Default::default() };
+        let p = a.data_args.prepare(rec, &diff)?;
+        p.check_enough()?;
+        Ok((p, vrec.as_ref().map(|r| a.data_args.prepare(r, &diff)).transpose()?))
+    };
+    let window = records.is_some().then_some((window_ms, &mut prepare as idloop::final_stage::Prepare<anyhow::Error>));
+    let (mut o, refit) = idloop::run_with_window(&data, validate.as_ref(), &opts, window)?;
     if let Some(w) = &o.final_window {
         let scan: Vec<String> = w.scan.iter().map(|(ms, e)| format!("{ms}: {e:.4}")).collect();
         eprintln!(
@@ -466,14 +466,23 @@ pub fn run_loop(a: LoopArgs) -> Result<()> {
             scan.join(", ")
         );
     }
-    let final_ms = o.final_window.as_ref().map_or(window_ms, |w| w.window_ms);
+    let fs = &o.final_stage;
+    eprintln!(
+        "final stage: {} {} (CV NRMSE {:.4} -> {:.4}, paired p = {:.2e}, folds {})",
+        fs.alternative,
+        if fs.accepted { "accepted" } else { "rejected: the model after the last effect stays" },
+        fs.nrmse_cv_before,
+        fs.nrmse_cv_after,
+        fs.p_value,
+        fs.folds_improved
+    );
+    let final_ms = if refit.is_some() { o.final_window.as_ref().map_or(window_ms, |w| w.window_ms) } else { window_ms };
+    o.window_ms = Some(final_ms);
+    o.window_scan = scan.as_ref().map(|s| s.scan.clone());
     let mut prov = provenance(&a.data, "");
     prov.window_ms = Some(final_ms);
     let final_data = refit.as_ref().map(|(p, v)| (p, v.as_ref()));
-    let mut json = report::loop_report::write(&o, &data, validate.as_ref(), &opts, prov, &a.report, final_data)?;
-    // the window of the final parameter file; the selection's is in `final_window`
-    json["window_ms"] = serde_json::json!(final_ms);
-    json["window_scan"] = serde_json::json!(scan.as_ref().map(|s| &s.scan));
+    let json = report::loop_report::write(&o, &data, validate.as_ref(), &opts, prov, &a.report, final_data)?;
     if let Some(s) = &scan {
         report::plot_window_scan(s, &a.report.join("window_scan.png"))?;
     }
@@ -483,9 +492,9 @@ pub fn run_loop(a: LoopArgs) -> Result<()> {
         o.baseline.nrmse_validation,
         o.effect_names().join(", "),
         o.final_model.inputs.join(", "),
-        o.final_trained.fitted.model().n_models(),
+        o.final_trained().fitted.model().n_models(),
         o.final_model.nrmse_validation,
-        o.seconds,
+        o.seconds.total,
         a.report.join("report.md").display()
     );
     Ok(())

@@ -14,7 +14,7 @@
 use crate::pipeline::{PipelineError, Prepared};
 use crate::record::{Differentiator, Record};
 use loli_model::features::{Base, Feature};
-use lolimot::{predict, Dataset, LolimotParams};
+use lolimot::LolimotParams;
 use serde::Serialize;
 
 /// The grid [ms].
@@ -48,27 +48,10 @@ fn cv_nrmse(p: &Prepared, models: usize) -> f64 {
         return f64::NAN;
     }
     let y: Vec<f64> = idx.iter().map(|&k| p.f[k]).collect();
-    let mean = y.iter().sum::<f64>() / n as f64;
-    let var: f64 = y.iter().map(|v| (v - mean).powi(2)).sum();
-    let params = match LolimotParams::new().max_models(models).check() {
-        Ok(p) => p,
-        Err(_) => return f64::NAN,
-    };
-    let mut sse = 0.0;
-    for fold in 0..FOLDS {
-        let (lo, hi) = (fold * n / FOLDS, (fold + 1) * n / FOLDS);
-        let train: Vec<usize> = (0..n).filter(|&i| i < lo || i >= hi).collect();
-        let tx: Vec<Vec<f64>> = cols.iter().map(|c| train.iter().map(|&i| c[idx[i]]).collect()).collect();
-        let ty: Vec<f64> = train.iter().map(|&i| y[i]).collect();
-        let refs: Vec<&[f64]> = tx.iter().map(|c| c.as_slice()).collect();
-        let ds = Dataset::new(vec!["v".into(), "a".into()], refs, &ty);
-        let Ok(fit) = params.fit(&ds, None) else { return f64::NAN };
-        let vx: Vec<Vec<f64>> = cols.iter().map(|c| (lo..hi).map(|i| c[idx[i]]).collect()).collect();
-        let vrefs: Vec<&[f64]> = vx.iter().map(|c| c.as_slice()).collect();
-        let pred = predict(fit.model(), &vrefs);
-        sse += (lo..hi).zip(pred).map(|(i, p)| (y[i] - p).powi(2)).sum::<f64>();
-    }
-    (sse / var).sqrt()
+    let x: Vec<Vec<f64>> = cols.iter().map(|c| idx.iter().map(|&k| c[k]).collect()).collect();
+    let Ok(params) = LolimotParams::new().max_models(models).check() else { return f64::NAN };
+    let names = ["v".to_string(), "a".to_string()];
+    crate::idloop::stats::blocked_cv(&names, &idx, &x, &y, FOLDS, &params).map_or(f64::NAN, |cv| cv.nrmse())
 }
 
 /// Scans the grid on `r`; `base` is the record prepared as the fit will see it (measured

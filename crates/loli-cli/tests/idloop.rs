@@ -1,7 +1,7 @@
 //! The identification loop on rig data whose effect it is not told: it must name the effect,
 //! and cut the validation error; on effect-free data it must find nothing.
 
-use loli_cli::idloop::{run, LoopOptions, LoopOutcome};
+use loli_cli::idloop::{run, Kind, LoopOptions, LoopOutcome};
 use loli_cli::pipeline::Prepared;
 use loli_cli::record::{Differentiator, Record};
 use loli_cli::rig::{self, Effects, Excitation, RigConfig};
@@ -24,10 +24,24 @@ fn record(effects: Effects, seed: u64) -> Prepared {
     Prepared::new(&r, &Differentiator::default()).unwrap()
 }
 
+/// The test part's NRMSE, recomputed from the record: of the final model and of the model
+/// after the last effect (independent of the figures the loop reports).
+fn test_errors(o: &LoopOutcome, p: &Prepared) -> (f64, f64) {
+    let opts = LoopOptions::default();
+    let d = loli_cli::idloop::loop_data(p, None, &opts);
+    let err = |t: &loli_cli::pipeline::Trained| {
+        let sp = d.split(&t.features);
+        let x: Vec<&[f64]> = sp.val_x.iter().map(|c| c.as_slice()).collect();
+        lolimot::nrmse(&sp.val_y, &lolimot::predict(t.fitted.model(), &x))
+    };
+    (err(o.final_trained()), err(o.effects.last().unwrap().after()))
+}
+
 /// Runs the loop on a rig record with `effects`; returns the first effect's description.
-fn check(effects: Effects, expect: &[(Base, &str)]) -> String {
+fn check(effects: Effects, expect: &[(Base, Kind)]) -> String {
     let dir = tempfile::tempdir().unwrap();
-    let (rep, json) = run_loop(&record(effects, 3), dir.path());
+    let p = record(effects, 3);
+    let (rep, json) = run_loop(&p, dir.path());
     assert!(!rep.effects.is_empty(), "no effect found");
     let first = Feature::parse(&rep.effects[0].signal).unwrap();
     let expect_base = first.base.clone();
@@ -43,22 +57,44 @@ fn check(effects: Effects, expect: &[(Base, &str)]) -> String {
     assert_eq!(e["folds_improved"], "5/5");
     assert!(e["nrmse_cv_after"].as_f64().unwrap() < e["nrmse_cv_before"].as_f64().unwrap());
     assert!(e["nrmse_test_after"].as_f64().unwrap() < e["nrmse_test_before"].as_f64().unwrap());
-    assert_eq!(e["nrmse_test_after"], e["nrmse_validation_after"]);
-    assert_eq!(json["final"]["nrmse_test"], json["final"]["nrmse_validation"]);
+    // The test figures are the test part's: the final model's error recomputed there.
+    let (final_test, after_last) = test_errors(&rep, &p);
+    assert!((json["final"]["nrmse_test"].as_f64().unwrap() - final_test).abs() < 1e-9, "{final_test}");
+    let last = rep.effects.last().unwrap();
+    assert!((last.nrmse_test_after - after_last).abs() < 1e-9, "{after_last}");
     assert!(
         rep.final_model.nrmse_validation <= 0.5 * rep.baseline.nrmse_validation,
         "{} -> {}",
         rep.baseline.nrmse_validation,
         rep.final_model.nrmse_validation
     );
-    // The final model's size: the smallest count within one standard error of the best.
+    // The final size: the smallest count within one standard error of the best, the standard
+    // error recomputed from the folds' errors at the best count.
     let m = &json["model_size"];
     let scan: Vec<(u64, f64)> = m["scan"].as_array().unwrap().iter().map(|p| (p[0].as_u64().unwrap(), p[1].as_f64().unwrap())).collect();
-    let thr = m["nrmse_threshold"].as_f64().unwrap();
+    let folds: Vec<f64> = m["fold_mse_best"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+    let k = folds.len() as f64;
+    let mu = folds.iter().sum::<f64>() / k;
+    let se = (folds.iter().map(|x| (x - mu).powi(2)).sum::<f64>() / (k - 1.0) / k).sqrt();
+    let var = m["force_variance"].as_f64().unwrap();
+    let (best, e_best) = scan.iter().copied().min_by(|a, b| a.1.total_cmp(&b.1)).unwrap();
+    assert_eq!(m["best"].as_u64().unwrap(), best);
+    let thr = (e_best.powi(2) + se / var).sqrt();
+    assert!((m["nrmse_threshold"].as_f64().unwrap() - thr).abs() < 1e-12 * thr, "{m}");
     let first_within = scan.iter().find(|p| p.1 <= thr).unwrap().0;
     assert_eq!(m["chosen"].as_u64().unwrap(), first_within, "{m}");
-    assert!(thr >= m["nrmse_best"].as_f64().unwrap());
-    assert_eq!(rep.final_trained.fitted.model().n_models() as u64, first_within);
+    // The final stage is accepted like an effect, or the model after the last effect stays.
+    let fs = &json["final_stage"];
+    let accepted = fs["accepted"].as_bool().unwrap();
+    assert_eq!(
+        accepted,
+        fs["p_value"].as_f64().unwrap() < 0.05 && fs["nrmse_cv_after"].as_f64().unwrap() <= 0.97 * fs["nrmse_cv_before"].as_f64().unwrap(),
+        "{fs}"
+    );
+    let n_final = rep.final_trained().fitted.model().n_models() as u64;
+    assert_eq!(n_final, if accepted { first_within } else { 21 }, "{fs}");
+    assert_eq!(fs["nrmse_test_before"], json["effects"][rep.effects.len() - 1]["nrmse_test_after"]);
+    assert_eq!(fs["nrmse_test_after"], json["final"]["nrmse_test"]);
     // The report contract.
     let j = &json;
     for key in ["baseline", "candidates", "effects", "final", "params"] {
@@ -85,7 +121,7 @@ fn effect_free_data_yields_no_physical_effect_but_at_most_its_own_relaxation() {
         let dir = tempfile::tempdir().unwrap();
         let (rep, json) = run_loop(&record(Effects::default(), seed), dir.path());
         for e in &rep.effects {
-            assert!(e.kind == "compliance", "seed {seed}: {} is {}", e.signal, e.kind);
+            assert!(e.kind == Kind::Compliance, "seed {seed}: {} is {}", e.signal, e.kind);
         }
         if let Some(e) = rep.effects.iter().find(|e| e.signal.starts_with("vsign")) {
             assert!(e.description.contains("not friction"), "{}", e.description);
@@ -96,19 +132,19 @@ fn effect_free_data_yields_no_physical_effect_but_at_most_its_own_relaxation() {
 
 #[test]
 fn gas_spring_is_traced_to_the_length() {
-    let d = check(Effects { gas: Some(Default::default()), ..Default::default() }, &[(Base::L, "position")]);
+    let d = check(Effects { gas: Some(Default::default()), ..Default::default() }, &[(Base::L, Kind::Position)]);
     assert!(d.contains("gas spring (smooth in l)"), "{d}");
 }
 
 #[test]
 fn end_stop_is_traced_to_the_length() {
-    let d = check(Effects { end_stop: Some(Default::default()), ..Default::default() }, &[(Base::L, "position")]);
+    let d = check(Effects { end_stop: Some(Default::default()), ..Default::default() }, &[(Base::L, Kind::Position)]);
     assert!(d.contains("end stop (threshold-like in l)"), "{d}");
 }
 
 #[test]
 fn thermal_fade_without_temperature_is_traced_to_the_dissipated_energy() {
-    check(Effects { thermal: Some(Default::default()), ..Default::default() }, &[(Base::Energy, "thermal")]);
+    check(Effects { thermal: Some(Default::default()), ..Default::default() }, &[(Base::Energy, Kind::Thermal)]);
 }
 
 #[test]
@@ -116,7 +152,7 @@ fn thermal_fade_with_a_temperature_column_is_traced_to_that_column() {
     // the measured temperature or the dissipated energy that heats the oil: the same physics
     check(
         Effects { thermal: Some(Default::default()), temperature_column: true, ..Default::default() },
-        &[(Base::External("T_oil".into()), "temperature"), (Base::Energy, "thermal")],
+        &[(Base::External("T_oil".into()), Kind::Temperature), (Base::Energy, Kind::Thermal)],
     );
 }
 
@@ -124,7 +160,7 @@ fn thermal_fade_with_a_temperature_column_is_traced_to_that_column() {
 /// a drift, not thermal, though the dissipated heat grows through the record as time does.
 #[test]
 fn force_sensor_drift_is_a_drift_not_thermal_fade() {
-    let d = check(Effects { sensor_drift: Some(5.0), ..Default::default() }, &[(Base::Time, "drift")]);
+    let d = check(Effects { sensor_drift: Some(5.0), ..Default::default() }, &[(Base::Time, Kind::Drift)]);
     assert!(d.contains("time fits significantly better than energy") || d.contains("is an offset"), "{d}");
 }
 
@@ -135,7 +171,7 @@ fn semi_active_damper_is_traced_to_its_control_column_through_a_lag() {
     let (rep, _) = run_loop(&record(fx, 3), dir.path());
     let first = Feature::parse(&rep.effects[0].signal).unwrap();
     assert_eq!(first.base, Base::External("u".into()));
-    assert_eq!(rep.effects[0].kind, "control");
+    assert_eq!(rep.effects[0].kind, Kind::Control);
     // The field lag is 15 ms: the fitted low-pass should be near it.
     match first.transform {
         Transform::Lowpass(t) => assert!((0.008..0.03).contains(&t), "tau {t}"),

@@ -5,7 +5,7 @@
 //! soft family's oil cools noticeably, raw energy loses to time, and only `energy:leak(τ)`
 //! names the effect thermal.
 
-use loli_cli::idloop::{run, LoopOptions};
+use loli_cli::idloop::{run, Kind, LoopOptions};
 use loli_cli::pipeline::Prepared;
 use loli_cli::record::{Differentiator, Record};
 use loli_cli::rig::{self, Effects, Excitation, RigConfig, Valve};
@@ -31,7 +31,7 @@ fn record(effects: Effects) -> Prepared {
 }
 
 /// The effects found (signal, kind, description) and the test NRMSE before and after.
-fn found(effects: Effects) -> (Vec<(String, &'static str, String)>, f64, f64) {
+fn found(effects: Effects) -> (Vec<(String, Kind, String)>, f64, f64) {
     let o = run(&record(effects), None, &LoopOptions::default()).unwrap();
     (o.effects.iter().map(|e| (e.signal.clone(), e.kind, e.description.clone())).collect(), o.baseline.nrmse_test, o.final_model.nrmse_test)
 }
@@ -39,11 +39,11 @@ fn found(effects: Effects) -> (Vec<(String, &'static str, String)>, f64, f64) {
 #[test]
 fn a_soft_mount_linear_valve_family_names_each_effect() {
     for (name, fx, kind, shape) in [
-        ("gas", Effects { gas: Some(Default::default()), ..Default::default() }, "position", "gas spring"),
-        ("end stop", Effects { end_stop: Some(Default::default()), ..Default::default() }, "position", "end stop"),
-        ("semi-active", Effects { semi_active: Some(Default::default()), ..Default::default() }, "control", ""),
-        ("thermal", Effects { thermal: Some(Default::default()), ..Default::default() }, "thermal", "cooling with time constant"),
-        ("sensor drift", Effects { sensor_drift: Some(5.0), ..Default::default() }, "drift", ""),
+        ("gas", Effects { gas: Some(Default::default()), ..Default::default() }, Kind::Position, "gas spring"),
+        ("end stop", Effects { end_stop: Some(Default::default()), ..Default::default() }, Kind::Position, "end stop"),
+        ("semi-active", Effects { semi_active: Some(Default::default()), ..Default::default() }, Kind::Control, ""),
+        ("thermal", Effects { thermal: Some(Default::default()), ..Default::default() }, Kind::Thermal, "cooling with time constant"),
+        ("sensor drift", Effects { sensor_drift: Some(5.0), ..Default::default() }, Kind::Drift, ""),
     ] {
         let (effects, before, after) = found(fx);
         eprintln!("{name}: {effects:?}, test NRMSE {before:.4} -> {after:.4}");
@@ -54,7 +54,7 @@ fn a_soft_mount_linear_valve_family_names_each_effect() {
     }
     let o = run(&record(Effects::default()), None, &LoopOptions::default()).unwrap();
     for e in &o.effects {
-        assert!(e.kind == "compliance", "effect-free: {} is {}", e.signal, e.kind);
+        assert!(e.kind == Kind::Compliance, "effect-free: {} is {}", e.signal, e.kind);
     }
     eprintln!("effect-free: {:?}", o.effects.iter().map(|e| (e.signal.clone(), e.kind)).collect::<Vec<_>>());
 }

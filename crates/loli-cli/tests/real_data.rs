@@ -1,21 +1,12 @@
 //! The real MR damper record (tests/data, read through column mapping and unit options,
 //! never edited): v reconstruction against the authors' velocity column, and the loop target.
 
-use loli_cli::idloop::{run, LoopOptions, LoopOutcome};
+use loli_cli::idloop::{run_with_window, LoopOptions};
 use loli_cli::pipeline::Prepared;
 use loli_cli::record::{read_csv, ColumnMap, Differentiator};
 use loli_model::features::{Base, Feature, Transform};
 use loli_model::params::Provenance;
-use std::path::Path;
 use std::path::PathBuf;
-
-/// The loop and its report, as `loli loop` runs them.
-fn run_loop(p: &Prepared, dir: &Path) -> (LoopOutcome, serde_json::Value) {
-    let opts = LoopOptions::default();
-    let o = run(p, None, &opts).unwrap();
-    let j = loli_cli::report::loop_report::write(&o, p, None, &opts, Provenance::default(), dir, None).unwrap();
-    (o, j)
-}
 
 /// The record: `$LOLI_MR_DATA`, or the repository's own copy in `tests/data/`.
 /// Missing, the tests fail: a real-record test that passes on no data proves nothing.
@@ -51,43 +42,41 @@ fn reads_the_rig_file_as_it_is_and_reconstructs_its_velocity() {
 fn the_loop_finds_the_coil_voltage_through_a_lag_then_the_fluid_yield() {
     let p = record_path();
     let r = read_csv(&p, &map(Some(3004.8))).unwrap();
-    // As `loli loop` does: the window chosen by cross-validation first.
-    let scan = loli_cli::window::choose(&r, &Prepared::new(&r, &Differentiator::default()).unwrap()).unwrap();
-    let prep = Prepared::new(&r, &Differentiator { window_s: scan.window_ms * 1e-3, ..Default::default() }).unwrap();
+    // As `loli loop` does: the window chosen by cross-validation first, and chosen again by the
+    // final stage for the final inputs (by CV on the training part only).
+    let base = Prepared::new(&r, &Differentiator::default()).unwrap();
+    let scan = loli_cli::window::choose(&r, &base).unwrap();
+    let at = |ms: f64| Prepared::new(&r, &Differentiator { window_s: ms * 1e-3, ..Default::default() });
+    let prep = at(scan.window_ms).unwrap();
+    let opts = LoopOptions::default();
+    let mut prepare = |ms: f64| -> Result<_, Box<dyn std::error::Error>> { Ok((at(ms)?, None)) };
+    let (rep, refit) = run_with_window(&prep, None, &opts, Some((scan.window_ms, &mut prepare))).unwrap();
     let dir = tempfile::tempdir().unwrap();
-    let (mut rep, json) = run_loop(&prep, dir.path());
+    let final_data = refit.as_ref().map(|(p, v)| (p, v.as_ref()));
+    let json = loli_cli::report::loop_report::write(&rep, &prep, None, &opts, Provenance::default(), dir.path(), final_data).unwrap();
     let first = Feature::parse(&rep.effects[0].signal).unwrap();
     assert_eq!(first.base, Base::External("Y".into()));
     assert!(matches!(first.transform, Transform::Lowpass(t) if (0.001..0.03).contains(&t)));
     assert!(rep.baseline.nrmse_validation > 0.35, "{}", rep.baseline.nrmse_validation);
-    // at the selection window: more than a fixed 21-model F(v, a, Y) reaches
-    assert!(rep.final_model.nrmse_validation <= 0.115, "final validation NRMSE {}", rep.final_model.nrmse_validation);
-    let at_selection = rep.final_model.nrmse_validation;
     // The yield of MR fluid: a velocity-sign term, by a time or a travel lag.
     assert!(rep.effects.iter().any(|e| e.signal.starts_with("vsign")), "{:?}", rep.effect_names());
-    let size = &json["model_size"];
-    assert!(size["chosen"].as_u64().unwrap() > 21, "{size}");
     // V and A echo the kinematics and are left out, not ranked as effects.
     let cands = json["candidates"].as_array().unwrap();
     let v = cands.iter().find(|c| c["signal"] == "V").unwrap();
     assert!(v["excluded"].as_str().unwrap_or("").contains("echoes"), "{v}");
-    // The window chosen again for the final inputs, as `loli loop` does: by CV on the training
-    // part only, and the test part (never seen) reaches the goal of 0.10.
-    let opts = LoopOptions::default();
-    let refit = loli_cli::idloop::rewindow_final(
-        &mut rep,
-        &opts,
-        scan.window_ms,
-        &loli_cli::window::GRID_MS,
-        |ms| -> Result<_, Box<dyn std::error::Error>> {
-            Ok((Prepared::new(&r, &Differentiator { window_s: ms * 1e-3, ..Default::default() })?, None))
-        },
-    )
-    .unwrap();
+    // The final stage: a shorter window and more local models, accepted by the paired test,
+    // and the test part (never seen) reaches the goal of 0.095.
     let w = rep.final_window.clone().expect("the final window is reported");
     let best = w.scan.iter().min_by(|a, b| a.1.total_cmp(&b.1)).unwrap();
     assert_eq!(best.0, w.window_ms, "{w:?}");
     assert!(w.window_ms < scan.window_ms && refit.is_some(), "{w:?}");
-    let final_test = rep.final_model.nrmse_validation;
-    assert!(final_test <= 0.10 && final_test < at_selection, "final test NRMSE {final_test} (at the selection window {at_selection})");
+    let fs = &rep.final_stage;
+    assert!(fs.accepted && fs.models > 21, "{fs:?}");
+    let after_last = rep.effects.last().unwrap().nrmse_test_after;
+    let final_test = rep.final_model.nrmse_test;
+    assert!(final_test <= 0.095 && final_test < after_last, "final test NRMSE {final_test} (after the last effect {after_last})");
+    assert_eq!(json["final_stage"]["nrmse_test_after"].as_f64().unwrap(), final_test);
+    for key in ["ranking", "acceptance", "final_stage", "total"] {
+        assert!(json["seconds"][key].as_f64().unwrap() > 0.0, "{key}");
+    }
 }

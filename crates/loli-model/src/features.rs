@@ -170,6 +170,12 @@ impl Feature {
         Feature { base, transform: Transform::Raw }
     }
 
+    /// The feature as its name gives it (constants to the name's four significant digits):
+    /// what a parameter file holds, so a model trained on it is the model the file loads.
+    pub fn as_named(&self) -> Feature {
+        Feature::parse(&self.to_string()).unwrap_or_else(|_| self.clone())
+    }
+
     /// Parses `<base>[:delay(τ)|:lowpass(τ)|:dahl(x₀)]`, τ in `ms` or `s`, x₀ in `mm` or `m`.
     pub fn parse(s: &str) -> Result<Feature, FeatureError> {
         let s = s.trim();

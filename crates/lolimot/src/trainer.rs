@@ -19,6 +19,11 @@ pub struct Fitted {
     model: LoliModel,
     history: Vec<HistoryEntry>,
     k_sigma: f64,
+    /// the tree at every count, 1 … grown (the growth is greedy: the tree at m is the tree a
+    /// fit with `max_models = m` returns)
+    snapshots: Vec<Vec<Leaf>>,
+    lo: Vec<f64>,
+    hi: Vec<f64>,
 }
 
 impl Fitted {
@@ -35,6 +40,23 @@ impl Fitted {
     pub fn k_sigma(&self) -> f64 {
         self.k_sigma
     }
+    /// The model with `models` local models as the growth passed it (`None` beyond the grown
+    /// count): one fit to the largest count gives every smaller one.
+    pub fn model_at(&self, models: usize) -> Option<LoliModel> {
+        let leaves = self.snapshots.iter().find(|s| s.len() == models)?;
+        Some(build_model(leaves, &self.lo, &self.hi, self.k_sigma))
+    }
+}
+
+fn build_model(leaves: &[Leaf], lo: &[f64], hi: &[f64], k_sigma: f64) -> LoliModel {
+    let locals = leaves
+        .iter()
+        .map(|l| {
+            let (centre, sigma) = l.centre_sigma(k_sigma);
+            LocalModel { centre, sigma, weights: l.w.clone() }
+        })
+        .collect();
+    LoliModel::new(lo.to_vec(), hi.to_vec(), locals).expect("trainer builds consistent models")
 }
 
 /// Points per parallel task: one chunk's arrays stay in a core's L2 cache through the passes of
@@ -475,16 +497,7 @@ impl ValidLolimotParams {
         // over every local model (which made a 240-model size scan quadratic in the count).
         let mut val = validation.map(|v| ValSums::new(v, &lo, &hi, &tr, &leaves[0]));
 
-        let make_model = |leaves: &[Leaf]| -> LoliModel {
-            let locals = leaves
-                .iter()
-                .map(|l| {
-                    let (centre, sigma) = l.centre_sigma(p.k_sigma);
-                    LocalModel { centre, sigma, weights: l.w.clone() }
-                })
-                .collect();
-            LoliModel::new(lo.clone(), hi.clone(), locals).expect("trainer builds consistent models")
-        };
+        let make_model = |leaves: &[Leaf]| build_model(leaves, &lo, &hi, p.k_sigma);
         let mut history = Vec::new();
         let mut snapshots: Vec<Vec<Leaf>> = Vec::new();
         let record = |leaves: &[Leaf], mus: &[Vec<f64>], st: &State, val: Option<&ValSums>, history: &mut Vec<HistoryEntry>| {
@@ -539,7 +552,7 @@ impl ValidLolimotParams {
                 None => history.len() - 1,
             },
         };
-        Ok(Fitted { model: make_model(&snapshots[pick]), history, k_sigma: p.k_sigma })
+        Ok(Fitted { model: make_model(&snapshots[pick]), history, k_sigma: p.k_sigma, snapshots, lo, hi })
     }
 }
 
@@ -649,6 +662,25 @@ mod tests {
         assert_eq!(LolimotParams::new().max_models(0).check().unwrap_err(), LolimotError::InvalidMaxModels(0));
         assert_eq!(LolimotParams::new().k_sigma(-1.0).check().unwrap_err(), LolimotError::InvalidKSigma(-1.0));
         assert!(matches!(LolimotParams::new().ridge(f64::NAN).check().unwrap_err(), LolimotError::InvalidRidge(_)));
+    }
+
+    #[test]
+    fn the_tree_at_a_smaller_count_is_the_smaller_fit() {
+        let n = 3000;
+        let x0: Vec<f64> = (0..n).map(|k| (k as f64 * 0.37).sin()).collect();
+        let x1: Vec<f64> = (0..n).map(|k| (k as f64 * 0.011).cos()).collect();
+        let y: Vec<f64> = x0.iter().zip(&x1).map(|(a, b)| (3.0 * a).tanh() * (1.0 + b * b)).collect();
+        let ds = Dataset::new(vec!["x0".into(), "x1".into()], vec![&x0, &x1], &y);
+        let big = LolimotParams::new().max_models(30).check().unwrap().fit(&ds, None).unwrap();
+        for m in [1, 7, 18] {
+            let small = LolimotParams::new().max_models(m).check().unwrap().fit(&ds, None).unwrap();
+            let at = big.model_at(m).unwrap();
+            assert_eq!(at.n_models(), m);
+            for k in (0..n).step_by(97) {
+                assert_eq!(at.eval(&[x0[k], x1[k]]), small.model().eval(&[x0[k], x1[k]]), "m {m}, k {k}");
+            }
+        }
+        assert!(big.model_at(31).is_none());
     }
 
     #[test]

@@ -164,28 +164,49 @@ fn markdown(j: &serde_json::Value) -> String {
         f(&j["final"]["nrmse_train"]),
         f(&j["final"]["nrmse_validation"])
     );
-    if let Some(m) = j.get("model_size").filter(|m| !m.is_null()) {
-        let _ = writeln!(
-            s,
-            "Inputs are compared at {} local models; the final model has **{}** (grown to {} on the training part before its held-out block; best there {} models at NRMSE {}; the smallest count within one standard error, NRMSE ≤ {}).\n",
-            j["models"],
-            m["chosen"],
-            m["max"],
-            m["best"],
-            f(&m["nrmse_best"]),
-            f(&m["nrmse_threshold"])
-        );
-    }
     if let Some(w) = j.get("final_window").filter(|w| !w.is_null()) {
         let scan: Vec<String> = w["scan"].as_array().into_iter().flatten().map(|p| format!("{} ms: {}", p[0], f(&p[1]))).collect();
         let _ = writeln!(
             s,
-            "Inputs were selected with the {} ms window chosen for F(v, a); with the final inputs the windows up to twice that were cross-validated again (5-fold blocked, training part: {}), and the final model uses **{} ms**.\n",
+            "Inputs were selected with the {} ms window chosen for F(v, a); with the final inputs the windows up to twice that were cross-validated again ({}-fold blocked, training part: {}); best **{} ms**.\n",
             w["selection_ms"],
+            j["folds"],
             scan.join(", "),
             w["window_ms"]
         );
     }
+    if let Some(m) = j.get("model_size").filter(|m| !m.is_null()) {
+        let _ = writeln!(
+            s,
+            "Inputs are compared at {} local models. The size was cross-validated too ({}-fold blocked over the training part, each fold grown to {}): best {} models at NRMSE {}; the smallest count within one standard error over the folds, NRMSE ≤ {}, is **{}**.\n",
+            j["models"],
+            j["folds"],
+            m["max"],
+            m["best"],
+            f(&m["nrmse_best"]),
+            f(&m["nrmse_threshold"]),
+            m["chosen"]
+        );
+    }
+    let fs = &j["final_stage"];
+    let _ = writeln!(
+        s,
+        "## Final stage: {}\n\nThe alternative to the model after the last effect ({} local models, the selection window): {}. Cross-validated NRMSE {} → {} (better in {} folds, paired p = {:.2e}); test part {} → {}. **{}**\n",
+        fs["alternative"].as_str().unwrap_or(""),
+        j["models"],
+        fs["alternative"].as_str().unwrap_or(""),
+        f(&fs["nrmse_cv_before"]),
+        f(&fs["nrmse_cv_after"]),
+        fs["folds_improved"].as_str().unwrap_or(""),
+        fs["p_value"].as_f64().unwrap_or(f64::NAN),
+        f(&fs["nrmse_test_before"]),
+        f(&fs["nrmse_test_after"]),
+        if fs["accepted"].as_bool().unwrap_or(false) {
+            "Accepted: the final model is the alternative."
+        } else {
+            "Rejected: the final model is the one after the last effect."
+        }
+    );
     let effects = j["effects"].as_array().cloned().unwrap_or_default();
     if effects.is_empty() {
         let _ = writeln!(s, "**No effect found**: no candidate passes the significance rule; the final model is the baseline.\n");
@@ -231,9 +252,12 @@ fn markdown(j: &serde_json::Value) -> String {
     }
     let _ = writeln!(
         s,
-        "\nFinal parameter file: `{}` (loads in damper.fmu and quarter_car.fmu). Loop time {:.1} s.",
+        "\nFinal parameter file: `{}` (loads in damper.fmu and quarter_car.fmu). Loop time {:.1} s (ranking {:.1} s, acceptance {:.1} s, final stage {:.1} s).",
         j["params"].as_str().unwrap_or(""),
-        j["seconds"].as_f64().unwrap_or(0.0)
+        j["seconds"]["total"].as_f64().unwrap_or(0.0),
+        j["seconds"]["ranking"].as_f64().unwrap_or(0.0),
+        j["seconds"]["acceptance"].as_f64().unwrap_or(0.0),
+        j["seconds"]["final_stage"].as_f64().unwrap_or(0.0)
     );
     s
 }

@@ -1,0 +1,222 @@
+//! What the loop found: the types of its JSON contract (`baseline`, `candidates`, `effects`,
+//! `final_stage`, `final`, `rounds`, `seconds`) and what the report needs beside them.
+
+use super::final_stage::{FinalWindow, ModelSize};
+use crate::pipeline::Trained;
+use loli_model::features::Feature;
+use serde::{Serialize, Serializer};
+
+/// The physical kind of an effect (serialized as its lower-case name).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Kind {
+    Position,
+    Thermal,
+    Drift,
+    Friction,
+    Compliance,
+    Control,
+    Temperature,
+}
+
+impl Kind {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Kind::Position => "position",
+            Kind::Thermal => "thermal",
+            Kind::Drift => "drift",
+            Kind::Friction => "friction",
+            Kind::Compliance => "compliance",
+            Kind::Control => "control",
+            Kind::Temperature => "temperature",
+        }
+    }
+}
+
+impl std::fmt::Display for Kind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+pub(crate) fn as_name<S: Serializer>(f: &Feature, s: S) -> Result<S::Ok, S::Error> {
+    s.collect_str(f)
+}
+
+/// The inputs and errors of one model of the loop.
+#[derive(Debug, Clone, Serialize)]
+pub struct ModelSummary {
+    pub inputs: Vec<String>,
+    pub nrmse_train: f64,
+    /// on the test part (the same number as `nrmse_test`; kept for older readers)
+    pub nrmse_validation: f64,
+    pub nrmse_test: f64,
+}
+
+impl ModelSummary {
+    pub(crate) fn of(t: &Trained) -> Self {
+        ModelSummary {
+            inputs: t.features.iter().map(|f| f.to_string()).collect(),
+            nrmse_train: t.nrmse_train,
+            nrmse_validation: t.nrmse_validation.unwrap_or(f64::NAN),
+            nrmse_test: t.nrmse_validation.unwrap_or(f64::NAN),
+        }
+    }
+}
+
+/// A candidate input, scored by what it adds on the ranking's held-out block.
+#[derive(Debug, Clone, Serialize)]
+pub struct Candidate {
+    #[serde(rename = "signal", serialize_with = "as_name")]
+    pub feature: Feature,
+    /// on the held-out block at the end of the training part
+    pub nrmse_validation: f64,
+    pub gain: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub excluded: Option<String>,
+}
+
+/// An accepted effect, with the models before and after it (for the residual plot).
+#[derive(Debug, Clone, Serialize)]
+pub struct Effect {
+    pub signal: String,
+    pub kind: Kind,
+    pub description: String,
+    /// Bonferroni-corrected one-sided p of the paired fold-wise improvement
+    pub p_value: f64,
+    pub folds_improved: String,
+    pub nrmse_cv_before: f64,
+    pub nrmse_cv_after: f64,
+    pub nrmse_test_before: f64,
+    pub nrmse_test_after: f64,
+    /// the competing hypothesis and its cross-validated NRMSE, when one was scored
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub competitor: Option<Competitor>,
+    /// the test part's figures under their older names
+    pub nrmse_validation_before: f64,
+    pub nrmse_validation_after: f64,
+    pub nrmse_train_before: f64,
+    pub nrmse_train_after: f64,
+    #[serde(skip)]
+    pub(crate) feature: Feature,
+    #[serde(skip)]
+    pub(crate) before: Trained,
+    #[serde(skip)]
+    pub(crate) after: Trained,
+}
+
+impl Effect {
+    /// The model with this effect, refitted on the whole training part.
+    pub fn after(&self) -> &Trained {
+        &self.after
+    }
+}
+
+/// The other hypothesis's best candidate when two explanations compete.
+#[derive(Debug, Clone, Serialize)]
+pub struct Competitor {
+    pub kind: Kind,
+    pub signal: String,
+    pub nrmse_cv: f64,
+    /// how much worse than the winner, relative
+    pub lost_by: f64,
+}
+
+/// One round: the best candidate, its cross-validation and the decision.
+#[derive(Debug, Clone, Serialize)]
+pub struct Round {
+    pub inputs: Vec<String>,
+    pub best: String,
+    pub kind: Kind,
+    pub screen_nrmse: f64,
+    pub nrmse_cv_before: f64,
+    pub nrmse_cv_after: f64,
+    /// relative improvement of the mean CV NRMSE
+    pub gain: f64,
+    pub p_value: f64,
+    pub folds_improved: String,
+    /// paired test blocks of the out-of-fold predictions
+    pub blocks: usize,
+    /// candidates ranked (the Bonferroni factor)
+    pub tried: usize,
+    pub accepted: bool,
+    pub candidates: Vec<Candidate>,
+}
+
+/// Wall-clock seconds of the loop's phases.
+#[derive(Debug, Clone, Copy, Default, Serialize)]
+pub struct Seconds {
+    /// screening the candidates on the held-out block, and refining their constants
+    pub ranking: f64,
+    /// blocked cross-validation of the best candidates, the rivals and the paired tests
+    pub acceptance: f64,
+    /// the final window and size, their test, and the final refit
+    pub final_stage: f64,
+    pub total: f64,
+}
+
+/// The final stage as a row of its own, with an effect's keys: the final window and size are
+/// an alternative to the model after the last effect, kept only when they pass its test.
+#[derive(Debug, Clone, Serialize)]
+pub struct FinalStage {
+    /// `window W ms, M local models` of the alternative
+    pub alternative: String,
+    pub accepted: bool,
+    /// one-sided p of the paired block test (one alternative: no correction)
+    pub p_value: f64,
+    pub folds_improved: String,
+    pub nrmse_cv_before: f64,
+    pub nrmse_cv_after: f64,
+    /// the test part: the model after the last effect, and the final model
+    pub nrmse_test_before: f64,
+    pub nrmse_test_after: f64,
+    pub window_ms: f64,
+    pub models: usize,
+}
+
+/// What the loop found; `report::loop_report` writes it with its plots and parameter file.
+#[derive(Debug, Clone, Serialize)]
+pub struct LoopOutcome {
+    pub data: String,
+    pub validation: String,
+    pub baseline: ModelSummary,
+    /// the first round's candidates, best first, then the excluded ones
+    pub candidates: Vec<Candidate>,
+    pub effects: Vec<Effect>,
+    #[serde(rename = "final")]
+    pub final_model: ModelSummary,
+    pub rounds: Vec<Round>,
+    /// the final stage's decision
+    pub final_stage: FinalStage,
+    /// the final size's cross-validation (when the final stage may grow the model)
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub model_size: Option<ModelSize>,
+    /// the differentiation window chosen again for the final inputs
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub final_window: Option<FinalWindow>,
+    /// the window of the final model [ms] (set by the caller that chose it)
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub window_ms: Option<f64>,
+    /// the F(v, a) window scan that chose the selection window
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub window_scan: Option<Vec<crate::window::ScanPoint>>,
+    pub min_gain: f64,
+    pub alpha: f64,
+    pub folds: usize,
+    pub models: usize,
+    pub seconds: Seconds,
+    #[serde(skip)]
+    pub(crate) baseline_trained: Trained,
+    #[serde(skip)]
+    pub(crate) final_trained: Trained,
+}
+
+impl LoopOutcome {
+    pub fn effect_names(&self) -> Vec<String> {
+        self.effects.iter().map(|e| e.signal.clone()).collect()
+    }
+    /// The final model, as its parameter file holds it.
+    pub fn final_trained(&self) -> &Trained {
+        &self.final_trained
+    }
+}
