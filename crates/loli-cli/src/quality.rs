@@ -18,7 +18,22 @@
 //! - `outlier`: an isolated run of at most two samples whose distance from the median of its
 //!   ±3 neighbours exceeds 8 robust standard deviations of that distance over the record (a
 //!   Hampel filter) and 5 % of the robust range, and after which the signal comes back (the
-//!   samples on either side differ by at most a quarter of the spike's height).
+//!   samples on either side differ by at most a quarter of the spike's height);
+//! - `saturated`: the length or force held in a band at its extreme (the top or bottom 0.1 %
+//!   of its values) longer than three times the longest it dwells in a band of the same width
+//!   at any other level while the damper works (the other column moving by more than a tenth
+//!   of its robust range: a damper at rest dwells anywhere), entered and left more than three
+//!   times faster than a smooth turnaround that dwells so long would (at most 4·band/D per
+//!   sample for a dwell of D samples), while the other column moves. The band is the column's own: eight times its sample-to-sample noise
+//!   (the robust spread of the second difference over √6) or two per cent of its robust
+//!   range, whichever is wider, and the reading may leave it for up to a tenth of the time
+//!   held so far (a noisy saturated sensor dips out briefly);
+//! - `inconsistent`: over a sustained stretch (at least two 50 ms windows) force and
+//!   kinematics disagree physically: the force sweeps more than a quarter of its robust range
+//!   while the length stays within its noise band (six times its noise, at least two
+//!   resolution steps and 0.2 % of its robust range: a length sensor frozen with noise on it), or the force reads zero within
+//!   its noise band while the length moves by more than ten noise bands (a force dropout).
+//!   The flag carries its evidence against the rest of the record.
 
 use crate::record::Record;
 use serde::Serialize;
@@ -31,6 +46,9 @@ pub struct Flag {
     pub t_start: f64,
     pub t_end: f64,
     pub samples: usize,
+    /// what the rule saw, against the rest of the record
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub evidence: Option<String>,
 }
 
 /// The screen's findings: the flags and which samples stay (after the margin).
@@ -56,7 +74,10 @@ impl Quality {
     pub fn describe(&self) -> Vec<String> {
         self.flags
             .iter()
-            .map(|f| format!("{} in {} from t = {:.4} s to {:.4} s ({} samples)", f.kind, f.column, f.t_start, f.t_end, f.samples))
+            .map(|f| {
+                let e = f.evidence.as_ref().map_or(String::new(), |e| format!(": {e}"));
+                format!("{} in {} from t = {:.4} s to {:.4} s ({} samples){e}", f.kind, f.column, f.t_start, f.t_end, f.samples)
+            })
             .collect()
     }
 }
@@ -101,9 +122,12 @@ struct Screen<'a> {
 impl Screen<'_> {
     fn flag(&mut self, kind: &'static str, column: &str, mask: &[bool]) {
         for (s, e) in runs(mask) {
-            self.flags.push(Flag { kind, column: column.into(), t_start: self.t[s], t_end: self.t[e - 1], samples: e - s });
-            self.bad[s..e].iter_mut().for_each(|b| *b = true);
+            self.flag_run(kind, column, s, e, None);
         }
+    }
+    fn flag_run(&mut self, kind: &'static str, column: &str, s: usize, e: usize, evidence: Option<String>) {
+        self.flags.push(Flag { kind, column: column.into(), t_start: self.t[s], t_end: self.t[e - 1], samples: e - s, evidence });
+        self.bad[s..e].iter_mut().for_each(|b| *b = true);
     }
 }
 
@@ -190,6 +214,232 @@ fn outliers(x: &[f64]) -> Vec<bool> {
     mask
 }
 
+/// Sample-to-sample noise: the robust spread of the second difference over √6 (white noise
+/// of σ gives a second difference of σ√6; a smooth signal adds almost nothing to it).
+fn noise(x: &[f64]) -> f64 {
+    if x.len() < 3 {
+        return 0.0;
+    }
+    let d2: Vec<f64> = x.windows(3).map(|w| (w[2] - 2.0 * w[1] + w[0]).abs()).collect();
+    1.4826 * median(d2) / 6f64.sqrt()
+}
+
+/// The smallest non-zero step between consecutive samples (0 if none).
+fn resolution(x: &[f64]) -> f64 {
+    let r = x.windows(2).map(|p| (p[1] - p[0]).abs()).filter(|d| *d > 0.0).fold(f64::INFINITY, f64::min);
+    if r.is_finite() {
+        r
+    } else {
+        0.0
+    }
+}
+
+/// Range (max − min) of every window of `w` samples starting at k, by monotone deques.
+fn window_ranges(x: &[f64], w: usize) -> Vec<f64> {
+    let n = x.len();
+    if n < w || w == 0 {
+        return Vec::new();
+    }
+    let mut e = Extremes::default();
+    let mut out = Vec::with_capacity(n - w + 1);
+    for k in 0..n {
+        e.push(x, k);
+        if k + 1 >= w {
+            e.trim(k + 1 - w);
+            out.push(e.range(x));
+        }
+    }
+    out
+}
+
+/// Monotone deques of a window's max and min (indices), the window's start moved by `trim`.
+#[derive(Default)]
+struct Extremes {
+    hi: std::collections::VecDeque<usize>,
+    lo: std::collections::VecDeque<usize>,
+}
+
+impl Extremes {
+    fn push(&mut self, x: &[f64], k: usize) {
+        while self.hi.back().is_some_and(|&j| x[j] <= x[k]) {
+            self.hi.pop_back();
+        }
+        self.hi.push_back(k);
+        while self.lo.back().is_some_and(|&j| x[j] >= x[k]) {
+            self.lo.pop_back();
+        }
+        self.lo.push_back(k);
+    }
+    fn trim(&mut self, s: usize) {
+        while self.hi.front().is_some_and(|&j| j < s) {
+            self.hi.pop_front();
+        }
+        while self.lo.front().is_some_and(|&j| j < s) {
+            self.lo.pop_front();
+        }
+    }
+    fn range(&self, x: &[f64]) -> f64 {
+        match (self.hi.front(), self.lo.front()) {
+            (Some(&h), Some(&l)) => x[h] - x[l],
+            _ => 0.0,
+        }
+    }
+    fn clear(&mut self) {
+        self.hi.clear();
+        self.lo.clear();
+    }
+}
+
+/// The longest stretch over which `x` stays within `band`, touching neither extreme band,
+/// while `other` moves by more than `active`: how long the signal dwells at a level on its own
+/// while the damper works (a damper at rest dwells anywhere, and says nothing of a sensor).
+fn longest_dwell(x: &[f64], other: &[f64], active: f64, band: f64, lo_band: f64, hi_band: f64) -> usize {
+    let (mut best, mut s) = (0, 0);
+    let (mut ex, mut eo) = (Extremes::default(), Extremes::default());
+    for k in 0..x.len() {
+        if x[k] >= hi_band || x[k] <= lo_band {
+            ex.clear();
+            eo.clear();
+            s = k + 1;
+            continue;
+        }
+        ex.push(x, k);
+        eo.push(other, k);
+        while ex.range(x) > band {
+            s += 1;
+            ex.trim(s);
+            eo.trim(s);
+        }
+        if eo.range(other) > active {
+            best = best.max(k + 1 - s);
+        }
+    }
+    best
+}
+
+/// Stretches where `inside` holds, a dip out of it bridged while shorter than a tenth of the
+/// stretch so far.
+fn bridged(inside: &[bool]) -> Vec<(usize, usize)> {
+    let mut out: Vec<(usize, usize)> = Vec::new();
+    for (s, e) in runs(inside) {
+        match out.last_mut() {
+            Some(last) if (s - last.1) * 10 <= last.1 - last.0 => last.1 = e,
+            _ => out.push((s, e)),
+        }
+    }
+    out
+}
+
+/// `saturated` (see the module's doc): stretches of `x` held at an extreme while `other` moves.
+fn saturated(x: &[f64], other: &[f64], taken: &[bool]) -> Vec<(usize, usize, String)> {
+    let n = x.len();
+    if n < 20 {
+        return Vec::new();
+    }
+    let mut sorted = x.to_vec();
+    sorted.sort_by(|a, b| a.total_cmp(b));
+    let range = percentile(&sorted, 0.99) - percentile(&sorted, 0.01);
+    let band = (8.0 * noise(x)).max(0.02 * range);
+    if !(band > 0.0) {
+        return Vec::new();
+    }
+    let (top, bottom) = (percentile(&sorted, 0.999), percentile(&sorted, 0.001));
+    let (hi_band, lo_band) = (top - band, bottom + band);
+    let other_range = robust_range(other);
+    let dwell = longest_dwell(x, other, 0.1 * other_range, band, lo_band, hi_band).max(1);
+    // the mean slope over `m` samples beside the stretch, going in and coming out
+    let slope = |a: usize, b: usize| (x[b] - x[a]).abs() / (b - a) as f64;
+    let mut out = Vec::new();
+    for (at_top, inside) in
+        [(true, x.iter().map(|&v| v >= hi_band).collect::<Vec<bool>>()), (false, x.iter().map(|&v| v <= lo_band).collect())]
+    {
+        for (s, e) in bridged(&inside) {
+            let len = e - s;
+            let already = taken[s..e].iter().filter(|t| **t).count();
+            let (omin, omax) = other[s..e].iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+            // A smooth turnaround that dwells D samples within the band enters it at a slope of
+            // at most about 4·band/D; a reading cut off by a range limit arrives much faster.
+            let m = (len / 4).clamp(3, 50);
+            let sides: Vec<f64> =
+                [(s >= m).then(|| slope(s - m, s - 1)), (e + m <= n).then(|| slope(e, e + m - 1))].into_iter().flatten().collect();
+            let abrupt = sides.iter().copied().fold(f64::INFINITY, f64::min) * len as f64 / (4.0 * band);
+            if len > 3 * dwell && len >= 11 && !sides.is_empty() && abrupt > 3.0 && already * 2 < len && omax - omin > 0.1 * other_range {
+                let evidence = format!(
+                    "held within {band:.3e} of its {} for {len} samples, entered and left {abrupt:.0}× faster than a smooth turnaround that dwells so long; elsewhere it stays within such a band for at most {dwell} samples; the other column moved {:.3e} meanwhile",
+                    if at_top { "maximum" } else { "minimum" },
+                    omax - omin
+                );
+                out.push((s, e, evidence));
+            }
+        }
+    }
+    out
+}
+
+/// `inconsistent` (see the module's doc): stretches where the force and the length disagree.
+fn inconsistent(l: &[f64], f: &[f64], fs: f64, taken: &[bool]) -> Vec<(usize, usize, &'static str, String)> {
+    let n = l.len();
+    let w = ((0.05 * fs).round() as usize).max(11);
+    if n < 2 * w {
+        return Vec::new();
+    }
+    let (bl, bf) = ((6.0 * noise(l)).max(2.0 * resolution(l)).max(0.002 * robust_range(l)), (6.0 * noise(f)).max(2.0 * resolution(f)));
+    let (rl, rf) = (window_ranges(l, w), window_ranges(f, w));
+    let f_range = robust_range(f);
+    // the length within its noise band over a window; such a stretch is frozen when the force
+    // sweeps inside it, and the whole still stretch is flagged
+    let mut still = vec![false; n];
+    let mut sweeps = vec![false; n];
+    let mut dropout = vec![false; n];
+    for k in 0..rl.len() {
+        if rl[k] <= bl {
+            still[k..k + w].iter_mut().for_each(|m| *m = true);
+            if rf[k] > 0.25 * f_range {
+                sweeps[k] = true;
+            }
+        }
+        let near_zero = f[k..k + w].iter().all(|v| v.abs() <= bf.max(0.01 * f_range));
+        if near_zero && rl[k] > 10.0 * bl && rf[k] <= bf.max(0.01 * f_range) {
+            dropout[k..k + w].iter_mut().for_each(|m| *m = true);
+        }
+    }
+    let mut frozen = vec![false; n];
+    for (s, e) in runs(&still) {
+        if sweeps[s..e].contains(&true) {
+            frozen[s..e].iter_mut().for_each(|m| *m = true);
+        }
+    }
+    let mut out = Vec::new();
+    for (mask, column) in [(&frozen, "length"), (&dropout, "force")] {
+        for (s, e) in runs(mask) {
+            if e - s < 2 * w || taken[s..e].iter().filter(|t| **t).count() * 2 >= e - s {
+                continue;
+            }
+            let lr = l[s..e].iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+            let fr = f[s..e].iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+            // elsewhere: the force sweep that goes with so little motion, or the motion with so flat a force
+            let outside = |k: usize| k + w <= s || k >= e;
+            let evidence = if column == "length" {
+                let typical = (0..rl.len()).filter(|&k| outside(k) && rl[k] <= bl).map(|k| rf[k]).fold(0.0f64, f64::max);
+                format!(
+                    "the force swept {:.4e} while the length moved {:.3e} (its noise band {bl:.3e}); elsewhere a 50 ms window that moved as little swept at most {typical:.4e}",
+                    fr.1 - fr.0,
+                    lr.1 - lr.0
+                )
+            } else {
+                format!(
+                    "the force read {:.3e} … {:.3e} (zero within its noise band {bf:.3e}) while the length moved {:.3e}",
+                    fr.0,
+                    fr.1,
+                    lr.1 - lr.0
+                )
+            };
+            out.push((s, e, column, evidence));
+        }
+    }
+    out
+}
+
 /// Screens `r`; `margin` samples on each side of a flag are left out too (the half-width of
 /// the differentiation window: v and a there are made from flagged samples).
 pub fn screen(r: &Record, margin: usize) -> Quality {
@@ -223,6 +473,15 @@ pub fn screen(r: &Record, margin: usize) -> Quality {
     s.flag("clipped", &r.force_column, &clipped(&r.f));
     s.flag("clipped", &r.length_column, &clipped(&r.l));
     s.flag("stuck", &r.length_column, &stuck(&r.l, &r.f, r.fs));
+    for (x, other, column) in [(&r.l, &r.f, &r.length_column), (&r.f, &r.l, &r.force_column)] {
+        for (a, b, evidence) in saturated(x, other, &s.bad.clone()) {
+            s.flag_run("saturated", column, a, b, Some(evidence));
+        }
+    }
+    for (a, b, which, evidence) in inconsistent(&r.l, &r.f, r.fs, &s.bad.clone()) {
+        let column = if which == "length" { &r.length_column } else { &r.force_column };
+        s.flag_run("inconsistent", column, a, b, Some(evidence));
+    }
     let taken = s.bad.clone();
     let spikes = |x: &[f64]| -> Vec<bool> { outliers(x).iter().zip(&taken).map(|(o, t)| *o && !t).collect() };
     let (of, ol) = (spikes(&r.f), spikes(&r.l));

@@ -144,14 +144,15 @@ pub fn quality_section(p: &crate::pipeline::Prepared) -> String {
     }
     let n = p.len().max(1);
     s.push_str(&format!(
-        "{} of {} samples ({:.1} %) left out of fitting and validation: the flagged segments with a margin of {} samples.\n\n| kind | column | from [s] | to [s] | samples |\n|---|---|---|---|---|\n",
+        "{} of {} samples ({:.1} %) left out of fitting and validation: the flagged segments with a margin of {} samples.\n\n| kind | column | from [s] | to [s] | samples | evidence |\n|---|---|---|---|---|---|\n",
         q.excluded,
         n,
         100.0 * q.excluded as f64 / n as f64,
         q.margin_samples
     ));
     for f in &q.flags {
-        s.push_str(&format!("| {} | {} | {:.4} | {:.4} | {} |\n", f.kind, f.column, f.t_start, f.t_end, f.samples));
+        let e = f.evidence.as_deref().unwrap_or("");
+        s.push_str(&format!("| {} | {} | {:.4} | {:.4} | {} | {e} |\n", f.kind, f.column, f.t_start, f.t_end, f.samples));
     }
     s
 }

@@ -1,0 +1,126 @@
+//! The data-quality screen on broken sensors: each fault injected into a record of three rig
+//! families (valves, compliances, noise levels and sampling rates apart) is flagged where it
+//! was put; the clean records and records with real effects (an end stop, a thermal fade, a
+//! control signal) give no such flag.
+
+use loli_cli::quality::screen;
+use loli_cli::record::Record;
+use loli_cli::rig::{self, Effects, Excitation, RigConfig, Valve};
+
+/// (name, rig): the default rig; a soft top mount with a linear valve and twice the noise; a
+/// stiff mount sampled at 2 kHz with ten times less length noise.
+fn families() -> Vec<(&'static str, RigConfig)> {
+    vec![
+        ("default", RigConfig::default()),
+        ("soft", RigConfig { k_series: 0.3e6, valve: Valve::linear(3000.0), noise_length: 20e-6, noise_force: 10.0, ..Default::default() }),
+        ("stiff-2kHz", RigConfig { k_series: 3e6, fs: 2000.0, noise_length: 1e-6, noise_force: 2.0, ..Default::default() }),
+    ]
+}
+
+fn record(cfg: &RigConfig, effects: Effects, seed: u64) -> Record {
+    let cfg = RigConfig { effects, seed, ..cfg.clone() };
+    let out = rig::simulate(&cfg, Excitation::Random { duration: 20.0, v_rms: 0.15 });
+    let names = out.columns.iter().map(|c| c.0.clone()).collect();
+    Record::uniform("rig", out.t, out.l, out.f, cfg.fs, names, out.columns.into_iter().map(|c| c.1).collect())
+}
+
+/// Deterministic noise in [−1, 1].
+fn jitter(k: usize) -> f64 {
+    (((k as u64).wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407) >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+}
+
+fn range(x: &[f64]) -> (f64, f64) {
+    x.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)))
+}
+
+type Inject = fn(&mut Record, std::ops::Range<usize>);
+
+/// The faults, each on the stretch it is given: the kind and column the screen must name.
+fn faults() -> Vec<(&'static str, &'static str, &'static str, Inject)> {
+    vec![
+        ("saturated length with noise", "saturated", "length_m", |r, s| {
+            // the sensor's range ends just below the record's top: held there, jittering by tens
+            // of resolution steps, with brief dips out of the band
+            let (lo, hi) = range(&r.l);
+            let limit = hi - 0.1 * (hi - lo);
+            for k in s {
+                let dip = if k % 97 < 3 { 0.01 * (hi - lo) } else { 0.0 };
+                r.l[k] = limit - 20e-6 * (1.0 + jitter(k)) - dip;
+            }
+            r.l.iter_mut().for_each(|x| *x = x.min(limit));
+        }),
+        ("saturated force with noise", "saturated", "force_N", |r, s| {
+            // the amplifier latches at its range limit (the record's largest force) and reads
+            // it with noise on it while the damper goes on working
+            let (_, hi) = range(&r.f);
+            for k in s {
+                r.f[k] = hi - 10.0 * (1.0 + jitter(k));
+            }
+        }),
+        ("frozen length with noise", "inconsistent", "length_m", |r, s| {
+            let v = r.l[s.start];
+            for k in s {
+                r.l[k] = v + 5e-6 * jitter(k);
+            }
+        }),
+        ("force dropout to zero", "inconsistent", "force_N", |r, s| {
+            for k in s {
+                r.f[k] = 0.5 * jitter(k);
+            }
+        }),
+        ("length dropout to zero", "", "length_m", |r, s| {
+            for k in s {
+                r.l[k] = 0.0;
+            }
+        }),
+    ]
+}
+
+#[test]
+fn broken_sensors_are_flagged_where_they_were_put_on_three_rig_families() {
+    for (family, cfg) in families() {
+        let clean = record(&cfg, Effects::default(), 4);
+        let margin = 10;
+        let q = screen(&clean, margin);
+        assert!(q.flags.is_empty(), "{family}, clean: {:?}", q.flags);
+        for (name, kind, column, inject) in faults() {
+            let mut r = clean.clone();
+            let fs = cfg.fs;
+            let stretch = (12.0 * fs) as usize..(12.6 * fs) as usize;
+            inject(&mut r, stretch.clone());
+            let q = screen(&r, margin);
+            let hit: Vec<_> = q
+                .flags
+                .iter()
+                .filter(|f| (kind.is_empty() || f.kind == kind) && f.column == column)
+                .filter(|f| f.t_end >= r.t[stretch.start] && f.t_start <= r.t[stretch.end - 1])
+                .collect();
+            assert!(!hit.is_empty(), "{family}, {name}: {:?}", q.flags);
+            // most of the stretch is left out of fitting, and little else
+            let out_in = stretch.clone().filter(|&k| !q.keep[k]).count();
+            assert!(out_in * 10 >= stretch.len() * 8, "{family}, {name}: {out_in} of {} left out", stretch.len());
+            assert!(q.excluded <= 3 * stretch.len(), "{family}, {name}: {} excluded: {:?}", q.excluded, q.flags);
+            for f in &hit {
+                if matches!(f.kind, "saturated" | "inconsistent") {
+                    assert!(f.evidence.is_some(), "{family}, {name}: {f:?}");
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn real_effects_are_not_screened_out_as_broken_sensors() {
+    for (family, cfg) in families() {
+        for (name, fx) in [
+            ("end stop", Effects { end_stop: Some(Default::default()), ..Default::default() }),
+            ("thermal fade", Effects { thermal: Some(Default::default()), ..Default::default() }),
+            ("control", Effects { semi_active: Some(Default::default()), ..Default::default() }),
+            ("gas spring", Effects { gas: Some(Default::default()), ..Default::default() }),
+        ] {
+            let q = screen(&record(&cfg, fx, 5), 10);
+            let bad: Vec<_> = q.flags.iter().filter(|f| matches!(f.kind, "saturated" | "inconsistent" | "stuck" | "clipped")).collect();
+            assert!(bad.is_empty(), "{family}, {name}: {bad:?}");
+        }
+    }
+}
