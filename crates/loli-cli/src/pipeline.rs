@@ -33,6 +33,10 @@ pub enum Kinematic {
     Acceleration,
 }
 
+/// The longest memory of a candidate input [s]: the loop's longest first-order lag (0.1 s)
+/// settles to 1 % of a disturbance in five time constants.
+pub const MEMORY_S: f64 = 0.5;
+
 /// A record with v and a reconstructed: everything the features need.
 #[derive(Debug, Clone)]
 pub struct Prepared {
@@ -71,8 +75,9 @@ impl Prepared {
             ext_names: r.extra_names.clone(),
             ext: r.extra.clone(),
             source: r.path.display().to_string(),
-            // v and a at a sample are made from half a window on each side of it
-            quality: quality::screen(r, diff.window_samples(r.fs) / 2 + 1),
+            // v and a at a sample are made from half a window on each side of it; a memory input
+            // remembers a flagged input for up to MEMORY_S after it
+            quality: quality::screen(r, diff.window_samples(r.fs) / 2 + 1, (MEMORY_S * r.fs).ceil() as usize),
             measured: [false; 2],
         })
     }

@@ -20,7 +20,7 @@
 //!   Hampel filter) and 5 % of the robust range, and after which the signal comes back (the
 //!   samples on either side differ by at most a quarter of the spike's height);
 //! - `saturated`: the length or force held in a band at its extreme (the top or bottom 0.1 %
-//!   of its values) longer than three times the longest it dwells in a band of the same width
+//!   of its values) longer than twice the longest it dwells in a band of the same width
 //!   at any other level while the damper works (the other column moving by more than a tenth
 //!   of its robust range: a damper at rest dwells anywhere), entered and left more than three
 //!   times faster than a smooth turnaround that dwells so long would (at most 4·band/D per
@@ -117,6 +117,9 @@ struct Screen<'a> {
     t: &'a [f64],
     flags: Vec<Flag>,
     bad: Vec<bool>,
+    /// flagged in a column the model's inputs are made of (not the force)
+    bad_input: Vec<bool>,
+    force_column: &'a str,
 }
 
 impl Screen<'_> {
@@ -128,6 +131,9 @@ impl Screen<'_> {
     fn flag_run(&mut self, kind: &'static str, column: &str, s: usize, e: usize, evidence: Option<String>) {
         self.flags.push(Flag { kind, column: column.into(), t_start: self.t[s], t_end: self.t[e - 1], samples: e - s, evidence });
         self.bad[s..e].iter_mut().for_each(|b| *b = true);
+        if column != self.force_column {
+            self.bad_input[s..e].iter_mut().for_each(|b| *b = true);
+        }
     }
 }
 
@@ -361,9 +367,9 @@ fn saturated(x: &[f64], other: &[f64], taken: &[bool]) -> Vec<(usize, usize, Str
             // at most about 4·band/D; a reading cut off by a range limit arrives much faster.
             let m = (len / 4).clamp(3, 50);
             let sides: Vec<f64> =
-                [(s >= m).then(|| slope(s - m, s - 1)), (e + m <= n).then(|| slope(e, e + m - 1))].into_iter().flatten().collect();
+                [(s >= m).then(|| slope(s - m, s)), (e + m <= n).then(|| slope(e - 1, e + m - 1))].into_iter().flatten().collect();
             let abrupt = sides.iter().copied().fold(f64::INFINITY, f64::min) * len as f64 / (4.0 * band);
-            if len > 3 * dwell && len >= 11 && !sides.is_empty() && abrupt > 3.0 && already * 2 < len && omax - omin > 0.1 * other_range {
+            if len > 2 * dwell && len >= 11 && !sides.is_empty() && abrupt > 3.0 && already * 2 < len && omax - omin > 0.1 * other_range {
                 let evidence = format!(
                     "held within {band:.3e} of its {} for {len} samples, entered and left {abrupt:.0}× faster than a smooth turnaround that dwells so long; elsewhere it stays within such a band for at most {dwell} samples; the other column moved {:.3e} meanwhile",
                     if at_top { "maximum" } else { "minimum" },
@@ -441,11 +447,13 @@ fn inconsistent(l: &[f64], f: &[f64], fs: f64, taken: &[bool]) -> Vec<(usize, us
 }
 
 /// Screens `r`; `margin` samples on each side of a flag are left out too (the half-width of
-/// the differentiation window: v and a there are made from flagged samples).
-pub fn screen(r: &Record, margin: usize) -> Quality {
+/// the differentiation window: v and a there are made from flagged samples), and `memory`
+/// samples more after a flag in an input column (the length, the time, an extra column): a
+/// lagged or delayed input carries the flagged values on for as long as it remembers.
+pub fn screen(r: &Record, margin: usize, memory: usize) -> Quality {
     let n = r.len();
     // Flags are reported in the record's own time stamps (the uniform base shifts after a gap).
-    let mut s = Screen { t: &r.raw_t, flags: Vec::new(), bad: vec![false; n] };
+    let mut s = Screen { t: &r.raw_t, flags: Vec::new(), bad: vec![false; n], bad_input: vec![false; n], force_column: &r.force_column };
     // time stamps as read
     let dt: Vec<f64> = r.raw_t.windows(2).map(|w| w[1] - w[0]).collect();
     let pos: Vec<f64> = dt.iter().copied().filter(|d| *d > 0.0).collect();
@@ -491,7 +499,8 @@ pub fn screen(r: &Record, margin: usize) -> Quality {
     let mut keep = vec![true; n];
     for (k, b) in s.bad.iter().enumerate() {
         if *b {
-            let (lo, hi) = (k.saturating_sub(margin), (k + margin + 1).min(n));
+            let after = if s.bad_input[k] { memory } else { 0 };
+            let (lo, hi) = (k.saturating_sub(margin), (k + margin + after + 1).min(n));
             keep[lo..hi].iter_mut().for_each(|x| *x = false);
         }
     }
@@ -526,7 +535,7 @@ mod tests {
 
     #[test]
     fn a_clean_record_has_no_flags() {
-        let q = screen(&record(8000), 7);
+        let q = screen(&record(8000), 7, 0);
         assert!(q.flags.is_empty(), "{:?}", q.flags);
         assert_eq!(q.excluded, 0);
     }
@@ -561,7 +570,7 @@ mod tests {
         for (kind, column, inject) in cases {
             let mut r = record(8000);
             inject(&mut r);
-            let q = screen(&r, 7);
+            let q = screen(&r, 7, 0);
             assert!(q.flags.iter().any(|f| f.kind == kind && f.column == column), "{kind}: {:?}", q.flags);
             assert!(q.excluded > 0 && q.excluded < r.len() / 2, "{kind}: {} excluded", q.excluded);
             // nothing else is flagged (a swap also makes a step twice as long: a gap)

@@ -3,6 +3,7 @@
 //! was put; the clean records and records with real effects (an end stop, a thermal fade, a
 //! control signal) give no such flag.
 
+use loli_cli::pipeline::MEMORY_S;
 use loli_cli::quality::screen;
 use loli_cli::record::Record;
 use loli_cli::rig::{self, Effects, Excitation, RigConfig, Valve};
@@ -39,15 +40,13 @@ type Inject = fn(&mut Record, std::ops::Range<usize>);
 fn faults() -> Vec<(&'static str, &'static str, &'static str, Inject)> {
     vec![
         ("saturated length with noise", "saturated", "length_m", |r, s| {
-            // the sensor's range ends just below the record's top: held there, jittering by tens
-            // of resolution steps, with brief dips out of the band
+            // the sensor sits at the top of its range (the record's largest length), jittering
+            // by tens of resolution steps, with brief dips out of the band
             let (lo, hi) = range(&r.l);
-            let limit = hi - 0.1 * (hi - lo);
             for k in s {
                 let dip = if k % 97 < 3 { 0.01 * (hi - lo) } else { 0.0 };
-                r.l[k] = limit - 20e-6 * (1.0 + jitter(k)) - dip;
+                r.l[k] = hi - 20e-6 * (1.0 + jitter(k)) - dip;
             }
-            r.l.iter_mut().for_each(|x| *x = x.min(limit));
         }),
         ("saturated force with noise", "saturated", "force_N", |r, s| {
             // the amplifier latches at its range limit (the record's largest force) and reads
@@ -81,14 +80,15 @@ fn broken_sensors_are_flagged_where_they_were_put_on_three_rig_families() {
     for (family, cfg) in families() {
         let clean = record(&cfg, Effects::default(), 4);
         let margin = 10;
-        let q = screen(&clean, margin);
+        let memory = (MEMORY_S * cfg.fs).ceil() as usize;
+        let q = screen(&clean, margin, memory);
         assert!(q.flags.is_empty(), "{family}, clean: {:?}", q.flags);
         for (name, kind, column, inject) in faults() {
             let mut r = clean.clone();
             let fs = cfg.fs;
             let stretch = (12.0 * fs) as usize..(12.6 * fs) as usize;
             inject(&mut r, stretch.clone());
-            let q = screen(&r, margin);
+            let q = screen(&r, margin, memory);
             let hit: Vec<_> = q
                 .flags
                 .iter()
@@ -100,6 +100,10 @@ fn broken_sensors_are_flagged_where_they_were_put_on_three_rig_families() {
             let out_in = stretch.clone().filter(|&k| !q.keep[k]).count();
             assert!(out_in * 10 >= stretch.len() * 8, "{family}, {name}: {out_in} of {} left out", stretch.len());
             assert!(q.excluded <= 3 * stretch.len(), "{family}, {name}: {} excluded: {:?}", q.excluded, q.flags);
+            // a memory input remembers a broken length: the samples after it stay out as long
+            if column == "length_m" {
+                assert!(!q.keep[stretch.end + memory / 2], "{family}, {name}");
+            }
             for f in &hit {
                 if matches!(f.kind, "saturated" | "inconsistent") {
                     assert!(f.evidence.is_some(), "{family}, {name}: {f:?}");
@@ -118,7 +122,7 @@ fn real_effects_are_not_screened_out_as_broken_sensors() {
             ("control", Effects { semi_active: Some(Default::default()), ..Default::default() }),
             ("gas spring", Effects { gas: Some(Default::default()), ..Default::default() }),
         ] {
-            let q = screen(&record(&cfg, fx, 5), 10);
+            let q = screen(&record(&cfg, fx, 5), 10, (MEMORY_S * cfg.fs).ceil() as usize);
             let bad: Vec<_> = q.flags.iter().filter(|f| matches!(f.kind, "saturated" | "inconsistent" | "stuck" | "clipped")).collect();
             assert!(bad.is_empty(), "{family}, {name}: {bad:?}");
         }
