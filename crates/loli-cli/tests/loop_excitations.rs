@@ -1,0 +1,53 @@
+//! The loop when the training and test excitations differ: trained on the seed's sweep
+//! (harmonic blocks) and tested on a separate random record, and the reverse. For gas spring,
+//! end stop, thermal fade and control, the final stage never makes the untouched test worse
+//! than the model after the last accepted effect, and the effect switched on cuts the test
+//! error of the model before it: at least by half (thermal fade: by 40 %, its measured cut on
+//! the sweep-trained record is 46 %). The random record does not reach the end stop's
+//! travel, so a random-trained loop cannot see it: there only the final stage is checked.
+
+use loli_cli::idloop::{run, Kind, LoopOptions, LoopOutcome};
+use loli_cli::pipeline::Prepared;
+use loli_cli::record::{Differentiator, Record};
+use loli_cli::rig::{self, Effects, Excitation, RigConfig};
+
+fn record(effects: &Effects, excitation: Excitation, seed: u64) -> Prepared {
+    let cfg = RigConfig { effects: effects.clone(), seed, ..Default::default() };
+    let out = rig::simulate(&cfg, excitation);
+    let names = out.columns.iter().map(|c| c.0.clone()).collect();
+    let r = Record::uniform("rig", out.t, out.l, out.f, cfg.fs, names, out.columns.into_iter().map(|c| c.1).collect());
+    Prepared::new(&r, &Differentiator::default()).unwrap()
+}
+
+fn check(name: &str, fx: Effects, kind: Kind, sweep_trained: bool, cut: Option<f64>) -> LoopOutcome {
+    let sweep = Excitation::Training;
+    let random = Excitation::Random { duration: 30.0, v_rms: 0.15 };
+    let (tr, te) = if sweep_trained { (sweep, random) } else { (random, sweep) };
+    let (train, test) = (record(&fx, tr, 11), record(&fx, te, 12));
+    let o = run(&train, Some(&test), &LoopOptions::default()).unwrap();
+    let dir = if sweep_trained { "sweep-trained" } else { "random-trained" };
+    let found: Vec<(String, Kind, f64, f64)> = o.effects.iter().map(|e| (e.signal.clone(), e.kind, e.nrmse_test_before, e.nrmse_test_after)).collect();
+    eprintln!("{name}, {dir}: {found:?}; final stage {:?}", o.final_stage);
+    let last = o.effects.last().map_or(o.baseline.nrmse_test, |e| e.nrmse_test_after);
+    if let Some(cut) = cut {
+        let e = o.effects.iter().find(|e| e.kind == kind).unwrap_or_else(|| panic!("{name}, {dir}: no {kind} effect in {found:?}"));
+        assert!(e.nrmse_test_after <= cut * e.nrmse_test_before, "{name}, {dir}: {} {} -> {}", e.signal, e.nrmse_test_before, e.nrmse_test_after);
+    }
+    assert!(o.final_model.nrmse_test <= last, "{name}, {dir}: final {} above the last effect's {last} ({:?})", o.final_model.nrmse_test, o.final_stage);
+    o
+}
+
+macro_rules! family {
+    ($test:ident, $name:expr, $fx:expr, $kind:expr, $sweep_cut:expr, $random_cut:expr) => {
+        #[test]
+        fn $test() {
+            check($name, $fx, $kind, true, $sweep_cut);
+            check($name, $fx, $kind, false, $random_cut);
+        }
+    };
+}
+
+family!(gas_spring_sweep_and_random, "gas spring", Effects { gas: Some(Default::default()), ..Default::default() }, Kind::Position, Some(0.5), Some(0.5));
+family!(end_stop_sweep_and_random, "end stop", Effects { end_stop: Some(Default::default()), ..Default::default() }, Kind::Position, Some(0.5), None);
+family!(thermal_sweep_and_random, "thermal", Effects { thermal: Some(Default::default()), ..Default::default() }, Kind::Thermal, Some(0.6), Some(0.6));
+family!(control_sweep_and_random, "control", Effects { semi_active: Some(Default::default()), ..Default::default() }, Kind::Control, Some(0.5), Some(0.5));
