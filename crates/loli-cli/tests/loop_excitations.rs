@@ -26,14 +26,26 @@ fn check(name: &str, fx: Effects, kind: Kind, sweep_trained: bool, cut: Option<f
     let (train, test) = (record(&fx, tr, 11), record(&fx, te, 12));
     let o = run(&train, Some(&test), &LoopOptions::default()).unwrap();
     let dir = if sweep_trained { "sweep-trained" } else { "random-trained" };
-    let found: Vec<(String, Kind, f64, f64)> = o.effects.iter().map(|e| (e.signal.clone(), e.kind, e.nrmse_test_before, e.nrmse_test_after)).collect();
+    let found: Vec<(String, Kind, f64, f64)> =
+        o.effects.iter().map(|e| (e.signal.clone(), e.kind, e.nrmse_test_before, e.nrmse_test_after)).collect();
     eprintln!("{name}, {dir}: {found:?}; final stage {:?}", o.final_stage);
     let last = o.effects.last().map_or(o.baseline.nrmse_test, |e| e.nrmse_test_after);
     if let Some(cut) = cut {
         let e = o.effects.iter().find(|e| e.kind == kind).unwrap_or_else(|| panic!("{name}, {dir}: no {kind} effect in {found:?}"));
-        assert!(e.nrmse_test_after <= cut * e.nrmse_test_before, "{name}, {dir}: {} {} -> {}", e.signal, e.nrmse_test_before, e.nrmse_test_after);
+        assert!(
+            e.nrmse_test_after <= cut * e.nrmse_test_before,
+            "{name}, {dir}: {} {} -> {}",
+            e.signal,
+            e.nrmse_test_before,
+            e.nrmse_test_after
+        );
     }
-    assert!(o.final_model.nrmse_test <= last, "{name}, {dir}: final {} above the last effect's {last} ({:?})", o.final_model.nrmse_test, o.final_stage);
+    assert!(
+        o.final_model.nrmse_test <= last,
+        "{name}, {dir}: final {} above the last effect's {last} ({:?})",
+        o.final_model.nrmse_test,
+        o.final_stage
+    );
     o
 }
 
@@ -47,7 +59,35 @@ macro_rules! family {
     };
 }
 
-family!(gas_spring_sweep_and_random, "gas spring", Effects { gas: Some(Default::default()), ..Default::default() }, Kind::Position, Some(0.5), Some(0.5));
-family!(end_stop_sweep_and_random, "end stop", Effects { end_stop: Some(Default::default()), ..Default::default() }, Kind::Position, Some(0.5), None);
-family!(thermal_sweep_and_random, "thermal", Effects { thermal: Some(Default::default()), ..Default::default() }, Kind::Thermal, Some(0.6), Some(0.6));
-family!(control_sweep_and_random, "control", Effects { semi_active: Some(Default::default()), ..Default::default() }, Kind::Control, Some(0.5), Some(0.5));
+family!(
+    gas_spring_sweep_and_random,
+    "gas spring",
+    Effects { gas: Some(Default::default()), ..Default::default() },
+    Kind::Position,
+    Some(0.5),
+    Some(0.5)
+);
+family!(
+    end_stop_sweep_and_random,
+    "end stop",
+    Effects { end_stop: Some(Default::default()), ..Default::default() },
+    Kind::Position,
+    Some(0.5),
+    None
+);
+family!(
+    thermal_sweep_and_random,
+    "thermal",
+    Effects { thermal: Some(Default::default()), ..Default::default() },
+    Kind::Thermal,
+    Some(0.6),
+    Some(0.6)
+);
+family!(
+    control_sweep_and_random,
+    "control",
+    Effects { semi_active: Some(Default::default()), ..Default::default() },
+    Kind::Control,
+    Some(0.5),
+    Some(0.5)
+);
