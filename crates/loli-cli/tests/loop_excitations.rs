@@ -12,7 +12,7 @@ use loli_cli::record::{Differentiator, Record};
 use loli_cli::rig::{self, Effects, Excitation, RigConfig};
 
 fn record(effects: &Effects, excitation: Excitation, seed: u64) -> Prepared {
-    let cfg = RigConfig { effects: effects.clone(), seed, ..Default::default() };
+    let cfg = RigConfig { effects: *effects, seed, ..Default::default() };
     let out = rig::simulate(&cfg, excitation);
     let names = out.columns.iter().map(|c| c.0.clone()).collect();
     let r = Record::uniform("rig", out.t, out.l, out.f, cfg.fs, names, out.columns.into_iter().map(|c| c.1).collect());
