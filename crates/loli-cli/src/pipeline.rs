@@ -146,6 +146,7 @@ impl Prepared {
             Kinematic::Acceleration => self.a = x,
         }
         self.measured[which as usize] = true;
+        self.quality = std::mem::take(&mut self.quality).for_measured_kinematics();
         Ok(())
     }
 

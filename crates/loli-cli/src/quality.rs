@@ -33,7 +33,12 @@
 //!   while the length stays within its noise band (six times its noise, at least two
 //!   resolution steps and 0.2 % of its robust range: a length sensor frozen with noise on it), or the force reads zero within
 //!   its noise band while the length moves by more than ten noise bands (a force dropout).
-//!   The flag carries its evidence against the rest of the record.
+//!   Or an offset jump of the force sensor: the out-of-fold residual of a first F(v, a, l) fit
+//!   (12 local models, five contiguous folds)
+//!   steps by more than 5 % of the force's robust range and four robust spreads of that
+//!   residual between two windows of two motion cycles each, by the same sign and within a
+//!   factor three in the four groups of the motion (each stroke; slower and faster than the
+//!   median speed), and stays so until it steps back. The flag carries its evidence.
 
 use crate::record::Record;
 use serde::Serialize;
@@ -49,6 +54,10 @@ pub struct Flag {
     /// what the rule saw, against the rest of the record
     #[serde(skip_serializing_if = "Option::is_none")]
     pub evidence: Option<String>,
+    /// judged against the kinematics reconstructed from the length (void when v and a are
+    /// measured columns)
+    #[serde(skip)]
+    pub kinematic: bool,
 }
 
 /// The screen's findings: the flags and which samples stay (after the margin).
@@ -60,13 +69,26 @@ pub struct Quality {
     pub margin_samples: usize,
     #[serde(skip)]
     pub keep: Vec<bool>,
+    /// `keep` without the flags judged against the length's kinematics
+    #[serde(skip)]
+    pub keep_measured: Vec<bool>,
 }
 
 impl Quality {
     /// A record taken as it is (`--keep-all`): every sample stays, the flags are still reported.
     pub fn keep_all(mut self) -> Self {
         self.keep.iter_mut().for_each(|k| *k = true);
+        self.keep_measured.iter_mut().for_each(|k| *k = true);
         self.excluded = 0;
+        self
+    }
+
+    /// The screen for a record whose v and a are measured columns: the flags that compared the
+    /// force with the length's own kinematics do not apply to the kinematics the fit uses.
+    pub fn for_measured_kinematics(mut self) -> Self {
+        self.flags.retain(|f| !f.kinematic);
+        self.keep = self.keep_measured.clone();
+        self.excluded = self.keep.iter().filter(|k| !**k).count();
         self
     }
 
@@ -119,20 +141,32 @@ struct Screen<'a> {
     bad: Vec<bool>,
     /// flagged in a column the model's inputs are made of (not the force)
     bad_input: Vec<bool>,
+    /// the same two by the rules that do not judge the length's kinematics
+    bad_nk: Vec<bool>,
+    bad_input_nk: Vec<bool>,
     force_column: &'a str,
 }
 
 impl Screen<'_> {
     fn flag(&mut self, kind: &'static str, column: &str, mask: &[bool]) {
         for (s, e) in runs(mask) {
-            self.flag_run(kind, column, s, e, None);
+            self.flag_run(kind, column, s, e, None, false);
         }
     }
-    fn flag_run(&mut self, kind: &'static str, column: &str, s: usize, e: usize, evidence: Option<String>) {
-        self.flags.push(Flag { kind, column: column.into(), t_start: self.t[s], t_end: self.t[e - 1], samples: e - s, evidence });
-        self.bad[s..e].iter_mut().for_each(|b| *b = true);
-        if column != self.force_column {
-            self.bad_input[s..e].iter_mut().for_each(|b| *b = true);
+    fn flag_run(&mut self, kind: &'static str, column: &str, s: usize, e: usize, evidence: Option<String>, kinematic: bool) {
+        let (t_start, t_end) = (self.t[s], self.t[e - 1]);
+        self.flags.push(Flag { kind, column: column.into(), t_start, t_end, samples: e - s, evidence, kinematic });
+        let input = column != self.force_column;
+        let set = |m: &mut Vec<bool>| m[s..e].iter_mut().for_each(|b| *b = true);
+        set(&mut self.bad);
+        if input {
+            set(&mut self.bad_input);
+        }
+        if !kinematic {
+            set(&mut self.bad_nk);
+            if input {
+                set(&mut self.bad_input_nk);
+            }
         }
     }
 }
@@ -446,6 +480,146 @@ fn inconsistent(l: &[f64], f: &[f64], fs: f64, taken: &[bool]) -> Vec<(usize, us
     out
 }
 
+/// `inconsistent`, an offset jump of the force sensor (see the module's doc): stretches where
+/// the residual of a first F(v, a) fit steps and stays stepped by the same amount at every
+/// speed and in both directions, as an offset does and no damper physics does (a control or a
+/// temperature scales the force: its change differs in sign between the strokes and grows
+/// with the speed).
+fn offset_jumps(r: &Record, taken: &[bool]) -> Vec<(usize, usize, String)> {
+    let n = r.len();
+    let Ok((v, a)) = crate::record::Differentiator::default().derivatives(&r.l, r.fs) else { return Vec::new() };
+    // the window: two cycles of the motion (four sign changes of v), so both strokes are in it
+    // (sign changes with hysteresis at half the median speed: noise near rest is no cycle)
+    let h = 0.5 * median(v.iter().map(|x| x.abs()).collect());
+    let mut crossings = Vec::new();
+    let mut up: Option<bool> = None;
+    for (k, &x) in v.iter().enumerate() {
+        let now = if x > h {
+            Some(true)
+        } else if x < -h {
+            Some(false)
+        } else {
+            None
+        };
+        if let (Some(u), Some(nw)) = (up, now) {
+            if u != nw {
+                crossings.push(k);
+            }
+        }
+        if now.is_some() {
+            up = now;
+        }
+    }
+    if crossings.len() < 16 {
+        return Vec::new();
+    }
+    let half = median(crossings.windows(2).map(|c| (c[1] - c[0]) as f64).collect());
+    let w = ((4.0 * half) as usize).max(50);
+    if n < 6 * w {
+        return Vec::new();
+    }
+    // the first fit: 8 local models on at most 4000 kept samples
+    let idx: Vec<usize> = (0..n).filter(|&k| !taken[k]).collect();
+    let step = idx.len().div_ceil(4000).max(1);
+    let sub: Vec<usize> = idx.iter().copied().step_by(step).collect();
+    if sub.len() < 200 {
+        return Vec::new();
+    }
+    let Ok(params) = lolimot::LolimotParams::new().max_models(12).check() else { return Vec::new() };
+    // out of fold: five contiguous folds, each predicted by a fit on the others, so that a
+    // shifted stretch is not absorbed by the fit that judges it
+    let folds = 5;
+    let mut pred = vec![0.0; n];
+    for f in 0..folds {
+        let (lo, hi) = (f * sub.len() / folds, (f + 1) * sub.len() / folds);
+        let train: Vec<usize> = sub[..lo].iter().chain(&sub[hi..]).copied().collect();
+        let col = |x: &[f64]| train.iter().map(|&k| x[k]).collect::<Vec<f64>>();
+        let (sv, sa, sl, sf) = (col(&v), col(&a), col(&r.l), col(&r.f));
+        let names = vec!["v".into(), "a".into(), "l".into()];
+        let Ok(fit) = params.fit(&lolimot::Dataset::new(names, vec![&sv, &sa, &sl], &sf), None) else { return Vec::new() };
+        let start = if f == 0 { 0 } else { sub[lo] };
+        let end = if f + 1 == folds { n } else { sub[hi] };
+        let p = lolimot::predict(fit.model(), &[&v[start..end], &a[start..end], &r.l[start..end]]);
+        pred[start..end].copy_from_slice(&p);
+    }
+    let res: Vec<f64> = r.f.iter().zip(&pred).map(|(f, p)| f - p).collect();
+    let spread = 1.4826 * median(idx.iter().map(|&k| res[k].abs()).collect());
+    let need = (0.05 * robust_range(&r.f)).max(4.0 * spread);
+    let med_of = |lo: usize, hi: usize, pick: &dyn Fn(usize) -> bool| -> Option<f64> {
+        let xs: Vec<f64> = (lo..hi).filter(|&k| !taken[k] && pick(k)).map(|k| res[k]).collect();
+        (xs.len() >= 10).then(|| median(xs))
+    };
+    // the residual's step at k: after minus before, over the windows on either side
+    let step_at = |k: usize| -> Option<f64> { Some(med_of(k, k + w, &|_| true)? - med_of(k - w, k, &|_| true)?) };
+    let stride = (w / 8).max(1);
+    let points: Vec<(usize, f64)> = (w..n - w).step_by(stride).filter_map(|k| step_at(k).map(|d| (k, d))).collect();
+    let mut jumps: Vec<(usize, f64)> = Vec::new();
+    let mut i = 0;
+    while i < points.len() {
+        if points[i].1.abs() < need {
+            i += 1;
+            continue;
+        }
+        let mut j = i;
+        while j + 1 < points.len() && points[j + 1].1.abs() >= need && points[j + 1].1.signum() == points[i].1.signum() {
+            j += 1;
+        }
+        let best = points[i..=j].iter().copied().max_by(|x, y| x.1.abs().total_cmp(&y.1.abs())).expect("a run");
+        jumps.push(best);
+        i = j + 1;
+    }
+    let mut out = Vec::new();
+    let vabs_med = median(v.iter().map(|x| x.abs()).collect());
+    let mut used_until = 0;
+    for &(k0, d) in &jumps {
+        if k0 < used_until {
+            continue;
+        }
+        // the same step for both strokes, slow and fast
+        let groups: [(&str, &dyn Fn(usize) -> bool); 4] = [
+            ("v > 0", &|k| v[k] > 0.0),
+            ("v < 0", &|k| v[k] < 0.0),
+            ("slower", &|k| v[k].abs() < vabs_med),
+            ("faster", &|k| v[k].abs() >= vabs_med),
+        ];
+        let shifts: Option<Vec<f64>> = groups.iter().map(|(_, g)| Some(med_of(k0, k0 + w, g)? - med_of(k0 - w, k0, g)?)).collect();
+        let Some(shifts) = shifts else { continue };
+        let (lo, hi) = shifts.iter().fold((f64::INFINITY, 0.0f64), |(l, h), s| (l.min(s.abs()), h.max(s.abs())));
+        if !(shifts.iter().all(|s| s.signum() == d.signum()) && 3.0 * lo >= hi) {
+            continue;
+        }
+        // it lasts until the residual steps back by about as much, or to the end
+        // the stretch lies between this step and the one back: after it, or else before it
+        // (when the first step was too weak or mixed to judge, its mirror is judged)
+        let opposite = |p: &(usize, f64)| p.1.signum() != d.signum() && p.1.abs() >= 0.5 * d.abs();
+        let strongest = |run: &[(usize, f64)]| run.iter().max_by(|x, y| x.1.abs().total_cmp(&y.1.abs())).map(|p| p.0);
+        let after = points.iter().position(|p| p.0 > k0 && opposite(p)).and_then(|i| {
+            let j = points[i..].iter().position(|p| !opposite(p)).map_or(points.len(), |j| i + j);
+            strongest(&points[i..j])
+        });
+        let before = points.iter().rposition(|p| p.0 + w < k0 && p.0 >= used_until && opposite(p)).and_then(|j| {
+            let i = points[..=j].iter().rposition(|p| !opposite(p)).map_or(0, |i| i + 1);
+            strongest(&points[i..=j])
+        });
+        let (k0, end) = match (after, before) {
+            (Some(e), _) => (k0, e),
+            (None, Some(b)) => (b, k0),
+            (None, None) => (k0, n),
+        };
+        used_until = end + 1;
+        let parts: Vec<String> = groups.iter().zip(&shifts).map(|((name, _), s)| format!("{s:+.3e} ({name})")).collect();
+        out.push((
+            k0,
+            end,
+            format!(
+                "the force shifted by {d:+.3e} against the out-of-fold prediction of a first F(v, a, l) fit, alike for both strokes and at every speed: {}, as an offset of the sensor does (a damper's own change differs between the strokes); elsewhere that fit's residual spreads ±{spread:.3e}",
+                parts.join(", ")
+            ),
+        ));
+    }
+    out
+}
+
 /// Screens `r`; `margin` samples on each side of a flag are left out too (the half-width of
 /// the differentiation window: v and a there are made from flagged samples), and `memory`
 /// samples more after a flag in an input column (the length, the time, an extra column): a
@@ -453,7 +627,15 @@ fn inconsistent(l: &[f64], f: &[f64], fs: f64, taken: &[bool]) -> Vec<(usize, us
 pub fn screen(r: &Record, margin: usize, memory: usize) -> Quality {
     let n = r.len();
     // Flags are reported in the record's own time stamps (the uniform base shifts after a gap).
-    let mut s = Screen { t: &r.raw_t, flags: Vec::new(), bad: vec![false; n], bad_input: vec![false; n], force_column: &r.force_column };
+    let mut s = Screen {
+        t: &r.raw_t,
+        flags: Vec::new(),
+        bad: vec![false; n],
+        bad_input: vec![false; n],
+        bad_nk: vec![false; n],
+        bad_input_nk: vec![false; n],
+        force_column: &r.force_column,
+    };
     // time stamps as read
     let dt: Vec<f64> = r.raw_t.windows(2).map(|w| w[1] - w[0]).collect();
     let pos: Vec<f64> = dt.iter().copied().filter(|d| *d > 0.0).collect();
@@ -483,12 +665,15 @@ pub fn screen(r: &Record, margin: usize, memory: usize) -> Quality {
     s.flag("stuck", &r.length_column, &stuck(&r.l, &r.f, r.fs));
     for (x, other, column) in [(&r.l, &r.f, &r.length_column), (&r.f, &r.l, &r.force_column)] {
         for (a, b, evidence) in saturated(x, other, &s.bad.clone()) {
-            s.flag_run("saturated", column, a, b, Some(evidence));
+            s.flag_run("saturated", column, a, b, Some(evidence), false);
         }
     }
     for (a, b, which, evidence) in inconsistent(&r.l, &r.f, r.fs, &s.bad.clone()) {
         let column = if which == "length" { &r.length_column } else { &r.force_column };
-        s.flag_run("inconsistent", column, a, b, Some(evidence));
+        s.flag_run("inconsistent", column, a, b, Some(evidence), true);
+    }
+    for (a, b, evidence) in offset_jumps(r, &s.bad.clone()) {
+        s.flag_run("inconsistent", &r.force_column, a, b, Some(evidence), true);
     }
     let taken = s.bad.clone();
     let spikes = |x: &[f64]| -> Vec<bool> { outliers(x).iter().zip(&taken).map(|(o, t)| *o && !t).collect() };
@@ -496,16 +681,21 @@ pub fn screen(r: &Record, margin: usize, memory: usize) -> Quality {
     s.flag("outlier", &r.force_column, &of);
     s.flag("outlier", &r.length_column, &ol);
     s.flags.sort_by(|a, b| a.t_start.total_cmp(&b.t_start));
-    let mut keep = vec![true; n];
-    for (k, b) in s.bad.iter().enumerate() {
-        if *b {
-            let after = if s.bad_input[k] { memory } else { 0 };
-            let (lo, hi) = (k.saturating_sub(margin), (k + margin + after + 1).min(n));
-            keep[lo..hi].iter_mut().for_each(|x| *x = false);
+    let mask = |bad: &[bool], bad_input: &[bool]| {
+        let mut keep = vec![true; n];
+        for (k, b) in bad.iter().enumerate() {
+            if *b {
+                let after = if bad_input[k] { memory } else { 0 };
+                let (lo, hi) = (k.saturating_sub(margin), (k + margin + after + 1).min(n));
+                keep[lo..hi].iter_mut().for_each(|x| *x = false);
+            }
         }
-    }
+        keep
+    };
+    let keep = mask(&s.bad, &s.bad_input);
+    let keep_measured = mask(&s.bad_nk, &s.bad_input_nk);
     let excluded = keep.iter().filter(|k| !**k).count();
-    Quality { flags: s.flags, excluded, margin_samples: margin, keep }
+    Quality { flags: s.flags, excluded, margin_samples: margin, keep, keep_measured }
 }
 
 #[cfg(test)]

@@ -1,7 +1,7 @@
 //! The data-quality screen on broken sensors: each fault injected into a record of three rig
 //! families (valves, compliances, noise levels and sampling rates apart) is flagged where it
 //! was put; the clean records and records with real effects (an end stop, a thermal fade, a
-//! control signal) give no such flag.
+//! control signal, a gas spring) give no such flag.
 
 use loli_cli::pipeline::MEMORY_S;
 use loli_cli::quality::screen;
@@ -65,6 +65,13 @@ fn faults() -> Vec<(&'static str, &'static str, &'static str, Inject)> {
         ("force dropout to zero", "inconsistent", "force_N", |r, s| {
             for k in s {
                 r.f[k] = 0.5 * jitter(k);
+            }
+        }),
+        ("force offset jump", "inconsistent", "force_N", |r, s| {
+            // the amplifier's zero jumps by a tenth of the force's range, and is reset later
+            let (lo, hi) = range(&r.f);
+            for k in s {
+                r.f[k] += 0.1 * (hi - lo);
             }
         }),
         ("length dropout to zero", "", "length_m", |r, s| {
