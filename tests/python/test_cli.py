@@ -96,3 +96,18 @@ def test_eval_gives_the_force_the_damper_fmu_gives(loli, fmus, tmp_path):
     assert e["nrmse"] == pytest.approx(want, rel=1e-9) and e["nrmse"] < 0.2
     assert (tmp_path / "plots" / "force_time.png").stat().st_size > 1000
     assert (tmp_path / "plots" / "force_velocity.png").stat().st_size > 1000
+
+
+def test_a_constant_force_is_refused_at_once_by_train_and_loop(loli, tmp_path):
+    """Every fit's error is 0/0 on a force that never changes: the window scan used to spin with
+    --json. Both subcommands must end quickly with an error naming the column."""
+    csv = tmp_path / "rig.csv"
+    assert run(loli, "rig", "--excitation", "random", "--duration", "5", "-o", str(csv)).returncode == 0
+    lines = csv.read_text().splitlines()
+    const = tmp_path / "const.csv"
+    const.write_text("\n".join([lines[0]] + [",".join(l.split(",")[:2] + ["100"]) for l in lines[1:]]) + "\n")
+    for args in (["train", "--data", str(const), "-o", str(tmp_path / "p.json"), "--json", str(tmp_path / "s.json")],
+                 ["loop", "--data", str(const), "--json", str(tmp_path / "l.json"), "--report", str(tmp_path / "rep")]):
+        r = subprocess.run([loli, *args], capture_output=True, text=True, timeout=60)
+        assert r.returncode == 1 and "force column 'force_N' reads 100 N at every sample" in r.stderr, r.stderr
+    assert not (tmp_path / "p.json").exists() and not (tmp_path / "l.json").exists()

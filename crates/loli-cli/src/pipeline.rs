@@ -20,6 +20,8 @@ pub enum PipelineError {
     NoInputs,
     #[error("{source_file}: the length column spans only {range:e} m: the damper did not move, so there is nothing to identify (check --length and --length-scale)")]
     NoMotion { source_file: String, range: f64 },
+    #[error("{source_file}: the force column '{column}' reads {value} N at every sample: the force does not vary, so there is nothing to identify (check --force and --force-scale)")]
+    NoForce { source_file: String, column: String, value: f64 },
     #[error("{source_file}: no numeric column '{column}' for the measured {what} (numeric extra columns are [{available}]); choose one with --{what}")]
     MissingKinematic { source_file: String, column: String, what: &'static str, available: String },
     #[error("{source_file}: the data-quality screen leaves {kept} of {n} samples, too few to fit (at least {need}); flagged: {flags}. Check the record, or take it as it is with --keep-all")]
@@ -61,6 +63,10 @@ impl Prepared {
         let (lo, hi) = r.l.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| (a.min(x), b.max(x)));
         if !(hi - lo > 1e-9) {
             return Err(PipelineError::NoMotion { source_file: r.path.display().to_string(), range: hi - lo });
+        }
+        // A force that never changes has no dependence on anything: every fit's error is 0/0.
+        if r.f.iter().all(|&f| f == r.f[0]) {
+            return Err(PipelineError::NoForce { source_file: r.path.display().to_string(), column: r.force_column.clone(), value: r.f[0] });
         }
         let (v, a) = diff
             .derivatives(&r.l, r.fs)
