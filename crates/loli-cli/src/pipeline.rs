@@ -66,7 +66,11 @@ impl Prepared {
         }
         // A force that never changes has no dependence on anything: every fit's error is 0/0.
         if r.f.iter().all(|&f| f == r.f[0]) {
-            return Err(PipelineError::NoForce { source_file: r.path.display().to_string(), column: r.force_column.clone(), value: r.f[0] });
+            return Err(PipelineError::NoForce {
+                source_file: r.path.display().to_string(),
+                column: r.force_column.clone(),
+                value: r.f[0],
+            });
         }
         let (v, a) = diff
             .derivatives(&r.l, r.fs)
