@@ -212,17 +212,12 @@ fn stuck(l: &[f64], f: &[f64], fs: f64) -> Vec<bool> {
     if n < w {
         return mask;
     }
-    let resolution = l.windows(2).map(|p| (p[1] - p[0]).abs()).filter(|d| *d > 0.0).fold(f64::INFINITY, f64::min);
-    let resolution = if resolution.is_finite() { resolution } else { 0.0 };
+    let resolution = resolution(l);
     let f_range = robust_range(f);
-    let mut k = 0;
-    while k + w <= n {
-        let (lmin, lmax) = l[k..k + w].iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
-        let (fmin, fmax) = f[k..k + w].iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
-        if lmax - lmin <= 2.0 * resolution && fmax - fmin > 0.1 * f_range {
+    for (k, (rl, rf)) in window_ranges(l, w).into_iter().zip(window_ranges(f, w)).enumerate() {
+        if rl <= 2.0 * resolution && rf > 0.1 * f_range {
             mask[k..k + w].iter_mut().for_each(|m| *m = true);
         }
-        k += 1;
     }
     mask
 }
@@ -490,7 +485,8 @@ fn offset_jumps(r: &Record, taken: &[bool]) -> Vec<(usize, usize, String)> {
     let Ok((v, a)) = crate::record::Differentiator::default().derivatives(&r.l, r.fs) else { return Vec::new() };
     // the window: two cycles of the motion (four sign changes of v), so both strokes are in it
     // (sign changes with hysteresis at half the median speed: noise near rest is no cycle)
-    let h = 0.5 * median(v.iter().map(|x| x.abs()).collect());
+    let vabs_med = median(v.iter().map(|x| x.abs()).collect());
+    let h = 0.5 * vabs_med;
     let mut crossings = Vec::new();
     let mut up: Option<bool> = None;
     for (k, &x) in v.iter().enumerate() {
@@ -569,7 +565,6 @@ fn offset_jumps(r: &Record, taken: &[bool]) -> Vec<(usize, usize, String)> {
         i = j + 1;
     }
     let mut out = Vec::new();
-    let vabs_med = median(v.iter().map(|x| x.abs()).collect());
     let mut used_until = 0;
     for &(k0, d) in &jumps {
         if k0 < used_until {
