@@ -198,7 +198,7 @@ impl FmuModel for DamperFmu {
     fn get_integer(&mut self, vr: u32) -> Result<i32, FmuError> {
         match vr {
             integer::DAMPER => Ok(self.src.choice),
-            integer::DAMPER_FINGERPRINT => Ok(self.src.damper.file.fingerprint31()),
+            integer::DAMPER_FINGERPRINT => Ok(self.src.fingerprint31()),
             _ => Err(FmuError::NoVariable { kind: "Integer", vr }),
         }
     }

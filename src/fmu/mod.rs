@@ -186,6 +186,8 @@ pub struct DamperSource {
     pub choice: i32,
     pub loaded_from: PathBuf,
     pub damper: Damper,
+    /// the parameter file's fingerprint, hashed once (a master reads it at every step)
+    pub fingerprint: u64,
 }
 
 impl DamperSource {
@@ -206,7 +208,8 @@ impl DamperSource {
         }
         let (damper, loaded_from) =
             load_damper(resources, value, choice).map_err(|e| FmuError::ParameterFile { packed, source: std::sync::Arc::new(e) })?;
-        Ok(DamperSource { parameter_file: value.to_string(), choice, loaded_from, damper })
+        let fingerprint = damper.file.fingerprint();
+        Ok(DamperSource { parameter_file: value.to_string(), choice, loaded_from, damper, fingerprint })
     }
 
     /// The log line that says which damper runs (also for tools that show no strings).
@@ -215,7 +218,7 @@ impl DamperSource {
             "damper model from {} (damper = {}, fingerprint {}): inputs [{}], {} local models",
             self.loaded_from.display(),
             self.choice,
-            self.damper.file.fingerprint31(),
+            self.fingerprint31(),
             self.damper.features.iter().map(|f| f.to_string()).collect::<Vec<_>>().join(", "),
             self.damper.model.n_models()
         )
@@ -235,7 +238,7 @@ impl DamperSource {
             "parameter_file": self.parameter_file,
             "choice": self.choice,
             "loaded_from": self.loaded_from,
-            "fingerprint": self.damper.file.fingerprint().to_string(),
+            "fingerprint": self.fingerprint.to_string(),
             "params": self.damper.file,
         })
     }
@@ -254,7 +257,13 @@ impl DamperSource {
             let msg = format!("the damper's fingerprint {want:?} does not match its parameters ({})", file.fingerprint());
             return Err(FmuError::Serialized { what: "damper", msg });
         }
-        Ok(DamperSource { parameter_file, choice, loaded_from, damper })
+        let fingerprint = file.fingerprint();
+        Ok(DamperSource { parameter_file, choice, loaded_from, damper, fingerprint })
+    }
+
+    /// The fingerprint as the FMUs' Integer output carries it.
+    pub fn fingerprint31(&self) -> i32 {
+        loli_model::params::fold31(self.fingerprint)
     }
 }
 

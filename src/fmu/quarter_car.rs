@@ -263,7 +263,7 @@ impl FmuModel for QuarterCarFmu {
             }),
             integer::MAX_STAGES => Ok(self.p.max_stages.min(i32::MAX as u64) as i32),
             integer::DAMPER => Ok(self.src.choice),
-            integer::DAMPER_FINGERPRINT => Ok(self.src.damper.file.fingerprint31()),
+            integer::DAMPER_FINGERPRINT => Ok(self.src.fingerprint31()),
             integer::NEWTON_ITERATIONS => Ok(self.qc()?.state.last_iterations as i32),
             integer::INTERNAL_STEPS => Ok(self.qc()?.state.total_steps.min(i32::MAX as u64) as i32),
             _ => Err(FmuError::NoVariable { kind: "Integer", vr }),
@@ -299,7 +299,7 @@ impl FmuModel for QuarterCarFmu {
                 c.bound, c.boxes, c.worst
             ),
             (Guarantee::PerSolve(_), Some(c)) => format!(
-                "well-posedness proven at every solve along the acceleration: the damper has derived or memory inputs, whose product box holds input combinations no trajectory reaches (there 1 + mu*dF/da falls to {:.4}), so each solve proves 1 + mu*dF/da > 0 over the acceleration's whole range at its own inputs (a unique root; proofs kept per cell of the other inputs), and a solve where it cannot be is refused",
+                "well-posedness proven at every solve along the acceleration: the damper has derived or memory inputs, whose product box holds input combinations no trajectory reaches (there 1 + mu*dF/da falls to {:.4}), so each solve proves 1 + mu*dF/da > 0 over the acceleration's whole range at its own inputs (a unique root; each proof covers a strip of the other inputs around the trajectory, so the solves that follow inside it cost one comparison), and a solve where it cannot be is refused",
                 c.worst
             ),
             _ => "the damper does not depend on the acceleration: the equation is explicit".into(),

@@ -10,7 +10,7 @@ use loli_fmu::registry;
 use loli_model::features::{Base, Feature};
 use loli_model::model::{LocalModel, LoliModel};
 use loli_model::params::{Damper, ParamsError};
-use loli_model::quarter_car::{Integrator, QcError, QcParams, QuarterCar, CERTIFY_BUDGET, EDAMP, MIN_MARGIN, WROAD, Z1, Z2};
+use loli_model::quarter_car::{Guarantee, Integrator, QcError, QcParams, QuarterCar, CERTIFY_BUDGET, EDAMP, MIN_MARGIN, WROAD, Z1, Z2};
 use loli_model::wellposed;
 use lolimot::{Dataset, LolimotParams};
 use serde::Serialize;
@@ -113,6 +113,126 @@ pub fn certify_times(sizes: &[usize]) -> Vec<CertifyRow> {
             CertifyRow { models: m, seconds: t.elapsed().as_secs_f64(), boxes: c.boxes, bound: c.bound }
         })
         .collect()
+}
+
+/// The quarter car with a damper of `inputs` inputs and `models` local models: what its
+/// initialization costs, which guarantee holds, and the wall time per simulated second.
+#[derive(Debug, Clone, Serialize)]
+pub struct ScalingRow {
+    pub inputs: usize,
+    pub models: usize,
+    pub init_seconds: f64,
+    /// "box" (proven over the whole box at initialization) or "per solve"
+    pub guarantee: String,
+    /// wall seconds per simulated second (default road, 1 ms communication steps)
+    pub seconds_per_simulated_second: f64,
+    /// against the 2-input, 21-model damper of the same table
+    pub ratio_to_smallest: f64,
+    /// the per-solve certificate's share of the run's wall time (0 under the box guarantee)
+    pub certificate_share: f64,
+    pub solves: u64,
+    /// blended models on the acceleration's line, the most of any solve (per solve only)
+    pub line_models: usize,
+}
+
+/// The inputs of the scaling dampers, in order: v and a, then memory inputs (so that from
+/// four inputs on the box proof meets combinations no trajectory reaches).
+const SCALING_FEATURES: [&str; 8] = ["v", "a", "l", "v:lowpass(5ms)", "v:delay(10ms)", "vsign", "vsign:lowpass(3ms)", "v:delay(20ms)"];
+
+/// A LOLIMOT-like partition of a `d`-input box into `m` boxes (always halving the largest along
+/// its widest side), each with the tangent model of a smooth digressive damper
+/// F = 1500·tanh(v/0.3 m/s) − 3 kg·a + 2000 N/m·l + 300 N·s/m·(each velocity memory input) +
+/// 50 N·(each sign input): a damper of any size and input count for timing.
+pub fn scaling_damper(d: usize, m: usize) -> Damper {
+    let features: Vec<Feature> = SCALING_FEATURES[..d].iter().map(|n| Feature::parse(n).expect("a valid feature")).collect();
+    let range = |f: &Feature| match f.base {
+        Base::A => (-100.0, 100.0),
+        Base::L => (-0.1, 0.1),
+        Base::VSign => (-1.0, 1.0),
+        _ => (-1.5, 1.5),
+    };
+    let (lo, hi): (Vec<f64>, Vec<f64>) = features.iter().map(range).unzip();
+    let mut boxes = vec![(vec![0.0; d], vec![1.0; d])];
+    while boxes.len() < m {
+        let vol = |b: &(Vec<f64>, Vec<f64>)| b.0.iter().zip(&b.1).map(|(l, h)| h - l).product::<f64>();
+        let k = (0..boxes.len()).max_by(|&x, &y| vol(&boxes[x]).total_cmp(&vol(&boxes[y])).then(y.cmp(&x))).unwrap();
+        let (l, h) = boxes.swap_remove(k);
+        let j = (0..d).max_by(|&x, &y| (h[x] - l[x]).total_cmp(&(h[y] - l[y])).then(y.cmp(&x))).unwrap();
+        let mid = 0.5 * (l[j] + h[j]);
+        let (mut h1, mut l2) = (h.clone(), l.clone());
+        h1[j] = mid;
+        l2[j] = mid;
+        boxes.push((l, h1));
+        boxes.push((l2, h));
+    }
+    let slope = |f: &Feature| match (&f.base, f.transform) {
+        (Base::A, _) => -3.0,
+        (Base::L, _) => 2000.0,
+        (Base::VSign, _) => 50.0,
+        _ => 300.0,
+    };
+    let locals = boxes
+        .iter()
+        .map(|(l, h)| {
+            let c: Vec<f64> = l.iter().zip(h).map(|(l, h)| 0.5 * (l + h)).collect();
+            let x: Vec<f64> = (0..d).map(|j| lo[j] + (hi[j] - lo[j]) * c[j]).collect();
+            // value and gradient at the centre (physical), then the tangent plane in scaled units
+            let mut f = 1500.0 * (x[0] / 0.3).tanh();
+            let mut g = vec![1500.0 / 0.3 / (x[0] / 0.3).cosh().powi(2)];
+            for j in 1..d {
+                f += slope(&features[j]) * x[j];
+                g.push(slope(&features[j]));
+            }
+            let ws: Vec<f64> = (0..d).map(|j| g[j] * (hi[j] - lo[j])).collect();
+            let w0 = f - (0..d).map(|j| ws[j] * c[j]).sum::<f64>();
+            let mut weights = vec![w0];
+            weights.extend(ws);
+            LocalModel { centre: c, sigma: l.iter().zip(h).map(|(l, h)| (h - l) / 3.0).collect(), weights }
+        })
+        .collect();
+    let model = LoliModel::new(lo, hi, locals).expect("a valid scaling damper");
+    let file = loli_model::params::ParamsFile::from_model(&features, &model, 1.0 / 3.0, Default::default());
+    file.to_damper(Path::new("scaling")).expect("a valid scaling damper")
+}
+
+/// Initialization and run time against the inputs and the local models (`secs` simulated).
+pub fn scaling_table(inputs: &[usize], models: &[usize], secs: f64) -> Vec<ScalingRow> {
+    let mut rows: Vec<ScalingRow> = Vec::new();
+    for &d in inputs {
+        for &m in models {
+            let damper = scaling_damper(d, m);
+            let t0 = Instant::now();
+            let qc = QuarterCar::new(QcParams::default(), damper);
+            let init = t0.elapsed().as_secs_f64();
+            let Ok(mut qc) = qc else { continue };
+            let n = (secs / 1e-3).round() as usize;
+            let t0 = Instant::now();
+            let ok = (0..n).all(|_| qc.advance(1e-3).is_ok());
+            let run = t0.elapsed().as_secs_f64();
+            if !ok {
+                continue;
+            }
+            let (guarantee, stats) = match qc.guarantee() {
+                Guarantee::PerSolve(s) => ("per solve", Some(s)),
+                Guarantee::Box => ("box", None),
+                Guarantee::Explicit => ("explicit", None),
+            };
+            let per_sim = run / secs;
+            let base = rows.first().map_or(per_sim, |r| r.seconds_per_simulated_second);
+            rows.push(ScalingRow {
+                inputs: d,
+                models: m,
+                init_seconds: init,
+                guarantee: guarantee.into(),
+                seconds_per_simulated_second: per_sim,
+                ratio_to_smallest: per_sim / base,
+                certificate_share: stats.map_or(0.0, |s| s.seconds / run),
+                solves: qc.state.total_solves,
+                line_models: stats.map_or(0, |s| s.max_line_models),
+            });
+        }
+    }
+    rows
 }
 
 /// One integrator setting on one road, against a reference run with a tiny fixed step.
@@ -248,6 +368,8 @@ pub struct BenchOutcome {
     pub integrators: Option<IntegratorFigures>,
     /// `--window-ms auto` against one training on the same record
     pub window_scan: Option<WindowScanTiming>,
+    /// the quarter car's initialization and run time against the damper's inputs and models
+    pub scaling: Vec<ScalingRow>,
     #[serde(skip)]
     pub quarter_car_error: Option<String>,
 }
@@ -419,6 +541,11 @@ pub fn run(quick: bool, resources: &Path) -> BenchOutcome {
         certify: certify_times(if quick { &[21, 100, 1000, 10_000] } else { &[21, 100, 1000, 10_000, 100_000] }),
         integrators: integrator_figures(resources, if quick { 2.0 } else { 5.0 }).ok(),
         window_scan: window_scan_timing(),
+        scaling: if quick {
+            scaling_table(&[2, 4, 6, 8], &[21, 100, 240, 1000], 1.0)
+        } else {
+            scaling_table(&[2, 4, 6, 8], &[21, 100, 240, 1000], 5.0)
+        },
         quarter_car_error: qc.as_ref().err().map(|e| e.to_string()),
         quarter_car: qc.ok(),
     }

@@ -525,6 +525,20 @@ pub fn bench(a: BenchArgs) -> Result<()> {
     for c in &o.certify {
         println!("well-posedness proof, {:>6} models: {:.4} s, {} boxes, certified bound {:.4}", c.models, c.seconds, c.boxes, c.bound);
     }
+    for r in &o.scaling {
+        println!(
+            "quarter car, {} inputs × {:>4} models: init {:.3} s, guarantee {}, {:.4} s per simulated s ({:.1}× the 2 × 21), certificate {:.0} % of the run, {} solves, at most {} blended models on a line",
+            r.inputs,
+            r.models,
+            r.init_seconds,
+            r.guarantee,
+            r.seconds_per_simulated_second,
+            r.ratio_to_smallest,
+            100.0 * r.certificate_share,
+            r.solves,
+            r.line_models
+        );
+    }
     if let Some(f) = &o.integrators {
         for r in &f.rows {
             println!(

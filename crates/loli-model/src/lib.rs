@@ -10,6 +10,7 @@
 //! - [`wellposed`]: a certified bound of its well-posedness margin over the whole model box.
 
 pub mod features;
+pub mod line;
 pub mod model;
 pub mod newton;
 pub mod params;

@@ -58,6 +58,40 @@ pub struct LoliModel {
     c: Vec<f64>,
     inv_s2: Vec<f64>,
     w: Vec<f64>,
+    /// per input: the local models grouped by their Gaussian along it
+    groups: Vec<Grouping>,
+}
+
+/// Local models that share their Gaussian along one input (the same centre and width there:
+/// siblings of a split along another input). Along that input their relative validities are
+/// constant, so on a line along it they blend into one affine model exactly.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Grouping {
+    /// group of each local model
+    pub id: Vec<u32>,
+    /// per group: centre and 1/σ² along the input (scaled)
+    pub c: Vec<f64>,
+    pub is2: Vec<f64>,
+}
+
+impl Grouping {
+    fn along(c: &[f64], inv_s2: &[f64], d: usize, a: usize) -> Grouping {
+        let n = c.len() / d;
+        let mut order: Vec<usize> = (0..n).collect();
+        let key = |i: usize| (c[i * d + a].to_bits(), inv_s2[i * d + a].to_bits());
+        order.sort_unstable_by_key(|&i| key(i));
+        let mut g = Grouping { id: vec![0; n], c: Vec::new(), is2: Vec::new() };
+        let mut last = None;
+        for &i in &order {
+            if last != Some(key(i)) {
+                last = Some(key(i));
+                g.c.push(c[i * d + a]);
+                g.is2.push(inv_s2[i * d + a]);
+            }
+            g.id[i] = (g.c.len() - 1) as u32;
+        }
+        g
+    }
 }
 
 impl LoliModel {
@@ -104,7 +138,8 @@ impl LoliModel {
             inv_s2.extend(m.sigma.iter().map(|s| 1.0 / (s * s)));
             w.extend_from_slice(&m.weights);
         }
-        Ok(Self { lo, hi, locals, c, inv_s2, w })
+        let groups = (0..d).map(|a| Grouping::along(&c, &inv_s2, d, a)).collect();
+        Ok(Self { lo, hi, locals, c, inv_s2, w, groups })
     }
 
     pub fn n_inputs(&self) -> usize {
@@ -121,6 +156,15 @@ impl LoliModel {
     }
     pub fn locals(&self) -> &[LocalModel] {
         &self.locals
+    }
+    /// The local models grouped by their Gaussian along input `a`.
+    pub(crate) fn grouping(&self, a: usize) -> &Grouping {
+        &self.groups[a]
+    }
+    /// Model i's centres, 1/σ² and weights (scaled coordinates), from the flat hot-path copies.
+    pub(crate) fn flat(&self, i: usize) -> (&[f64], &[f64], &[f64]) {
+        let d = self.n_inputs();
+        (&self.c[i * d..(i + 1) * d], &self.inv_s2[i * d..(i + 1) * d], &self.w[i * (d + 1)..(i + 1) * (d + 1)])
     }
 
     /// Index of the first input outside the training box, if any.

@@ -108,6 +108,11 @@ pub struct Damper {
     pub file: ParamsFile,
 }
 
+/// A 64-bit fingerprint folded to a non-negative 32-bit integer.
+pub fn fold31(h: u64) -> i32 {
+    ((h ^ (h >> 32)) & 0x7fff_ffff) as i32
+}
+
 impl ParamsFile {
     pub fn from_model(features: &[Feature], model: &LoliModel, k_sigma: f64, provenance: Provenance) -> Self {
         let inputs = features
@@ -171,8 +176,7 @@ impl ParamsFile {
     /// [`Self::fingerprint`] folded to a non-negative 32-bit integer: what an FMI Integer
     /// output can carry, so a tool that shows no strings still tells which damper runs.
     pub fn fingerprint31(&self) -> i32 {
-        let h = self.fingerprint();
-        ((h ^ (h >> 32)) & 0x7fff_ffff) as i32
+        fold31(self.fingerprint())
     }
 
     /// The file's text, as written by the trainer (pretty JSON, floats round-trip exactly).

@@ -10,6 +10,7 @@
 //! E = ∫ F_d·l̇ dt, so that W = ΔE_stored + E − F_d,0·Δl holds as a check.
 
 use crate::features::{Base, FeatureState, Raw, Transform};
+use crate::line::Line;
 use crate::model::MAX_INPUTS;
 use crate::newton::{self, Convergence, NewtonError};
 use crate::params::Damper;
@@ -322,6 +323,9 @@ pub struct QuarterCar {
     road: Road,
     a_index: Option<usize>,
     v_index: Option<usize>,
+    /// the acceleration's input, when no other input depends on l̈: Newton then iterates on
+    /// the model's line along it ([`Line`])
+    line_input: Option<usize>,
     /// the feature states hold nothing a step changes besides (t, y): FSAL is exact
     fsal_ok: bool,
     f_d0: f64,
@@ -340,7 +344,7 @@ pub struct AccSolution {
     pub l_ddot: f64,
     /// damper force there [N]
     pub f_d: f64,
-    /// ∂F/∂l̇ there [N·s/m]
+    /// ∂F/∂l̇ there [N·s/m], for the fixed integrator's stability limit (0 under the adaptive one)
     pub df_dv: f64,
     /// ∂R/∂l̈ = 1 + μ·∂F/∂a there: the well-posedness margin met
     pub margin: f64,
@@ -375,6 +379,11 @@ pub const MEMORY_BOX_WORK: f64 = 5e6;
 /// The per-solve certificate's cache, shared by clones of one quarter car.
 type SharedCertifier = Arc<Mutex<SolveCertifier>>;
 
+thread_local! {
+    /// The line a solve iterates on, reused from solve to solve.
+    static LINE: std::cell::RefCell<Line> = std::cell::RefCell::new(Line::default());
+}
+
 /// The well-posedness guarantee that holds.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Guarantee {
@@ -385,7 +394,7 @@ pub enum Guarantee {
     /// the model has memory inputs (lags, delays, Dahl or heat states): the product box of its
     /// inputs holds combinations no trajectory reaches (v now against v 20 ms ago), where the
     /// margin may fall; so at every solve the margin is proven over the whole acceleration
-    /// range at the inputs the solve has (cached per cell of the other inputs), and a solve
+    /// range at the inputs the solve has (each proof covering a strip of the other inputs, see [`SolveCertifier`]), and a solve
     /// where it cannot be is refused with its point
     PerSolve(wellposed::SolveStats),
 }
@@ -431,6 +440,7 @@ impl QuarterCar {
         }
         let a_index = damper.features.iter().position(|f| f.base == Base::A && f.transform == Transform::Raw);
         let v_index = damper.features.iter().position(|f| f.base == Base::V && f.transform == Transform::Raw);
+        let line_input = a_index.filter(|&ia| damper.features.iter().enumerate().all(|(k, f)| k == ia || f.base != Base::A));
         let fsal_ok = damper.features.iter().all(|f| f.transform == Transform::Raw && !matches!(f.base, Base::Travel | Base::Jerk));
         let features = FeatureState::new(&damper.features, damper.fmu_ext.clone());
         let road = Road::new(&p);
@@ -440,6 +450,7 @@ impl QuarterCar {
             road,
             a_index,
             v_index,
+            line_input,
             fsal_ok,
             f_d0: 0.0,
             certificate: None,
@@ -582,46 +593,65 @@ impl QuarterCar {
         let tyre = self.p.k1 * (y[Z1] - z0) / self.p.m1;
         let k2l = self.p.k2 * l;
         let energy = y[EDAMP];
-        // Newton's last evaluation is at its answer: keep it instead of evaluating again.
-        let mut last = (f64::NAN, DamperEval { f: f64::NAN, df_dv: 0.0, df_da: 0.0 });
-        let mut res = |x: f64| {
-            let e = self.damper_force(t, l, l_dot, x, energy, st);
-            last = (x, e);
-            (x + mu * (e.f - self.f_d0 + k2l) - tyre, 1.0 + mu * e.df_da)
-        };
-        let sol = newton::solve(&mut res, x0, &self.conv).map_err(|source| QcError::Newton { t, l, l_dot, tyre: y[Z1] - z0, source })?;
-        // A unique root needs R' > 0 where Newton stopped: checked at every solve, because
-        // outside the certified box (extrapolation) the proof does not reach.
-        if !(sol.derivative > 0.0) {
-            return Err(QcError::NotUnique { t, margin: sol.derivative });
-        }
-        if let Some(pc) = &self.per_solve {
-            let feat = self.features_at(t, l, l_dot, sol.x, energy, st);
-            let d = self.damper.n_inputs();
-            let checked = pc
-                .lock()
-                .map_err(|_| QcError::NotProvenHere {
-                    t,
-                    m1: self.p.m1,
-                    m2: self.p.m2,
-                    bound: f64::NAN,
-                    margin: f64::NAN,
-                    at: "a poisoned proof cache".into(),
-                })?
-                .check(&feat[..d]);
-            if let Err(c) = checked {
-                return Err(QcError::NotProvenHere {
-                    t,
-                    m1: self.p.m1,
-                    m2: self.p.m2,
-                    bound: c.bound,
-                    margin: c.worst,
-                    at: self.describe_point(&c.worst_point),
-                });
+        let newton_error = |source| QcError::Newton { t, l, l_dot, tyre: y[Z1] - z0, source };
+        let d = self.damper.n_inputs();
+        let Some(ia) = self.line_input else {
+            let mut res = |x: f64| {
+                let e = self.damper_force(t, l, l_dot, x, energy, st);
+                (x + mu * (e.f - self.f_d0 + k2l) - tyre, 1.0 + mu * e.df_da)
+            };
+            let sol = newton::solve(&mut res, x0, &self.conv).map_err(newton_error)?;
+            if !(sol.derivative > 0.0) {
+                return Err(QcError::NotUnique { t, margin: sol.derivative });
             }
-        }
-        let e = if last.0 == sol.x { last.1 } else { self.damper_force(t, l, l_dot, sol.x, energy, st) };
-        Ok(AccSolution { l_ddot: sol.x, f_d: e.f, df_dv: e.df_dv, margin: sol.derivative, iterations: sol.iterations })
+            if self.per_solve.is_some() {
+                let feat = self.features_at(t, l, l_dot, sol.x, energy, st);
+                let line = Line::new(&self.damper.model, &feat[..d], self.a_index.unwrap_or(0));
+                self.check_per_solve(t, &line, &feat[..d])?;
+            }
+            let e = self.damper_force(t, l, l_dot, sol.x, energy, st);
+            return Ok(AccSolution { l_ddot: sol.x, f_d: e.f, df_dv: e.df_dv, margin: sol.derivative, iterations: sol.iterations });
+        };
+        // Only l̈ moves while Newton iterates: the model along it, summed once per solve (into
+        // this thread's buffers, so a solve allocates nothing).
+        let feat = self.features_at(t, l, l_dot, x0, energy, st);
+        LINE.with_borrow_mut(|line| {
+            line.rebuild(&self.damper.model, &feat[..d], ia);
+            // Newton's last evaluation is at its answer: kept instead of evaluating again
+            let mut last_f = (f64::NAN, f64::NAN);
+            let mut res = |x: f64| {
+                let (f, df_da) = line.eval_grad(x);
+                last_f = (x, f);
+                (x + mu * (f - self.f_d0 + k2l) - tyre, 1.0 + mu * df_da)
+            };
+            let sol = newton::solve(&mut res, x0, &self.conv).map_err(newton_error)?;
+            // A unique root needs R' > 0 where Newton stopped: checked at every solve, because
+            // outside the certified box (extrapolation) the proof does not reach.
+            if !(sol.derivative > 0.0) {
+                return Err(QcError::NotUnique { t, margin: sol.derivative });
+            }
+            if self.per_solve.is_some() {
+                self.check_per_solve(t, line, &feat[..d])?;
+            }
+            let (f_d, df_dv) = if self.p.integrator == Integrator::FixedRk4 {
+                // the fixed integrator's step control needs ∂F/∂v, the adaptive one does not
+                let e = self.damper_force(t, l, l_dot, sol.x, energy, st);
+                (e.f, e.df_dv)
+            } else if last_f.0 == sol.x {
+                (last_f.1, 0.0)
+            } else {
+                (line.eval_grad(sol.x).0, 0.0)
+            };
+            Ok(AccSolution { l_ddot: sol.x, f_d, df_dv, margin: sol.derivative, iterations: sol.iterations })
+        })
+    }
+
+    /// The per-solve certificate on the line through the solve's inputs `feat`.
+    fn check_per_solve(&self, t: f64, line: &Line, feat: &[f64]) -> Result<(), QcError> {
+        let Some(pc) = &self.per_solve else { return Ok(()) };
+        let refused = |bound: f64, margin: f64, at: String| QcError::NotProvenHere { t, m1: self.p.m1, m2: self.p.m2, bound, margin, at };
+        let checked = pc.lock().map_err(|_| refused(f64::NAN, f64::NAN, "a poisoned proof cache".into()))?.check_line(line, feat);
+        checked.map_err(|c| refused(c.bound, c.worst, self.describe_point(&c.worst_point)))
     }
 
     /// State derivatives at (t, y), with the acceleration solution they rest on.

@@ -16,6 +16,7 @@
 //! Only models whose Gaussian can matter on a box are visited (a k-d tree over the centres finds
 //! them); the rest are lumped, with a global floor of t, into a weight below e^−36 of the largest.
 
+use crate::line::{sums_without_each, Line, Proof};
 use crate::model::LoliModel;
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
@@ -253,10 +254,12 @@ impl Problem {
         let mu_hi: Vec<f64> = act.iter().map(|&(_, _, hi)| (hi - top).exp()).collect();
         let rest = rest * (-top).exp().min(1.0);
         let s_lo: f64 = mu_lo.iter().sum();
-        let s_hi: f64 = mu_hi.iter().sum::<f64>() + rest;
+        let _s_hi: f64 = mu_hi.iter().sum::<f64>() + rest;
         let n = act.len();
-        let phi_lo: Vec<f64> = (0..n).map(|k| mu_lo[k] / (mu_lo[k] + (s_hi - mu_hi[k]))).collect();
-        let phi_hi: Vec<f64> = (0..n).map(|k| (mu_hi[k] / (mu_hi[k] + (s_lo - mu_lo[k]))).min(1.0)).collect();
+        // the others' sums without subtracting (where one weight dominates, s − μ_k rounds to 0)
+        let (others_lo, others_hi) = (sums_without_each(&mu_lo), sums_without_each(&mu_hi));
+        let phi_lo: Vec<f64> = (0..n).map(|k| mu_lo[k] / (mu_lo[k] + others_hi[k] + rest)).collect();
+        let phi_hi: Vec<f64> = (0..n).map(|k| (mu_hi[k] / (mu_hi[k] + others_lo[k])).min(1.0)).collect();
         // (t_lo, w_lo, w_hi) per pair
         let mut items: Vec<(f64, f64, f64)> = Vec::with_capacity(n * n + 1);
         // the box where the local models are evaluated
@@ -341,6 +344,19 @@ impl Problem {
     }
 }
 
+/// What a branch and bound is after.
+#[derive(Debug, Clone, Copy)]
+struct Aim {
+    threshold: f64,
+    budget: Budget,
+    /// evaluate the box's corners first (extreme accelerations are where a negative ∂F/∂a is
+    /// largest)
+    corners: bool,
+    /// refine the bound close to the worst margin (to report it); otherwise stop as soon as it
+    /// clears the threshold (a per-solve proof needs no more)
+    tight: bool,
+}
+
 /// Proves (or refutes) `1 + mu·∂F/∂x_a ≥ threshold` over the whole training box of `m`.
 /// `budget` caps the boxes examined; an unproven result is not a proof.
 pub fn certify(m: &LoliModel, a: usize, mu: f64, threshold: f64, budget: usize) -> Certificate {
@@ -359,7 +375,7 @@ pub struct Budget {
 pub fn certify_within(m: &LoliModel, a: usize, mu: f64, threshold: f64, budget: Budget) -> Certificate {
     let p = Problem::new(m, a, mu);
     let d = m.n_inputs();
-    let mut c = p.branch_and_bound(vec![0.0; d], vec![1.0; d], &vec![0.0; d], threshold, budget, true);
+    let mut c = p.branch_and_bound(vec![0.0; d], vec![1.0; d], &vec![0.0; d], Aim { threshold, budget, corners: true, tight: true });
     c.worst_point = p.to_phys(&c.worst_point);
     c
 }
@@ -388,9 +404,9 @@ impl Problem {
     }
 
     /// Branch and bound over the box [zl, zh] (scaled coordinates; a degenerate side is a fixed
-    /// input). `worst_point` comes back scaled. With `corners`, the box's corners are
-    /// evaluated first (extreme accelerations are where a negative ∂F/∂a is largest).
-    fn branch_and_bound(&self, zl: Vec<f64>, zh: Vec<f64>, shift: &[f64], threshold: f64, budget: Budget, corners: bool) -> Certificate {
+    /// input). `worst_point` comes back scaled.
+    fn branch_and_bound(&self, zl: Vec<f64>, zh: Vec<f64>, shift: &[f64], aim: Aim) -> Certificate {
+        let Aim { threshold, budget, corners, tight } = aim;
         let d = self.ix.d;
         let mut heap = BinaryHeap::new();
         let (b, c, mut work) = self.bound(&zl, &zh, shift);
@@ -418,7 +434,8 @@ impl Problem {
             // Refine until the bound is within a tenth of the way from the worst value found down
             // to the threshold (or 1e-3): tight enough to report, without chasing the last digit.
             let tol = (1e-3 * (1.0 + worst.0.abs())).max(0.1 * (worst.0 - threshold));
-            if worst.0 < threshold || cell.bound >= worst.0 - tol || boxes >= budget.boxes || work >= budget.work {
+            let done = cell.bound >= worst.0 - tol || (!tight && cell.bound > threshold);
+            if worst.0 < threshold || done || boxes >= budget.boxes || work >= budget.work {
                 break cell.bound;
             }
             let j = (0..d).max_by(|&x, &y| (cell.zh[x] - cell.zl[x]).total_cmp(&(cell.zh[y] - cell.zl[y]))).unwrap_or(0);
@@ -446,19 +463,15 @@ impl Problem {
 
 /// The guarantee at every solve, for models whose whole box is beyond the proof's budget: the
 /// other inputs are known when the implicit acceleration is solved, so the margin need only be
-/// proven along the acceleration's whole range at those inputs. Proofs are kept per cell of a
-/// dyadic grid over the other inputs (the cell × the whole a-range, proven once, serves every
-/// later solve inside it); where no cell up to the finest level can be proven, the margin is
-/// proven on the exact line through the current inputs, which is the statement needed.
+/// proven along the acceleration's whole range at those inputs, which is the statement the
+/// solve needs. The proof is [`Line::certify`] on the very line Newton iterates on, where the
+/// local models that share their Gaussian along the acceleration blend exactly into a few.
 #[derive(Debug)]
 pub struct SolveCertifier {
-    p: Problem,
+    m: LoliModel,
+    a: usize,
+    mu: f64,
     threshold: f64,
-    /// proven (level, cell) keys
-    proven: std::collections::HashSet<(u8, Vec<u32>)>,
-    /// cells whose proof ran out of budget or met a point below the threshold
-    failed: std::collections::HashSet<(u8, Vec<u32>)>,
-    /// proofs run: cells proven, cells failed, exact lines proven
     pub stats: SolveStats,
 }
 
@@ -466,91 +479,54 @@ pub struct SolveCertifier {
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct SolveStats {
     pub checks: u64,
-    pub cells_proven: u64,
-    pub cells_failed: u64,
-    pub lines_proven: u64,
-    /// checks whose other inputs were outside the training box (proven on their own line, the
-    /// validities at the box's edge, the local models extrapolating)
+    /// checks whose other inputs were outside the training box (the validities at the box's
+    /// edge, the local models extrapolating)
     pub outside: u64,
-    /// the smallest certified bound of the proofs that passed
+    /// the smallest certified bound
     pub min_bound: f64,
+    /// pairs of blended models weighed, in all
+    pub work: f64,
+    /// blended models on a line, the most of any check
+    pub max_line_models: usize,
+    /// wall seconds spent in the checks
+    pub seconds: f64,
 }
 
-/// Finest level of the cell grid (cells 2⁻⁸ of the box wide per input).
-const MAX_LEVEL: u8 = 8;
-/// Work a cell's proof may spend before the next finer level is tried.
-const CELL_WORK: f64 = 2e5;
-/// Work the exact line's proof may spend.
-const LINE_WORK: f64 = 2e6;
+/// Work (pairs weighed) one line's proof may spend.
+pub const LINE_WORK: f64 = 2e6;
 
 impl SolveCertifier {
     pub fn new(m: &LoliModel, a: usize, mu: f64, threshold: f64) -> Self {
-        SolveCertifier {
-            p: Problem::new(m, a, mu),
-            threshold,
-            proven: Default::default(),
-            failed: Default::default(),
-            stats: SolveStats { min_bound: f64::INFINITY, ..Default::default() },
-        }
+        SolveCertifier { m: m.clone(), a, mu, threshold, stats: SolveStats { min_bound: f64::INFINITY, ..Default::default() } }
     }
 
-    /// Proves `1 + μ·∂F/∂a ≥ threshold` for every acceleration of the box, the other model
-    /// inputs at `x` (physical units; x's own acceleration is ignored). Err: the exact line's
-    /// certificate, with a point below the threshold (physical units) or an unproven bound.
+    /// Proves `1 + μ·∂F/∂a ≥ threshold` for every acceleration, the other model inputs at `x`
+    /// (physical units; x's own acceleration is ignored). Err: the line's certificate, with a
+    /// point below the threshold (physical units) or an unproven bound.
     pub fn check(&mut self, x: &[f64]) -> Result<(), Certificate> {
-        let (d, a) = (self.p.ix.d, self.p.a);
-        let m = &self.p.ix.m;
+        let line = Line::new(&self.m, x, self.a);
+        self.check_line(&line, x)
+    }
+
+    /// [`SolveCertifier::check`] with the line through `x` already built.
+    pub fn check_line(&mut self, line: &Line, x: &[f64]) -> Result<(), Certificate> {
+        let t0 = std::time::Instant::now();
+        let (m, a) = (&self.m, self.a);
         self.stats.checks += 1;
-        let z: Vec<f64> = (0..d).map(|j| (x[j] - m.lo()[j]) / (m.hi()[j] - m.lo()[j])).collect();
-        let outside = (0..d).any(|j| j != a && !(0.0..=1.0).contains(&z[j]));
-        if outside {
+        if (0..m.n_inputs()).any(|j| j != a && !(x[j] >= m.lo()[j] && x[j] <= m.hi()[j])) {
             self.stats.outside += 1;
         }
-        let key = |level: u8| -> (u8, Vec<u32>) {
-            let n = 1u32 << level;
-            (level, (0..d).filter(|&j| j != a).map(|j| ((z[j] * n as f64) as u32).min(n - 1)).collect())
-        };
-        if !outside && (1..=MAX_LEVEL).any(|l| self.proven.contains(&key(l))) {
+        let c = line.certify(self.mu, self.threshold, LINE_WORK);
+        self.stats.work += c.work;
+        self.stats.max_line_models = self.stats.max_line_models.max(line.len());
+        self.stats.seconds += t0.elapsed().as_secs_f64();
+        if c.outcome == Proof::Proven {
+            self.stats.min_bound = self.stats.min_bound.min(c.bound);
             return Ok(());
         }
-        for level in (1..=MAX_LEVEL).filter(|_| !outside) {
-            let k = key(level);
-            if self.failed.contains(&k) {
-                continue;
-            }
-            let w = 1.0 / (1u32 << level) as f64;
-            let (mut zl, mut zh) = (vec![0.0; d], vec![1.0; d]);
-            for (i, j) in (0..d).filter(|&j| j != a).enumerate() {
-                zl[j] = k.1[i] as f64 * w;
-                zh[j] = zl[j] + w;
-            }
-            let c = self.p.branch_and_bound(zl, zh, &vec![0.0; d], self.threshold, Budget { boxes: usize::MAX, work: CELL_WORK }, false);
-            if c.proven {
-                self.stats.cells_proven += 1;
-                self.stats.min_bound = self.stats.min_bound.min(c.bound);
-                self.proven.insert(k);
-                return Ok(());
-            }
-            self.stats.cells_failed += 1;
-            self.failed.insert(k);
-        }
-        // the line through the inputs: an input outside the box is on its edge for the
-        // validities, at its own value for the local models
-        let zc: Vec<f64> = z.iter().map(|v| v.clamp(0.0, 1.0)).collect();
-        let shift: Vec<f64> = (0..d).map(|j| if j == a { 0.0 } else { z[j] - zc[j] }).collect();
-        let (mut zl, mut zh) = (zc.clone(), zc);
-        zl[a] = 0.0;
-        zh[a] = 1.0;
-        let mut c = self.p.branch_and_bound(zl, zh, &shift, self.threshold, Budget { boxes: usize::MAX, work: LINE_WORK }, true);
-        let worst: Vec<f64> = c.worst_point.iter().zip(&shift).map(|(z, s)| z + s).collect();
-        c.worst_point = self.p.to_phys(&worst);
-        if c.proven {
-            self.stats.lines_proven += 1;
-            self.stats.min_bound = self.stats.min_bound.min(c.bound);
-            Ok(())
-        } else {
-            Err(c)
-        }
+        let mut at = x.to_vec();
+        at[a] = c.worst_at;
+        Err(Certificate { bound: c.bound, worst: c.worst, worst_point: at, boxes: 0, proven: false })
     }
 }
 
@@ -679,6 +655,7 @@ mod tests {
                 }
             }
             assert_eq!((sc.stats.checks, sc.stats.outside), (49, 8));
+            assert!(sc.stats.work > 0.0 && sc.stats.max_line_models > 0);
             assert!(ok > 0, "{:?}", sc.stats);
             // the narrow model spoils the lines near its centre, the smooth ones none
             assert_eq!(refused > 0, m.locals()[1].sigma[1] < 0.01, "{:?}", sc.stats);

@@ -1,0 +1,555 @@
+//! The model along one input with the others held: the quarter car's implicit acceleration
+//! moves only l̈ while Newton iterates, so every Gaussian's and every local model's share of
+//! the other inputs is summed once per solve, and the models whose validity stays below
+//! e^−[`DROP`] of the largest everywhere on the line are left out (together they change F by
+//! less than a rounding error). An iteration then costs one exponential per model that matters
+//! on the line, not a pass over every model and input.
+//!
+//! Along the line the well-posedness margin m(z) = 1 + κ·∂F/∂z has the pair form of
+//! [`crate::wellposed`], m = Σ_p Σ_q φ_p φ_q t_pq with t_pq = 1 + κ/2 (w_p + w_q +
+//! (g_p − g_q)(y_p − y_q)); in one dimension (g_p − g_q)(y_p − y_q) is a quadratic in z, so each
+//! pair has its exact range on an interval, and a short branch and bound over the acceleration
+//! proves m > threshold on the whole line, or finds a point where it is not.
+
+use crate::model::{LoliModel, MAX_INPUTS};
+
+/// Exponent gap below which a model is left out of the line (e^−50 ≈ 2·10⁻²²).
+pub const DROP: f64 = 50.0;
+/// Exponent gap below which a model's validity is lumped with the negligible rest in a bound
+/// (e^−25 ≈ 10⁻¹¹: their pairs, at the floor of t, cannot move the bound's first digits).
+const CUT: f64 = 25.0;
+
+/// The model along input `a`, the other inputs fixed: the local models that share their
+/// Gaussian along a blended into one (their relative validities do not change along a, so the
+/// blend is exact), the groups negligible everywhere on the line left out.
+#[derive(Debug, Clone, Default)]
+pub struct Line {
+    lo: f64,
+    span: f64,
+    /// per kept group: the other inputs' log-validity, its centre and 1/σ² along a, its output
+    /// without the a term, its weight on a (scaled coordinates)
+    e: Vec<f64>,
+    c: Vec<f64>,
+    is2: Vec<f64>,
+    y0: Vec<f64>,
+    wa: Vec<f64>,
+    /// groups left out
+    pub dropped: usize,
+    /// over every group: max |g|, max |y| and min(0, w_a), for a floor of the pair terms
+    floor_parts: (f64, f64, f64),
+    /// scratch: each model's exponent, each group's largest and its sums
+    ex: Vec<f64>,
+    gmax: Vec<f64>,
+    sums: Vec<[f64; 3]>,
+    top: Vec<f64>,
+}
+
+/// Scaled inputs, as they are and clamped to the box (the validities see the clamped ones).
+fn scaled(m: &LoliModel, x: &[f64]) -> ([f64; MAX_INPUTS], [f64; MAX_INPUTS]) {
+    let mut z = [0.0; MAX_INPUTS];
+    let mut zc = [0.0; MAX_INPUTS];
+    for j in 0..m.n_inputs() {
+        z[j] = (x[j] - m.lo()[j]) / (m.hi()[j] - m.lo()[j]);
+        zc[j] = z[j].clamp(0.0, 1.0);
+    }
+    (z, zc)
+}
+
+/// The farthest and the nearest distance from c to [p, q].
+fn reach(c: f64, p: f64, q: f64) -> (f64, f64) {
+    ((c - p).abs().max((q - c).abs()), (c - q).max(p - c).max(0.0))
+}
+
+impl Line {
+    /// The line through `x` (physical units; `x[a]` is ignored) along input `a`.
+    pub fn new(m: &LoliModel, x: &[f64], a: usize) -> Line {
+        let mut line = Line { lo: m.lo()[a], span: m.hi()[a] - m.lo()[a], ..Default::default() };
+        line.rebuild(m, x, a);
+        line
+    }
+
+    /// [`Line::new`] into the same buffers.
+    pub fn rebuild(&mut self, m: &LoliModel, x: &[f64], a: usize) {
+        let d = m.n_inputs();
+        let (mut z, mut zc) = scaled(m, x);
+        self.lo = m.lo()[a];
+        self.span = m.hi()[a] - m.lo()[a];
+        let g = m.grouping(a);
+        let ng = g.c.len();
+        // the sums run over every input with a's own taken out (zc_a = 0, z_a = 0), which
+        // the compiler vectorizes where a filter would not
+        z[a] = 0.0;
+        zc[a] = 0.0;
+        self.ex.clear();
+        self.gmax.clear();
+        self.gmax.resize(ng, f64::NEG_INFINITY);
+        for i in 0..m.n_models() {
+            let (c, is2, _) = m.flat(i);
+            let mut e = 0.0;
+            for j in 0..d {
+                let dz = zc[j] - c[j];
+                e += dz * dz * is2[j];
+            }
+            let e = -0.5 * (e - c[a] * c[a] * is2[a]);
+            self.ex.push(e);
+            let k = g.id[i] as usize;
+            self.gmax[k] = self.gmax[k].max(e);
+        }
+        // each group's blend: validity-weighted output and a-weight (members below e^−DROP
+        // of the group's largest change neither)
+        self.sums.clear();
+        self.sums.resize(ng, [0.0; 3]);
+        for i in 0..m.n_models() {
+            let k = g.id[i] as usize;
+            let rel = self.ex[i] - self.gmax[k];
+            if rel < -DROP {
+                continue;
+            }
+            let w = if rel == 0.0 { 1.0 } else { rel.exp() };
+            let (_, _, wi) = m.flat(i);
+            let mut y0 = wi[0];
+            for j in 0..d {
+                y0 += wi[j + 1] * z[j];
+            }
+            let s = &mut self.sums[k];
+            s[0] += w;
+            s[1] += w * y0;
+            s[2] += w * wi[a + 1];
+        }
+        for v in [&mut self.e, &mut self.c, &mut self.is2, &mut self.y0, &mut self.wa, &mut self.top] {
+            v.clear();
+        }
+        // the largest exponent the line is sure to reach somewhere, and each group's largest
+        let mut floor = f64::NEG_INFINITY;
+        let (mut gm, mut ym, mut wmin) = (0.0f64, 0.0f64, 0.0f64);
+        for k in 0..ng {
+            let [sw, sy, swa] = self.sums[k];
+            let (e, y0, wa) = (self.gmax[k] + sw.ln(), sy / sw, swa / sw);
+            let (far, near) = reach(g.c[k], 0.0, 1.0);
+            floor = floor.max(e - 0.5 * far * far * g.is2[k]);
+            self.top.push(e - 0.5 * near * near * g.is2[k]);
+            gm = gm.max(far * g.is2[k]);
+            ym = ym.max(y0.abs().max((y0 + wa).abs()));
+            wmin = wmin.min(wa);
+            self.e.push(e);
+            self.c.push(g.c[k]);
+            self.is2.push(g.is2[k]);
+            self.y0.push(y0);
+            self.wa.push(wa);
+        }
+        self.floor_parts = (gm, ym, wmin);
+        // keep the groups that come within DROP of the floor somewhere on the line
+        let mut kept = 0;
+        for k in 0..self.top.len() {
+            if self.top[k] < floor - DROP {
+                continue;
+            }
+            for v in [&mut self.e, &mut self.c, &mut self.is2, &mut self.y0, &mut self.wa] {
+                v[kept] = v[k];
+            }
+            kept += 1;
+        }
+        self.dropped = self.top.len() - kept;
+        for v in [&mut self.e, &mut self.c, &mut self.is2, &mut self.y0, &mut self.wa] {
+            v.truncate(kept);
+        }
+    }
+
+    /// Groups kept on the line.
+    pub fn len(&self) -> usize {
+        self.e.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.e.is_empty()
+    }
+
+    /// F and ∂F/∂x_a (physical units) at x_a.
+    pub fn eval_grad(&self, xa: f64) -> (f64, f64) {
+        let z = (xa - self.lo) / self.span;
+        let (f, dfz) = self.eval_scaled(z);
+        (f, dfz / self.span)
+    }
+
+    /// F and ∂F/∂z at scaled z (outside [0, 1] the validities stay at the edge's).
+    fn eval_scaled(&self, z: f64) -> (f64, f64) {
+        let zc = z.clamp(0.0, 1.0);
+        let inside = z == zc;
+        let ex = |i: usize| {
+            let dz = zc - self.c[i];
+            self.e[i] - 0.5 * dz * dz * self.is2[i]
+        };
+        let n = self.len();
+        let mut emax = f64::NEG_INFINITY;
+        for i in 0..n {
+            emax = emax.max(ex(i));
+        }
+        let (mut s, mut num, mut sa, mut sgy, mut sg) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        for i in 0..n {
+            let e = ex(i) - emax;
+            // below e^−DROP of the largest a model changes F by less than a rounding error
+            if e < -DROP {
+                continue;
+            }
+            let mu = e.exp();
+            let y = self.y0[i] + self.wa[i] * z;
+            s += mu;
+            num += mu * y;
+            sa += mu * self.wa[i];
+            if inside {
+                let g = -(zc - self.c[i]) * self.is2[i];
+                sgy += mu * g * y;
+                sg += mu * g;
+            }
+        }
+        let f = num / s;
+        (f, (sa + sgy - f * sg) / s)
+    }
+
+    /// The well-posedness margin 1 + κ·∂F/∂z at scaled z.
+    fn margin(&self, kappa: f64, z: f64) -> f64 {
+        1.0 + kappa * self.eval_scaled(z).1
+    }
+}
+
+impl Line {
+    /// Proves `1 + mu·∂F/∂x_a ≥ threshold` for every x_a on the line: inside the box by a
+    /// branch and bound over the pair form, beyond it (validities frozen at the edge, the
+    /// margin constant) by the edge's convex combination. `work` caps the pairs weighed.
+    pub fn certify(&self, mu: f64, threshold: f64, work: f64) -> LineCertificate {
+        let kappa = mu / self.span;
+        let mut worst = (f64::INFINITY, 0.0);
+        for z in [-1.0, 2.0, 0.0, 1.0, 0.5] {
+            let v = self.margin(kappa, z);
+            if !(v >= worst.0) {
+                worst = (v, z);
+            }
+        }
+        let floor = {
+            let (gmax, ymax, wmin) = self.floor_parts;
+            1.0 + kappa * wmin - 2.0 * kappa * gmax * ymax
+        };
+        let mut scratch = Scratch::default();
+        let mut spent = 0.0;
+        // intervals still open: (bound, p, q)
+        let mut open: Vec<(f64, f64, f64)> = Vec::new();
+        let (b, w) = self.bound(0.0, 1.0, kappa, threshold, floor, &mut scratch);
+        spent += w;
+        open.push((b, 0.0, 1.0));
+        let outcome = loop {
+            if !(worst.0 >= threshold) {
+                break Proof::Refuted;
+            }
+            let Some(k) = (0..open.len()).min_by(|&x, &y| open[x].0.total_cmp(&open[y].0)) else { break Proof::Proven };
+            let (b, p, q) = open[k];
+            if b > threshold {
+                break Proof::Proven;
+            }
+            if spent >= work || q - p < 1e-9 {
+                break Proof::Unproven;
+            }
+            open.swap_remove(k);
+            let mid = 0.5 * (p + q);
+            for (l, h) in [(p, mid), (mid, q)] {
+                let (bl, w) = self.bound(l, h, kappa, threshold, floor, &mut scratch);
+                spent += w;
+                let v = self.margin(kappa, 0.5 * (l + h));
+                if v < worst.0 {
+                    worst = (v, 0.5 * (l + h));
+                }
+                open.push((bl.max(b), l, h));
+            }
+        };
+        let mut bound = open.iter().map(|o| o.0).fold(f64::INFINITY, f64::min);
+        let mut outcome = outcome;
+        if outcome == Proof::Proven {
+            bound = bound.min(self.outside_bound(kappa));
+            spent += 2.0 * self.len() as f64;
+            if !(bound > threshold) {
+                outcome = Proof::Unproven;
+            }
+        }
+        LineCertificate { outcome, bound: bound.min(worst.0), worst: worst.0, worst_at: self.lo + self.span * worst.1, work: spent }
+    }
+
+    /// A lower bound of the margin beyond the a-range: 1 + κ Σ φ_k w_k with the validities at
+    /// either edge, a convex combination of the groups' 1 + κ w_k (the negligible ones lumped at
+    /// the smallest weight of all).
+    fn outside_bound(&self, kappa: f64) -> f64 {
+        let mut b = f64::INFINITY;
+        for edge in [0.0, 1.0] {
+            let ex = |k: usize| {
+                let dz = edge - self.c[k];
+                self.e[k] - 0.5 * dz * dz * self.is2[k]
+            };
+            let e_star = (0..self.len()).map(ex).fold(f64::NEG_INFINITY, f64::max);
+            let (mut m, mut rest) = (f64::INFINITY, self.dropped as f64 * (-DROP).exp());
+            for k in 0..self.len() {
+                if ex(k) < e_star - CUT {
+                    rest += (ex(k) - e_star).exp();
+                } else {
+                    m = m.min(1.0 + kappa * self.wa[k]);
+                }
+            }
+            // the lumped groups' share is below rest / (1 + rest)
+            let share = rest / (1.0 + rest);
+            b = b.min((1.0 - share) * m + share * (1.0 + kappa * self.floor_parts.2).min(m));
+        }
+        b
+    }
+
+    /// A lower bound of t_ij over a ∈ [p, q]: (g_i − g_j)(y_i − y_j) is the quadratic
+    /// (α1 z + β1)(α2 z + β2), whose minimum on an interval is at an end or at its vertex.
+    fn pair_t(&self, i: usize, j: usize, p: f64, q: f64, kappa: f64) -> f64 {
+        let (a1, b1) = (self.is2[j] - self.is2[i], self.c[i] * self.is2[i] - self.c[j] * self.is2[j]);
+        let (a2, b2) = (self.wa[i] - self.wa[j], self.y0[i] - self.y0[j]);
+        let f = |z: f64| (a1 * z + b1) * (a2 * z + b2);
+        let mut lo = f(p).min(f(q));
+        let lead = a1 * a2;
+        if lead > 0.0 {
+            let v = -(a1 * b2 + a2 * b1) / (2.0 * lead);
+            if v > p && v < q {
+                lo = lo.min(f(v));
+            }
+        }
+        1.0 + 0.5 * kappa * (self.wa[i] + self.wa[j] + lo)
+    }
+
+    /// (lower bound of the margin on a ∈ [p, q], pairs weighed). First the sign form,
+    /// m − θ = Σ_pq μ_p μ_q (t_pq − θ) / S² with each term at the end of its weight range that
+    /// lowers it (no sorting); where that does not clear θ, the knapsack form.
+    fn bound(&self, p: f64, q: f64, kappa: f64, theta: f64, floor: f64, sc: &mut Scratch) -> (f64, f64) {
+        let n = self.len();
+        let range = |k: usize| {
+            let (far, near) = reach(self.c[k], p, q);
+            (self.e[k] - 0.5 * far * far * self.is2[k], self.e[k] - 0.5 * near * near * self.is2[k])
+        };
+        let e_star = (0..n).map(|k| range(k).0).fold(f64::NEG_INFINITY, f64::max);
+        // validities relative to the largest possible one, so that none overflows (one that
+        // underflows to 0 only makes the bound more cautious)
+        let top = (0..n).map(|k| range(k).1).fold(f64::NEG_INFINITY, f64::max);
+        sc.act.clear();
+        let mut rest = self.dropped as f64 * (-DROP).exp();
+        for k in 0..n {
+            let (lo, hi) = range(k);
+            if hi < e_star - CUT {
+                rest += (hi - e_star).exp();
+            } else {
+                sc.act.push((k, (lo - top).exp(), (hi - top).exp()));
+            }
+        }
+        let rest = rest * (e_star - top).exp();
+        let act = &sc.act;
+        let s_lo: f64 = act.iter().map(|a| a.1).sum();
+        let s_hi: f64 = act.iter().map(|a| a.2).sum::<f64>() + rest;
+        // t_pq − θ per pair (p ≤ q), in the order of act
+        sc.ts.clear();
+        let mut lb = 2.0 * rest * s_hi * (floor - theta).min(0.0);
+        for (r, &(i, mlo_i, mhi_i)) in act.iter().enumerate() {
+            let t = 1.0 + kappa * self.wa[i] - theta;
+            sc.ts.push(t);
+            lb += if t >= 0.0 { mlo_i * mlo_i * t } else { mhi_i * mhi_i * t };
+            for &(j, mlo_j, mhi_j) in &act[r + 1..] {
+                let t = self.pair_t(i, j, p, q, kappa) - theta;
+                sc.ts.push(t);
+                lb += 2.0 * if t >= 0.0 { mlo_i * mlo_j * t } else { mhi_i * mhi_j * t };
+            }
+        }
+        let work = sc.ts.len() as f64;
+        let s2 = if lb > 0.0 { s_hi * s_hi } else { s_lo * s_lo };
+        let b = theta + lb / s2;
+        if b > theta || sc.ts.is_empty() {
+            return (if b.is_nan() { f64::NEG_INFINITY } else { b }, work);
+        }
+        // The knapsack form, tighter where the weights' ranges are wide: normalized weights
+        // φ_p φ_q sum to one, so the mass their lower bounds leave goes onto the lowest t first.
+        let k = act.len();
+        let lo: Vec<f64> = act.iter().map(|a| a.1).collect();
+        let hi: Vec<f64> = act.iter().map(|a| a.2).collect();
+        let (others_lo, others_hi) = (sums_without_each(&lo), sums_without_each(&hi));
+        let phi_lo: Vec<f64> = (0..k).map(|r| lo[r] / (lo[r] + others_hi[r] + rest)).collect();
+        let phi_hi: Vec<f64> = (0..k).map(|r| (hi[r] / (hi[r] + others_lo[r])).min(1.0)).collect();
+        sc.items.clear();
+        let mut it = sc.ts.iter();
+        for r in 0..k {
+            for s in r..k {
+                let t = *it.next().unwrap_or(&f64::NEG_INFINITY);
+                let twice = if s == r { 1.0 } else { 2.0 };
+                sc.items.push((t, twice * phi_lo[r] * phi_lo[s], twice * phi_hi[r] * phi_hi[s]));
+            }
+        }
+        let rest_w = if s_lo > 0.0 { (2.0 * rest / s_lo).min(1.0) } else { 1.0 };
+        sc.items.push((floor - theta, 0.0, rest_w));
+        let items = &mut sc.items;
+        let mut base = 0.0;
+        let mut left = 1.0;
+        for &(t, wl, _) in items.iter() {
+            base += wl * t;
+            left -= wl;
+        }
+        items.sort_unstable_by(|x, y| x.0.total_cmp(&y.0));
+        for &(t, wl, wh) in items.iter() {
+            if left <= 0.0 {
+                break;
+            }
+            let take = (wh - wl).min(left);
+            base += take * t;
+            left -= take;
+        }
+        if left > 0.0 {
+            base += left * items[0].0;
+        }
+        let b = if b.is_nan() { theta + base } else { b.max(theta + base) };
+        (if b.is_nan() { f64::NEG_INFINITY } else { b }, work)
+    }
+}
+
+/// Σ_{j≠k} x_j for every k, without the cancellation of (Σ x) − x_k: where x_k dominates, that
+/// difference rounds to 0 and a weight's bound would claim the whole mass.
+pub(crate) fn sums_without_each(x: &[f64]) -> Vec<f64> {
+    let n = x.len();
+    let mut out = vec![0.0; n];
+    let mut acc = 0.0;
+    for k in 0..n {
+        out[k] = acc;
+        acc += x[k];
+    }
+    acc = 0.0;
+    for k in (0..n).rev() {
+        out[k] += acc;
+        acc += x[k];
+    }
+    out
+}
+
+/// Buffers one proof reuses from bound to bound.
+#[derive(Default)]
+struct Scratch {
+    act: Vec<(usize, f64, f64)>,
+    ts: Vec<f64>,
+    items: Vec<(f64, f64, f64)>,
+}
+
+/// What a line's proof found.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Proof {
+    Proven,
+    /// a point below the threshold
+    Refuted,
+    /// the work ran out first
+    Unproven,
+}
+
+/// The outcome of [`Line::certify`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LineCertificate {
+    pub outcome: Proof,
+    /// a lower bound of the margin on the line (when proven)
+    pub bound: f64,
+    /// the smallest margin evaluated, and where (x_a, physical units)
+    pub worst: f64,
+    pub worst_at: f64,
+    /// pairs weighed
+    pub work: f64,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::LocalModel;
+
+    /// A 4-input model of 3 × 3 × 2 × 2 local models on a grid, with uneven widths and weights
+    /// (a deterministic generator, so a failure reproduces).
+    fn grid_model(sigma_a: f64) -> LoliModel {
+        let mut seed = 7u64;
+        let mut r = move || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut locals = Vec::new();
+        for i in 0..3 {
+            for k in 0..3 {
+                for p in 0..2 {
+                    for q in 0..2 {
+                        let c = vec![(i as f64 + 0.5) / 3.0, (k as f64 + 0.5) / 3.0, (p as f64 + 0.5) / 2.0, (q as f64 + 0.5) / 2.0];
+                        // along a, the Gaussian of the a-cell (siblings of splits along the other inputs share it)
+                        let sigma = vec![0.33 / 3.0 * (0.7 + 0.6 * r()), sigma_a * (0.8 + 0.2 * k as f64), 0.33 / 2.0, 0.33 / 2.0];
+                        let weights =
+                            vec![200.0 * (r() - 0.5), 3000.0 * (0.5 + r()), -60.0 * r(), 400.0 * (r() - 0.5), 100.0 * (r() - 0.5)];
+                        locals.push(LocalModel { centre: c, sigma, weights });
+                    }
+                }
+            }
+        }
+        LoliModel::new(vec![-1.0, -150.0, 0.0, -0.02], vec![1.0, 150.0, 2.5, 0.02], locals).unwrap()
+    }
+
+    fn points() -> Vec<[f64; 4]> {
+        // inside, on the edges, and outside the box in every input
+        vec![[0.1, 5.0, 1.0, 0.0], [-0.93, -140.0, 0.1, 0.019], [1.0, 150.0, 2.5, -0.02], [1.7, -400.0, -0.5, 0.05], [0.0, 0.0, 3.0, -0.1]]
+    }
+
+    #[test]
+    fn the_line_is_the_model_along_its_input() {
+        let m = grid_model(0.11);
+        let mut g = [0.0; 4];
+        for x in points() {
+            let line = Line::new(&m, &x, 1);
+            for a in [-500.0, -150.0, -37.5, 0.0, 12.0, 149.0, 150.0, 900.0] {
+                let mut xa = x;
+                xa[1] = a;
+                let f = m.eval_grad(&xa, &mut g);
+                let (lf, ldf) = line.eval_grad(a);
+                assert!((lf - f).abs() <= 1e-12 * (1.0 + f.abs()), "{x:?} a = {a}: {lf} against {f}");
+                assert!((ldf - g[1]).abs() <= 1e-12 * (1.0 + g[1].abs()), "{x:?} a = {a}: {ldf} against {}", g[1]);
+            }
+        }
+    }
+
+    /// The margin along the line through x, sampled at 40001 accelerations, and beyond the box.
+    fn sampled_min(m: &LoliModel, x: &[f64; 4], mu: f64) -> f64 {
+        let mut g = [0.0; 4];
+        let mut y = *x;
+        (-1..=40001)
+            .map(|k| {
+                y[1] = m.lo()[1] + (m.hi()[1] - m.lo()[1]) * k as f64 / 40000.0;
+                m.eval_grad(&y, &mut g);
+                1.0 + mu * g[1]
+            })
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    #[test]
+    fn a_line_proof_holds_where_it_is_sampled_and_a_refusal_names_a_true_point() {
+        let mu = 1.0 / 40.0 + 1.0 / 300.0;
+        let (mut proven, mut refused) = (0, 0);
+        for sigma_a in [0.11, 0.004] {
+            let m = grid_model(sigma_a);
+            for x in points() {
+                let line = Line::new(&m, &x, 1);
+                // the 36 models blend into 3 groups along a (one per a-cell)
+                assert_eq!(line.len() + line.dropped, 3);
+                let c = line.certify(mu, 0.02, 2e6);
+                let sampled = sampled_min(&m, &x, mu);
+                match c.outcome {
+                    Proof::Proven => {
+                        proven += 1;
+                        assert!(c.bound > 0.02 && c.bound <= sampled + 1e-9, "{x:?}: bound {} against sampled {sampled}", c.bound);
+                    }
+                    Proof::Refuted => {
+                        refused += 1;
+                        let mut g = [0.0; 4];
+                        let mut y = x;
+                        y[1] = c.worst_at;
+                        m.eval_grad(&y, &mut g);
+                        assert!(c.worst < 0.02 && (1.0 + mu * g[1] - c.worst).abs() < 1e-9, "{c:?}");
+                        assert!(sampled < 0.02 + 1e-9, "{x:?}: refused, yet sampled {sampled}");
+                    }
+                    Proof::Unproven => panic!("{x:?}: unproven with the line's budget, {c:?}"),
+                }
+            }
+        }
+        // the narrow model is ill-posed on some lines, the wide one on none
+        assert!(proven > 0 && refused > 0, "{proven} proven, {refused} refused");
+    }
+}
