@@ -299,7 +299,7 @@ impl FmuModel for QuarterCarFmu {
                 c.bound, c.boxes, c.worst
             ),
             (Guarantee::PerSolve(_), Some(c)) => format!(
-                "well-posedness proven at every solve along the acceleration: the damper has derived or memory inputs, whose product box holds input combinations no trajectory reaches (there 1 + mu*dF/da falls to {:.4}), so each solve proves 1 + mu*dF/da > 0 over the acceleration's whole range at its own inputs (a unique root; each proof covers a strip of the other inputs around the trajectory, so the solves that follow inside it cost one comparison), and a solve where it cannot be is refused",
+                "well-posedness proven at every solve along the acceleration: the damper has derived or memory inputs, whose product box holds input combinations no trajectory reaches (there 1 + mu*dF/da falls to {:.4}), so each solve proves 1 + mu*dF/da > 0 over the acceleration's whole range at its own inputs (a unique root), on the exact line of the solve, where the local models that share their Gaussian along the acceleration blend into a few: one 1-D branch and bound per solve, before Newton runs; a solve where it cannot be proven is refused with its point",
                 c.worst
             ),
             _ => "the damper does not depend on the acceleration: the equation is explicit".into(),

@@ -23,10 +23,10 @@ def rig_loop(loli, d, effect, seed, *loop_args):
 
 @pytest.fixture(scope="module")
 def semiactive_params(loli, tmp_path_factory):
-    # 21 local models, not the size chosen on the data (168 here): the quarter car must prove its
-    # implicit equation over the model's box, and 168 models over six inputs exceed the proof's
-    # box budget, so that FMU would refuse the damper as unprovable rather than run it.
-    rep = rig_loop(loli, tmp_path_factory.mktemp("loop"), "semiactive", 3, "--final-models-max", "0")
+    # the loop's own final model, at the size chosen on the data (over a hundred local models on
+    # six inputs): the quarter car proves its implicit equation at every solve
+    rep = rig_loop(loli, tmp_path_factory.mktemp("loop"), "semiactive", 3)
+    assert len(json.loads(open(rep["params"]).read())["local_models"]) > 100, "the loop's own model, not a smaller one"
     assert rep["effects"][0]["signal"].startswith("u:lowpass(")
     # the window chosen again for the final inputs: the scan's best, and the parameter file's
     w = rep["final_window"]

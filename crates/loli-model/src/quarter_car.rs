@@ -394,7 +394,7 @@ pub enum Guarantee {
     /// the model has memory inputs (lags, delays, Dahl or heat states): the product box of its
     /// inputs holds combinations no trajectory reaches (v now against v 20 ms ago), where the
     /// margin may fall; so at every solve the margin is proven over the whole acceleration
-    /// range at the inputs the solve has (each proof covering a strip of the other inputs, see [`SolveCertifier`]), and a solve
+    /// range at the inputs the solve has (on the solve's own line, see [`SolveCertifier`]), and a solve
     /// where it cannot be is refused with its point
     PerSolve(wellposed::SolveStats),
 }
@@ -617,6 +617,11 @@ impl QuarterCar {
         let feat = self.features_at(t, l, l_dot, x0, energy, st);
         LINE.with_borrow_mut(|line| {
             line.rebuild(&self.damper.model, &feat[..d], ia);
+            // uniqueness first: Newton then runs on an equation proven to have one root (and
+            // where it is not, the refusal names the point rather than a Newton failure)
+            if self.per_solve.is_some() {
+                self.check_per_solve(t, line, &feat[..d])?;
+            }
             // Newton's last evaluation is at its answer: kept instead of evaluating again
             let mut last_f = (f64::NAN, f64::NAN);
             let mut res = |x: f64| {
@@ -629,9 +634,6 @@ impl QuarterCar {
             // outside the certified box (extrapolation) the proof does not reach.
             if !(sol.derivative > 0.0) {
                 return Err(QcError::NotUnique { t, margin: sol.derivative });
-            }
-            if self.per_solve.is_some() {
-                self.check_per_solve(t, line, &feat[..d])?;
             }
             let (f_d, df_dv) = if self.p.integrator == Integrator::FixedRk4 {
                 // the fixed integrator's step control needs ∂F/∂v, the adaptive one does not

@@ -140,7 +140,7 @@ th{{background:#eee}}code{{background:#f4f4f4}}</style></head><body>\n<h1>{}</h1
                     c.bound, c.boxes, qc.p.m1, qc.p.m2
                 ),
                 (Guarantee::PerSolve(_), Some(c)) => format!(
-                    "proven at every solve along the acceleration, for the default masses m1 = {} kg, m2 = {} kg: the derived and memory inputs make a product box with combinations no trajectory reaches (1 + μ·∂F/∂a falls to {:.4} there), so the quarter car proves 1 + μ·∂F/∂a > 0 (a unique root) over the whole acceleration range at each solve's own inputs (each proof covering a strip of the other inputs around the trajectory) and refuses a solve where it cannot",
+                    "proven at every solve along the acceleration, for the default masses m1 = {} kg, m2 = {} kg: the derived and memory inputs make a product box with combinations no trajectory reaches (1 + μ·∂F/∂a falls to {:.4} there), so the quarter car proves 1 + μ·∂F/∂a > 0 (a unique root) over the whole acceleration range at each solve's own inputs (on the exact line of each solve, before Newton runs) and refuses a solve where it cannot",
                     qc.p.m1, qc.p.m2, c.worst
                 ),
                 _ => "F does not depend on the acceleration: the equation is explicit".into(),
