@@ -41,6 +41,11 @@ else
   echo "(no $MR: the measured-record loop is skipped; set MR_DATA to its path)"
 fi
 
+echo "== the loops' dampers in the quarter car, driven through u (seed Fig. 7-8 for each)"
+models=(--model "semiactive=$OUT/loop_rig/damper_final.json=step+sine")
+[ -f "$OUT/loop_mr/damper_final.json" ] && models+=(--model "mr=$OUT/loop_mr/damper_final.json=step")
+.venv/bin/python scripts/loop_models_in_car.py --fmu "$OUT/fmu/quarter_car.fmu" "${models[@]}" --out "$OUT"
+
 echo "== benchmarks"
 $L bench --quick --json "$OUT/bench.json"
 .venv/bin/python scripts/lolimot_numpy.py --n 50000 --json "$OUT/bench_numpy.json"

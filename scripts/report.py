@@ -62,6 +62,29 @@ def main():
               f"![force-velocity before and after]({d}/force_velocity.png)", ""]
         for p in j["plots"]["residuals"]:
             L += [f"![residual]({d}/{Path(p).name})", ""]
+    ql = load(out / "quarter_car_loop.json")
+    if ql:
+        L += ["## The loop's dampers in the quarter car (seed Figs. 7 and 8 for each)", "",
+              "fmpy drives the control input u on the 2 Hz and 5 Hz, 5 mm roads, the loop's final parameter file swapped in "
+              "through `parameterFile`; the quarter car proves the implicit acceleration unique at every solve.", "",
+              "| damper | road | u | F_d range, low u [N] | F_d range, high u [N] | min. well-posedness margin | Newton it. mean / max | internal steps | wall s |",
+              "|---|---|---|---|---|---|---|---|---|"]
+        for name, m in ql.items():
+            for c in m["cases"]:
+                lo, hi = c["F_d_range_low_u"], c["F_d_range_high_u"]
+                L.append(f"| {name} ({len(m['inputs'])} inputs, {m['local_models']} models) | {c['road_frequency']:g} Hz | {c['drive']} | "
+                         f"{lo[0]:.0f} … {lo[1]:.0f} | {hi[0]:.0f} … {hi[1]:.0f} | {c['wellposedness_margin_min']:.3f} | "
+                         f"{c['newton_iterations_mean']:.2f} / {c['newton_iterations_max']} | {c['internal_steps']} | {c['seconds']:.2f} |")
+        L.append("")
+        for name, m in ql.items():
+            L += [f"![{name} in the quarter car]({Path(m['plot']).name})", ""]
+        for title, j in [("semi-active rig damper", lr), ("measured MR damper", lm)]:
+            c = (j or {}).get("coupling")
+            if c:
+                L += [f"Coupling of the {title} (as `loli loop` reports it): guarantee at m1 = {c['m1']:g} kg, m2 = {c['m2']:g} kg: "
+                      f"**{c['guarantee']}**; lowest ∂F/∂a over the training data {c['dfda_data_min']:.1f} N·s²/m "
+                      f"(every training sample well-posed for m1 ≥ {c['min_wheel_mass_data'] or 0:.1f} kg); lowest found over the "
+                      f"product box of its inputs {c['dfda_box_worst']:.1f} with {c['samples_near_worst']} training samples near that point.", ""]
     if be:
         L += ["## Benchmarks", "", f"LOLIMOT training, 2 inputs, 21 local models, {be['threads']} threads:", "",
               "| N | median s | fastest s | runs | µs per sample |", "|---|---|---|---|---|"]
@@ -95,6 +118,14 @@ def main():
             L += ["", f"One damper evaluation with its gradient takes {f['eval_seconds'] * 1e9:.0f} ns, so fixed RK4 (4 stages × 2 Newton "
                   f"evaluations) is bounded by {f['fixed_eval_bound_steps_per_second']:.3g} steps/s; a feature that remembers 2 s "
                   f"(`v:delay(2s)`) changes the run time by ×{f['delay_feature_time_ratio']:.2f}."]
+        sc = be.get("scaling")
+        if sc:
+            L += ["", "### Quarter car against the damper's inputs and local models (synthetic LOLIMOT-like dampers, default road, 1 ms steps)", "",
+                  "| inputs | local models | init s | guarantee | s per simulated s | × the 2-input, 21-model | certificate share | blended models on a line |",
+                  "|---|---|---|---|---|---|---|---|"]
+            for r in sc:
+                L.append(f"| {r['inputs']} | {r['models']} | {r['init_seconds']:.3f} | {r['guarantee']} | {r['seconds_per_simulated_second']:.4f} | "
+                         f"{r['ratio_to_smallest']:.1f} | {100 * r['certificate_share']:.0f} % | {r['line_models'] or '-'} |")
         c = be.get("certify")
         if c:
             L += ["", "### Well-posedness proof against the number of local models (synthetic LOLIMOT-like dampers, 40 kg / 300 kg)", "",

@@ -487,6 +487,10 @@ pub fn run_loop(a: LoopArgs) -> Result<()> {
         report::plot_window_scan(s, &a.report.join("window_scan.png"))?;
     }
     write_json(&a.json, &json)?;
+    if let Some(c) = json.get("coupling") {
+        let c: crate::coupling::Coupling = serde_json::from_value(c.clone()).expect("the coupling written above");
+        println!("{c}");
+    }
     println!(
         "baseline F(v, a): validation NRMSE {:.4}; effects found: [{}]; final F({}) with {} local models: validation NRMSE {:.4} ({:.1} s) -> {}",
         o.baseline.nrmse_validation,
@@ -646,6 +650,8 @@ pub struct TrainSummary<'a> {
     pub data_quality_excluded: usize,
     pub window_ms: f64,
     pub window_scan: Option<&'a [window::ScanPoint]>,
+    /// how the damper couples into the quarter car
+    pub coupling: crate::coupling::Coupling,
 }
 
 /// `loli train`
@@ -679,7 +685,7 @@ pub fn train(a: TrainArgs) -> Result<()> {
     prov.window_ms = Some(window_ms);
     let file = trained.params_file(prov);
     // Write only what the FMUs will load.
-    file.to_damper(&a.out)?;
+    let damper = file.to_damper(&a.out)?;
     report::write_atomic(&a.out, file.to_json().as_bytes())?;
     let names: Vec<String> = features.iter().map(|f| f.to_string()).collect();
     println!(
@@ -691,6 +697,8 @@ pub fn train(a: TrainArgs) -> Result<()> {
         seconds,
         a.out.display()
     );
+    let coupling = crate::coupling::check(&damper, Some(&split.train_x));
+    println!("{coupling}");
     if let Some(j) = a.json {
         let summary = TrainSummary {
             inputs: names,
@@ -703,6 +711,7 @@ pub fn train(a: TrainArgs) -> Result<()> {
             data_quality_excluded: data.quality.excluded,
             window_ms,
             window_scan: scan.as_ref().map(|s| s.scan.as_slice()),
+            coupling,
         };
         write_json(&j, &summary)?;
         if let Some(s) = &scan {
@@ -723,6 +732,10 @@ pub fn pack(a: PackArgs) -> Result<()> {
     let bins = packing::binaries(&lib, a.platforms.as_deref())?;
     for p in packing::pack(&bins, &a.params, &a.out)? {
         println!("wrote {}", p.display());
+    }
+    for p in &a.params {
+        let damper = loli_model::params::Damper::load(p)?;
+        println!("{}: {}", p.display(), crate::coupling::check(&damper, None));
     }
     for b in &bins {
         println!("  binaries/{}: {}", b.platform, b.path.display());

@@ -6,6 +6,7 @@
 
 pub mod bench;
 pub mod commands;
+pub mod coupling;
 pub mod eval;
 pub mod idloop;
 pub mod licenses;

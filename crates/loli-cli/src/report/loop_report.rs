@@ -41,6 +41,12 @@ pub fn write(
         e["plot"] = serde_json::json!(p);
     }
     json["params"] = serde_json::json!(params_path);
+    // how the final damper couples into the quarter car, over the data it was trained on
+    let fd = final_data.map_or(data, |(p, _)| p);
+    let feats = &o.final_trained.features;
+    let damper = o.final_trained.params_file(Provenance::default()).to_damper(&params_path).expect("the file just written loads");
+    let train = crate::pipeline::Split::train_only(fd, feats);
+    json["coupling"] = serde_json::to_value(crate::coupling::check(&damper, Some(&train.train_x))).expect("plain data");
     json["plots"] = serde_json::json!({"force_velocity": loops_plot, "residuals": residual_plots});
     json["data_quality"] = serde_json::json!(data.quality.flags);
     json["data_quality_excluded"] = serde_json::json!(data.quality.excluded);
