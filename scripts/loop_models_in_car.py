@@ -3,6 +3,7 @@ control input u (a step, and for a semi-active damper a slow sine) on the 2 Hz a
 roads, with the damper swapped in through the FMU's parameterFile."""
 import argparse
 import json
+import textwrap
 import time
 from pathlib import Path
 
@@ -74,7 +75,8 @@ def main():
             ax.set_ylabel("F_d [N]")
             ax.set_title(f"Fig. {fig_no}: {f:g} Hz, 5 mm road, u step {U_LOW:g} → {U_HIGH:g}")
             ax.grid(alpha=0.3)
-        fig.suptitle(f"{name}: F({', '.join(i['name'] for i in meta['inputs'])}), {len(meta['local_models'])} local models")
+        title = f"{name}: F({', '.join(i['name'] for i in meta['inputs'])}), {len(meta['local_models'])} local models"
+        fig.suptitle(textwrap.fill(title, 110), fontsize=9)
         fig.tight_layout()
         plot = out / f"quarter_car_{name}.png"
         fig.savefig(plot, dpi=110)
