@@ -45,10 +45,11 @@ pub enum FmuError {
 }
 
 impl FmuError {
-    /// A quarter-car failure: a Newton failure is retryable, the rest are not.
+    /// A quarter-car failure: a Newton failure and a spent work budget discard the step (the
+    /// state stays where it was, a shorter step may go); the rest are errors.
     fn from_qc(e: QcError) -> FmuError {
         match e {
-            QcError::Newton { .. } => FmuError::Discard(e),
+            QcError::Newton { .. } | QcError::Budget { .. } | QcError::BudgetSpent { .. } => FmuError::Discard(e),
             e => FmuError::QuarterCar(e),
         }
     }

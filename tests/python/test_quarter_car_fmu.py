@@ -255,3 +255,25 @@ def test_built_in_roads_bump_and_iso8608(fmus):
     # ISO 8608: each class step multiplies the displacement PSD by 4, the RMS by 2.
     assert rms[4] / rms[3] == pytest.approx(2.0, rel=1e-6)
     assert 0.002 < rms[3] < 0.05
+
+
+def test_an_absolute_tolerance_that_turns_error_control_off_is_refused(fmus):
+    # atol = 1e300 switched the error control off: the wheel went to 1e32 m with every status OK
+    log = LogCapture()
+    with pytest.raises(FMICallException):
+        simulate_logged(fmus["quarter_car"], log, stop_time=0.1, output_interval=0.05, start_values={"atol": 1e300})
+    assert "atol" in log.text() and "maximum" in log.text(), log.text()
+    r = simulate_fmu(fmus["quarter_car"], stop_time=0.5, output_interval=0.05, start_values={"atol": 1e-3})
+    assert np.max(np.abs(r["z1"])) < 0.02
+
+
+def test_a_unix_clock_start_time_runs_as_a_start_at_zero(fmus):
+    # with 1.7e9 s the adaptive end test (relative to |t|) swallowed every step: z1 stayed 0
+    out = {}
+    for t0 in [0.0, 1.7e9]:
+        out[t0] = simulate_fmu(fmus["quarter_car"], start_time=t0, stop_time=t0 + 0.3, output_interval=1e-3,
+                               start_values={"road": 3, "bump_start": t0 + 0.05})["z1"]
+    peak = np.max(np.abs(out[0.0]))
+    assert peak > 1e-3
+    n = min(len(out[0.0]), len(out[1.7e9]))
+    assert np.max(np.abs(out[0.0][:n] - out[1.7e9][:n])) < 1e-3 * peak

@@ -41,7 +41,8 @@ try:
         if s != 0:
             break
         t += h
-    if not out["statuses"] or out["statuses"][-1] == 0:
+    # after a discarded step the outputs are those of the state kept
+    if not out["statuses"] or out["statuses"][-1] in (0, 2):
         out["values"] = dict(zip(["z1", "z2", "F_d"], fmu.getReal([vr["z1"], vr["z2"], vr["F_d"]])))
 except Exception as e:
     out["exception"] = str(e)
@@ -61,8 +62,10 @@ def scenario(fmu_path, spec, timeout=60):
 
 def test_a_tiny_fixed_step_is_refused_within_the_work_budget(fmus):
     out = scenario(fmus["quarter_car"], {"ints": {"integrator": 1}, "reals": {"internal_step": 1e-9}, "steps": [0.01]})
-    assert out["statuses"] == [3], out
+    # discarded, as the README says, with the state kept where the step began (the car at rest)
+    assert out["statuses"] == [2], out
     assert "max_stages" in out["log"] and "stage evaluations" in out["log"], out["log"]
+    assert out["values"]["z1"] == 0.0 and out["values"]["z2"] == 0.0, out
 
 
 def test_a_step_below_the_declared_minimum_is_refused_when_set(fmus):
@@ -71,8 +74,11 @@ def test_a_step_below_the_declared_minimum_is_refused_when_set(fmus):
 
 
 def test_a_huge_communication_step_is_discarded_within_the_work_budget(fmus):
-    out = scenario(fmus["quarter_car"], {"ints": {"max_stages": 100000}, "steps": [1e6]})
-    assert out["statuses"] == [3] and "max_stages = 100000" in out["log"], out
+    out = scenario(fmus["quarter_car"], {"ints": {"max_stages": 100000}, "steps": [0.1, 1e6]})
+    assert out["statuses"] == [0, 2] and "max_stages = 100000" in out["log"], out
+    # the message names where the step began, and the state stays there
+    assert "doStep from t = 0.1 s over 1000000 s" in out["log"], out["log"]
+    assert abs(out["values"]["z1"]) < 0.02 and out["values"]["z1"] != 0.0, out
 
 
 def test_a_fixed_step_beyond_the_stability_limit_is_refused_with_the_limit(fmus):

@@ -38,6 +38,8 @@ pub enum QcError {
     NonFinite { t: f64 },
     #[error("doStep from t = {t} s over {h} s needs {stages:.3e} stage evaluations, more than the budget max_stages = {budget}: take a shorter communication step, a larger internal_step or a larger max_stages")]
     Budget { t: f64, h: f64, stages: f64, budget: u64 },
+    #[error("doStep from t = {t} s over {h} s spent its budget of max_stages = {budget} stage evaluations by t = {reached} s: take a shorter communication step or a larger max_stages (the step is discarded, the state kept at t = {t} s)")]
+    BudgetSpent { t: f64, h: f64, reached: f64, budget: u64 },
     #[error("the adaptive step fell to {step:e} s at t = {t} s without meeting the tolerance")]
     StepTooSmall { t: f64, step: f64 },
     #[error("internal_step = {h} s is beyond the fixed RK4 stability limit {limit:.4e} s of the linearized quarter car (damper slopes ∂F/∂v = {c:.1} N·s/m, ∂F/∂a = {md:.2} kg); use a step below the limit or integrator = 0 (adaptive)")]
@@ -410,8 +412,9 @@ impl QuarterCar {
             if !(p.rtol.is_finite() && p.rtol > 0.0 && p.rtol < 1.0) {
                 return Err(QcError::Parameter { name: "rtol", value: p.rtol, expected: "must be in (0, 1)" });
             }
-            if !(p.atol.is_finite() && p.atol > 0.0) {
-                return Err(QcError::Parameter { name: "atol", value: p.atol, expected: "must be a positive number" });
+            // above a millimetre (a millijoule) the error control no longer controls anything
+            if !(p.atol.is_finite() && p.atol > 0.0 && p.atol <= 1e-3) {
+                return Err(QcError::Parameter { name: "atol", value: p.atol, expected: "must be in (0, 1e-3]" });
             }
         }
         if p.max_stages < 7 {
@@ -807,7 +810,9 @@ impl QuarterCar {
             return Err(QcError::Budget { t: self.state.t, h, stages: 4.0 * n, budget: self.p.max_stages });
         }
         for k in 0..n as usize {
-            let step = if k + 1 == n as usize { t_end - self.state.t } else { hi };
+            // the last step from the step count, not from t: at a large start time t_end − t
+            // is rounded to the clock's resolution
+            let step = if k + 1 == n as usize { h - hi * (n - 1.0) } else { hi };
             if step > 0.0 {
                 let tr = self.trial(step)?;
                 // A slope steeper than any met so far: the stability limit is checked again.
@@ -828,14 +833,18 @@ impl QuarterCar {
     }
 
     fn advance_adaptive(&mut self, h: f64) -> Result<(), QcError> {
-        let t_end = self.state.t + h;
+        // Time within the step is counted from its start: at a large start time (a Unix clock,
+        // 1.7e9 s) t itself resolves only 2.4e-7 s, and an end test relative to |t| would
+        // swallow every step.
+        let (t0, t_end) = (self.state.t, self.state.t + h);
+        let mut done = 0.0;
         let mut stages = 0u64;
         let mut step = if self.state.h_next > 0.0 { self.state.h_next } else { self.p.internal_step };
-        while t_end - self.state.t > 1e-12 * (1.0 + t_end.abs()) {
+        while h - done > 1e-12 * h {
             if stages + 7 > self.p.max_stages {
-                return Err(QcError::Budget { t: self.state.t, h, stages: (stages + 7) as f64, budget: self.p.max_stages });
+                return Err(QcError::BudgetSpent { t: t0, h, reached: self.state.t, budget: self.p.max_stages });
             }
-            let left = t_end - self.state.t;
+            let left = h - done;
             // Land on the communication point without leaving a sliver for the next step.
             let hs = if step >= 0.99 * left { left } else { step.min(0.5 * left).max(step.min(left)) };
             stages += 7;
@@ -849,12 +858,15 @@ impl QuarterCar {
             match tr {
                 Some(tr) if err <= 1.0 => {
                     self.accept(tr);
+                    done += hs;
+                    self.state.t = t0 + done;
                     // The next try grows from the step just taken, not from a shortened last one.
                     step = (if hs < step { step } else { hs }) * factor;
                 }
                 _ => {
                     step = hs * if err.is_finite() { factor.min(0.9) } else { 0.25 };
-                    if step < 1e-14 * (1.0 + self.state.t.abs()) {
+                    // too small for the step, or for the clock to move
+                    if step < 1e-14 * h || self.state.t + step == self.state.t {
                         return Err(QcError::StepTooSmall { t: self.state.t, step });
                     }
                 }
@@ -999,6 +1011,26 @@ mod tests {
         .unwrap();
         let f = ParamsFile::from_model(&[Feature::raw(Base::V), Feature::raw(Base::A)], &model, 0.33, Provenance::default());
         f.to_damper(std::path::Path::new("linear")).unwrap()
+    }
+
+    #[test]
+    fn a_unix_clock_start_time_integrates_as_a_start_at_zero() {
+        // A road step held by the external input: the response does not depend on the clock.
+        let run = |t0: f64, h: f64| {
+            let p = QcParams { road: RoadKind::External, ..Default::default() };
+            let mut qc = QuarterCar::new(p, linear_damper(1500.0, 0.0)).unwrap();
+            qc.state.t = t0;
+            qc.set_z0(0.005);
+            (0..(0.2 / h).round() as usize).map(|_| qc.advance(h).map(|_| qc.state.y[Z1])).collect::<Result<Vec<f64>, _>>().unwrap()
+        };
+        for h in [1e-3, 2e-3] {
+            let (a, b) = (run(0.0, h), run(1.7e9, h));
+            let peak = a.iter().fold(0.0f64, |m, z| m.max(z.abs()));
+            assert!(peak > 1e-3, "the wheel moves: {peak}");
+            let diff = a.iter().zip(&b).fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+            // the stage times at 1.7e9 s are rounded to 2.4e-7 s, of a 1e-3 s step
+            assert!(diff <= 1e-3 * peak, "h = {h}: {diff} against a peak of {peak}");
+        }
     }
 
     #[test]
