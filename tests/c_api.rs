@@ -294,9 +294,83 @@ fn a_corrupted_state_is_refused_with_the_reason() {
             "the state is for the inputs [a, v], the damper has [v, a]",
         );
         refused(&|w| w["model"]["damper"]["params"]["local_models"][0]["weights"][0] = 1.0.into(), "fingerprint");
-        refused(&|w| w["version"] = 1.into(), "format version 1, this FMU reads version 2");
+        refused(&|w| w["version"] = 1.into(), "format version 1, this FMU reads version 3");
         fmi2FreeFMUstate(c, &mut st);
         fmi2FreeInstance(c);
+    }
+}
+
+#[test]
+fn a_state_is_refused_by_an_instance_that_runs_another_damper() {
+    let dir = tempfile::tempdir().unwrap();
+    // the packed damper with one weight changed: another damper, another fingerprint
+    let mut file: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(resources().join("damper.json")).unwrap()).unwrap();
+    let w = file["local_models"][0]["weights"][0].as_f64().unwrap();
+    file["local_models"][0]["weights"][0] = (w + 1.0).into();
+    let other = dir.path().join("other.json");
+    std::fs::write(&other, serde_json::to_string(&file).unwrap()).unwrap();
+    let a = instantiate("fp_a", QC, &uri(&resources()));
+    let b = instantiate("fp_b", QC, &uri(&resources()));
+    let vr = [loli_fmu::registry::quarter_car::string::PARAMETER_FILE];
+    let s = CString::new(other.display().to_string()).unwrap();
+    unsafe {
+        assert_eq!(fmi2SetString(b, vr.as_ptr(), 1, [s.as_ptr()].as_ptr()), fmi2Status_fmi2OK);
+    }
+    init(a);
+    init(b);
+    unsafe {
+        let mut st: fmi2FMUstate = std::ptr::null_mut();
+        assert_eq!(fmi2GetFMUstate(b, &mut st), fmi2Status_fmi2OK);
+        assert_eq!(fmi2SetFMUstate(a, st), fmi2Status_fmi2Error);
+        let m = messages("fp_a");
+        assert!(m.contains("saved with the damper of fingerprint") && m.contains("this instance runs the damper of fingerprint"), "{m}");
+        // its own state it takes back
+        let mut own: fmi2FMUstate = std::ptr::null_mut();
+        assert_eq!(fmi2GetFMUstate(b, &mut own), fmi2Status_fmi2OK);
+        assert_eq!(fmi2SetFMUstate(b, own), fmi2Status_fmi2OK);
+        fmi2FreeFMUstate(b, &mut st);
+        fmi2FreeFMUstate(b, &mut own);
+        fmi2FreeInstance(a);
+        fmi2FreeInstance(b);
+    }
+}
+
+#[test]
+fn a_state_saved_by_the_other_interface_is_refused_naming_both() {
+    let cb = Box::leak(Box::new(callbacks()));
+    let (n, g, l) = (CString::new("me_state").unwrap(), CString::new(QC).unwrap(), CString::new(uri(&resources())).unwrap());
+    let me = unsafe { fmi2Instantiate(n.as_ptr(), fmi2Type_fmi2ModelExchange, g.as_ptr(), l.as_ptr(), cb, 0, 1) };
+    let cs = instantiate("cs_state", QC, &uri(&resources()));
+    init(me);
+    init(cs);
+    unsafe {
+        let mut st: fmi2FMUstate = std::ptr::null_mut();
+        assert_eq!(fmi2GetFMUstate(cs, &mut st), fmi2Status_fmi2OK);
+        // the co-simulation state into Model Exchange, as the state and as its bytes
+        assert_eq!(fmi2SetFMUstate(me, st), fmi2Status_fmi2Error);
+        assert!(messages("me_state").contains("saved by a co-simulation instance, this one is Model Exchange"), "{}", messages("me_state"));
+        let mut size = 0usize;
+        assert_eq!(fmi2SerializedFMUstateSize(cs, st, &mut size), fmi2Status_fmi2OK);
+        let mut buf = vec![0 as fmi2Byte; size];
+        assert_eq!(fmi2SerializeFMUstate(cs, st, buf.as_mut_ptr(), size), fmi2Status_fmi2OK);
+        let me2 = fmi2Instantiate(n.as_ptr(), fmi2Type_fmi2ModelExchange, g.as_ptr(), l.as_ptr(), cb, 0, 1);
+        init(me2);
+        let mut st2: fmi2FMUstate = std::ptr::null_mut();
+        assert_eq!(fmi2DeSerializeFMUstate(me2, buf.as_ptr(), size, &mut st2), fmi2Status_fmi2Error);
+        // and the reverse: a Model Exchange state into co-simulation
+        let mut sm: fmi2FMUstate = std::ptr::null_mut();
+        let me3 = fmi2Instantiate(n.as_ptr(), fmi2Type_fmi2ModelExchange, g.as_ptr(), l.as_ptr(), cb, 0, 1);
+        init(me3);
+        assert_eq!(fmi2GetFMUstate(me3, &mut sm), fmi2Status_fmi2OK);
+        let cs2 = instantiate("cs_state2", QC, &uri(&resources()));
+        init(cs2);
+        assert_eq!(fmi2SetFMUstate(cs2, sm), fmi2Status_fmi2Error);
+        assert!(messages("cs_state2").contains("saved by a Model Exchange instance, this one is co-simulation"));
+        fmi2FreeFMUstate(cs, &mut st);
+        fmi2FreeFMUstate(me3, &mut sm);
+        for c in [me, cs, me2, me3, cs2] {
+            fmi2FreeInstance(c);
+        }
     }
 }
 
@@ -309,6 +383,10 @@ fn model_exchange_runs_its_own_call_sequence_and_refuses_the_other() {
     let nx = loli_fmu::registry::quarter_car::STATES.len();
     assert_eq!(nx, 6);
     unsafe {
+        // legal before set-up, and it leaves the instance as it was
+        let mut nominal = vec![0.0; nx];
+        assert_eq!(fmi2GetNominalsOfContinuousStates(c, nominal.as_mut_ptr(), nx), fmi2Status_fmi2OK);
+        assert_eq!(nominal, vec![1.0; nx]);
         assert_eq!(fmi2SetupExperiment(c, 0, 0.0, 0.0, 0, 0.0), fmi2Status_fmi2OK);
         assert_eq!(fmi2EnterInitializationMode(c), fmi2Status_fmi2OK);
         assert_eq!(fmi2ExitInitializationMode(c), fmi2Status_fmi2OK);

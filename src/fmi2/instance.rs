@@ -58,6 +58,8 @@ pub mod mask {
     pub const SET_TIME: u32 = ME;
     pub const SET_CONTINUOUS_STATES: u32 = ME;
     pub const GET_ME: u32 = b(InitializationMode) | b(Terminated) | b(Error) | ME;
+    /// the nominals are the model's, known from instantiation on (FMI 2.0, table 3.5.1)
+    pub const GET_NOMINALS: u32 = GET_ME | b(Instantiated);
     pub const FMU_STATE: u32 = SET_DEBUG_LOGGING;
     pub const DIRECTIONAL_DERIVATIVE: u32 = GET;
     pub const DO_STEP: u32 = b(StepComplete);
@@ -67,8 +69,30 @@ pub mod mask {
     pub const GET_OUTPUT_DERIVATIVES: u32 = b(StepComplete) | b(StepFailed) | b(Terminated) | b(Error);
 }
 
+/// A state runs the damper it was saved with; restored into an instance that runs another, it
+/// would swap the damper silently: refused, naming both fingerprints.
+fn same_damper(state: &dyn FmuModel, current: &dyn FmuModel) -> Result<(), String> {
+    match (state.damper_fingerprint(), current.damper_fingerprint()) {
+        (Some(a), Some(b)) if a != b => Err(format!(
+            "the state was saved with the damper of fingerprint {}, this instance runs the damper of fingerprint {}",
+            loli_model::params::fold31(a),
+            loli_model::params::fold31(b)
+        )),
+        _ => Ok(()),
+    }
+}
+
+/// The interface an instance serves, as a state names it.
+fn interface(me: bool) -> &'static str {
+    if me {
+        "Model Exchange"
+    } else {
+        "co-simulation"
+    }
+}
+
 /// The version of the serialized FMU state's layout.
-pub const STATE_VERSION: u32 = 2;
+pub const STATE_VERSION: u32 = 3;
 
 /// How the instance reaches the master's logger: (status, category, message).
 pub type LogFn = Box<dyn Fn(Status, &str, &str) + Send>;
@@ -97,6 +121,8 @@ pub struct Instance {
 /// A saved FMU state.
 pub struct Snapshot {
     model: Box<dyn FmuModel>,
+    /// saved by a Model Exchange instance (its call sequence and state differ from CS)
+    me: bool,
     state: State,
     time: f64,
     start_time: f64,
@@ -514,6 +540,7 @@ impl Instance {
     pub fn snapshot(&self) -> Snapshot {
         Snapshot {
             model: self.model.boxed_clone(),
+            me: self.me,
             state: self.state,
             time: self.time,
             start_time: self.start_time,
@@ -523,6 +550,13 @@ impl Instance {
     }
 
     pub fn restore(&mut self, s: &Snapshot) -> Status {
+        if s.me != self.me {
+            let msg = format!("fmi2SetFMUstate: the state was saved by a {} instance, this one is {}", interface(s.me), interface(self.me));
+            return self.fail(Status::Error, &msg);
+        }
+        if let Err(msg) = same_damper(&*s.model, &*self.model) {
+            return self.fail(Status::Error, &format!("fmi2SetFMUstate: {msg}"));
+        }
         self.model = s.model.boxed_clone();
         self.state = s.state;
         self.time = s.time;
@@ -538,6 +572,7 @@ impl Instance {
             "format": "loli-fmu-state",
             "version": STATE_VERSION,
             "guid": self.guid,
+            "interface": interface(s.me),
             "state": s.state,
             "time": s.time,
             "start_time": s.start_time,
@@ -560,9 +595,18 @@ impl Instance {
         if v["version"] != STATE_VERSION {
             return err(self, format!("the serialized state has format version {}, this FMU reads version {STATE_VERSION}", v["version"]));
         }
+        if v["interface"] != interface(self.me) {
+            return err(
+                self,
+                format!("the state was saved by a {} instance, this one is {}", v["interface"].as_str().unwrap_or("?"), interface(self.me)),
+            );
+        }
         let mut model = self.model.boxed_clone();
         if let Err(e) = model.deserialize(&v["model"]) {
             return err(self, e.to_string());
+        }
+        if let Err(msg) = same_damper(&*model, &*self.model) {
+            return err(self, msg);
         }
         let parse = || -> Result<(State, f64, f64, Option<f64>, f64), serde_json::Error> {
             Ok((
@@ -575,7 +619,7 @@ impl Instance {
         };
         match parse() {
             Ok((state, time, start_time, stop_time, last_successful_time)) => {
-                Ok(Snapshot { model, state, time, start_time, stop_time, last_successful_time })
+                Ok(Snapshot { model, me: self.me, state, time, start_time, stop_time, last_successful_time })
             }
             Err(e) => err(self, e.to_string()),
         }

@@ -680,7 +680,7 @@ pub unsafe extern "C" fn fmi2GetContinuousStates(c: fmi2Component, x: *mut fmi2R
 
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn fmi2GetNominalsOfContinuousStates(c: fmi2Component, x_nominal: *mut fmi2Real, nx: usize) -> fmi2Status {
-    entry(c, "fmi2GetNominalsOfContinuousStates", mask::GET_ME, |inst| {
+    entry(c, "fmi2GetNominalsOfContinuousStates", mask::GET_NOMINALS, |inst| {
         if nx != inst.state_len() {
             let msg = format!("fmi2GetNominalsOfContinuousStates: nx = {nx}, but this model has {} continuous states", inst.state_len());
             return inst.fail(Status::Error, &msg);

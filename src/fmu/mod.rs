@@ -92,6 +92,10 @@ pub trait FmuModel: Send {
     /// Warnings produced since the last call (each reported once per instance).
     fn take_warnings(&mut self) -> Vec<String>;
     fn boxed_clone(&self) -> Box<dyn FmuModel>;
+    /// The fingerprint of the damper the model runs (a restored state must bring the same).
+    fn damper_fingerprint(&self) -> Option<u64> {
+        None
+    }
     fn serialize(&self) -> serde_json::Value;
     fn deserialize(&mut self, v: &serde_json::Value) -> Result<(), FmuError>;
 }

@@ -378,6 +378,10 @@ impl FmuModel for QuarterCarFmu {
         std::mem::take(&mut self.warnings)
     }
 
+    fn damper_fingerprint(&self) -> Option<u64> {
+        Some(self.src.fingerprint)
+    }
+
     fn boxed_clone(&self) -> Box<dyn FmuModel> {
         Box::new(self.clone())
     }
