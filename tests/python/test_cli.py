@@ -111,3 +111,20 @@ def test_a_constant_force_is_refused_at_once_by_train_and_loop(loli, tmp_path):
         r = subprocess.run([loli, *args], capture_output=True, text=True, timeout=60)
         assert r.returncode == 1 and "force column 'force_N' reads 100 N at every sample" in r.stderr, r.stderr
     assert not (tmp_path / "p.json").exists() and not (tmp_path / "l.json").exists()
+
+
+def test_a_length_scale_that_overflows_and_an_alpha_beyond_one_are_refused(loli, tmp_path):
+    """--length-scale 1e308 gave `eval` an NRMSE of NaN with rc 0 while `train` failed late;
+    --alpha 2 let the loop accept two effects on an effect-free record."""
+    csv = tmp_path / "rig.csv"
+    assert run(loli, "rig", "--excitation", "random", "--duration", "5", "-o", str(csv)).returncode == 0
+    assert run(loli, "train", "--data", str(csv), "-o", str(tmp_path / "p.json")).returncode == 0
+    for args in (["train", "--data", str(csv), "-o", str(tmp_path / "q.json")],
+                 ["eval", "--params", str(tmp_path / "p.json"), "--data", str(csv)],
+                 ["loop", "--data", str(csv), "--json", str(tmp_path / "l.json"), "--report", str(tmp_path / "rep")]):
+        r = subprocess.run([loli, *args, "--length-scale", "1e308"], capture_output=True, text=True, timeout=60)
+        assert r.returncode == 1 and "velocity and acceleration overflow" in r.stderr and "--length-scale" in r.stderr, (args, r.stderr)
+    r = subprocess.run([loli, "loop", "--data", str(csv), "--alpha", "2", "--json", str(tmp_path / "l.json"), "--report",
+                        str(tmp_path / "rep")], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 1 and "--alpha 2 must be a significance level in (0, 1)" in r.stderr, r.stderr
+    assert not (tmp_path / "q.json").exists() and not (tmp_path / "l.json").exists()

@@ -431,6 +431,9 @@ pub fn run_loop(a: LoopArgs) -> Result<()> {
     let validate = a.validate.as_ref().map(|p| a.data_args.load_with(p, window_ms)).transpose()?;
     finite_flag("--min-gain", a.min_gain)?;
     finite_flag("--alpha", a.alpha)?;
+    if !(a.alpha > 0.0 && a.alpha < 1.0) {
+        bail!("--alpha {} must be a significance level in (0, 1)", a.alpha);
+    }
     if a.folds < 3 {
         bail!("--folds {} must be at least 3 (a paired test over the folds needs them)", a.folds);
     }

@@ -20,6 +20,8 @@ pub enum PipelineError {
     NoInputs,
     #[error("{source_file}: the length column spans only {range:e} m: the damper did not move, so there is nothing to identify (check --length and --length-scale)")]
     NoMotion { source_file: String, range: f64 },
+    #[error("{source_file}: the length column spans {range:e} m between its 1st and 99th percentiles: at {fs} Hz its velocity and acceleration overflow, so the length is not in metres (check --length-scale)")]
+    Overflow { source_file: String, range: f64, fs: f64 },
     #[error("{source_file}: the force column '{column}' reads {value} N at every sample: the force does not vary, so there is nothing to identify (check --force and --force-scale)")]
     NoForce { source_file: String, column: String, value: f64 },
     #[error("{source_file}: no numeric column '{column}' for the measured {what} (numeric extra columns are [{available}]); choose one with --{what}")]
@@ -71,6 +73,18 @@ impl Prepared {
                 column: r.force_column.clone(),
                 value: r.f[0],
             });
+        }
+        // The bulk of the travel (1st to 99th percentile, so one broken cell does not count)
+        // twice differentiated at the sampling rate must stay a number: otherwise the scale is
+        // not a length unit, and every derivative overflows.
+        let bulk = {
+            let mut l: Vec<f64> = r.l.iter().copied().filter(|x| x.is_finite()).collect();
+            l.sort_unstable_by(f64::total_cmp);
+            let q = |p: f64| l.get(((l.len().saturating_sub(1)) as f64 * p).round() as usize).copied().unwrap_or(0.0);
+            q(0.99) - q(0.01)
+        };
+        if !(bulk * r.fs * r.fs).is_finite() {
+            return Err(PipelineError::Overflow { source_file: r.path.display().to_string(), range: bulk, fs: r.fs });
         }
         let (v, a) = diff
             .derivatives(&r.l, r.fs)
