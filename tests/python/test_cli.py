@@ -1,6 +1,7 @@
 """The CLI's errors are ones a user can act on: exit code 1 and a message naming the file, the line,
 the column or the option."""
 import json
+import re
 import resource
 import signal
 import subprocess
@@ -128,3 +129,48 @@ def test_a_length_scale_that_overflows_and_an_alpha_beyond_one_are_refused(loli,
                         str(tmp_path / "rep")], capture_output=True, text=True, timeout=60)
     assert r.returncode == 1 and "--alpha 2 must be a significance level in (0, 1)" in r.stderr, r.stderr
     assert not (tmp_path / "q.json").exists() and not (tmp_path / "l.json").exists()
+
+
+def test_a_huge_spike_prints_short_figures(loli, tmp_path):
+    """A 1e100 length spike printed a 101-digit NRMSE in the window-scan line."""
+    csv = tmp_path / "rig.csv"
+    assert run(loli, "rig", "--excitation", "random", "--duration", "5", "-o", str(csv)).returncode == 0
+    lines = csv.read_text().splitlines()
+    cells = lines[301].split(",")
+    cells[1] = "1e100"
+    lines[301] = ",".join(cells)
+    spiked = tmp_path / "spike.csv"
+    spiked.write_text("\n".join(lines) + "\n")
+    r = subprocess.run([loli, "train", "--data", str(spiked), "-o", str(tmp_path / "p.json")], capture_output=True, text=True, timeout=120)
+    text = r.stdout + r.stderr
+    assert "window" in text, text
+    assert not re.search(r"\d[\d.]{20,}", text), text
+
+
+def test_a_flagged_spike_steers_neither_the_window_scan_nor_the_loop(loli, tmp_path):
+    """A 0.1 m length spike, flagged as an outlier, entered the scan's fits for windows of 20 ms
+    and up (it picked 14 ms, against 40 ms without the spike); one 1e308 cell gave the loop an
+    effect on a record that has none."""
+    csv = tmp_path / "rig.csv"
+    assert run(loli, "rig", "--excitation", "random", "--duration", "5", "-o", str(csv)).returncode == 0
+    lines = csv.read_text().splitlines()
+
+    def with_cell(value, name):
+        rows = list(lines)
+        cells = rows[301].split(",")
+        cells[1] = value
+        rows[301] = ",".join(cells)
+        p = tmp_path / name
+        p.write_text("\n".join(rows) + "\n")
+        return p
+
+    def window(data):
+        r = run(loli, "train", "--data", str(data), "-o", str(tmp_path / "p.json"), "--json", str(tmp_path / "s.json"))
+        assert r.returncode == 0, r.stderr
+        return json.loads((tmp_path / "s.json").read_text())["window_ms"]
+
+    assert window(with_cell("0.1", "spike.csv")) == window(csv)
+    for data in [csv, with_cell("1e308", "huge.csv")]:
+        r = run(loli, "loop", "--data", str(data), "--json", str(tmp_path / "l.json"), "--report", str(tmp_path / "rep"))
+        assert r.returncode == 0, r.stderr
+        assert json.loads((tmp_path / "l.json").read_text())["effects"] == [], data

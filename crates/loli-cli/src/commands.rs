@@ -145,7 +145,7 @@ impl DataArgs {
             None if self.velocity.is_some() && self.acceleration.is_some() => (Differentiator::default().window_s * 1e3, None),
             None => {
                 let s = window::choose(&r, &self.prepare(&r, &Differentiator::default())?)?;
-                let scan: Vec<String> = s.scan.iter().map(|p| format!("{}: {:.4}", p.window_ms, p.nrmse_cv)).collect();
+                let scan: Vec<String> = s.scan.iter().map(|p| format!("{}: {}", p.window_ms, short(p.nrmse_cv))).collect();
                 eprintln!(
                     "window: {}: {} ms, chosen by {}-fold blocked cross-validation of F(v, a) (window ms: NRMSE) [{}]",
                     path.display(),
@@ -381,6 +381,16 @@ fn same_file(a: &Path, b: &Path) -> bool {
 }
 
 /// Refuses a NaN or infinite numeric flag (clap parses "nan" and "inf" as numbers).
+/// An error figure for a log line: four decimals, or three significant digits with an exponent
+/// where it is large (a spike of 1e100 in a record printed 101 digits).
+fn short(e: f64) -> String {
+    if e.is_finite() && e.abs() >= 1e4 {
+        format!("{e:.3e}")
+    } else {
+        format!("{e:.4}")
+    }
+}
+
 fn finite_flag(flag: &str, v: f64) -> Result<f64> {
     if v.is_finite() {
         Ok(v)
@@ -460,7 +470,7 @@ pub fn run_loop(a: LoopArgs) -> Result<()> {
     let window = records.is_some().then_some((window_ms, &mut prepare as idloop::final_stage::Prepare<anyhow::Error>));
     let (mut o, refit) = idloop::run_with_window(&data, validate.as_ref(), &opts, window)?;
     if let Some(w) = &o.final_window {
-        let scan: Vec<String> = w.scan.iter().map(|(ms, e)| format!("{ms}: {e:.4}")).collect();
+        let scan: Vec<String> = w.scan.iter().map(|(ms, e)| format!("{ms}: {}", short(*e))).collect();
         eprintln!(
             "final window: {} ms for the final inputs (selection used {} ms), by {}-fold blocked cross-validation [{}]",
             w.window_ms,

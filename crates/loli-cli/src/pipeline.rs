@@ -113,6 +113,8 @@ impl Prepared {
             .derivatives(&r.l, r.fs)
             .map_err(|source| PipelineError::Differentiation { source_file: r.path.display().to_string(), source })?;
         let mut p = self.clone();
+        // flagged samples stay out of every fit, with this window's reach around them
+        p.quality = self.quality.for_margin(diff.window_samples(r.fs) / 2 + 1);
         if !self.measured[0] {
             p.v = v;
         }

@@ -83,6 +83,23 @@ impl Quality {
         self
     }
 
+    /// The screen for a differentiation window reaching `margin` samples to each side: a wider
+    /// window carries a flagged sample into more of its neighbours' v and a, so the left-out
+    /// stretches widen by the difference (a narrower one keeps them as they are).
+    pub fn for_margin(&self, margin: usize) -> Quality {
+        let mut q = self.clone();
+        if margin <= self.margin_samples {
+            return q;
+        }
+        let grow = margin - self.margin_samples;
+        for keep in [&mut q.keep, &mut q.keep_measured] {
+            *keep = dilate_exclusions(keep, grow);
+        }
+        q.excluded = q.keep.iter().filter(|k| !**k).count();
+        q.margin_samples = margin;
+        q
+    }
+
     /// The screen for a record whose v and a are measured columns: the flags that compared the
     /// force with the length's own kinematics do not apply to the kinematics the fit uses.
     pub fn for_measured_kinematics(mut self) -> Self {
@@ -615,6 +632,30 @@ fn offset_jumps(r: &Record, taken: &[bool]) -> Vec<(usize, usize, String)> {
     out
 }
 
+/// `keep` with every left-out sample's `grow` neighbours on each side left out too.
+fn dilate_exclusions(keep: &[bool], grow: usize) -> Vec<bool> {
+    let n = keep.len();
+    let mut out = keep.to_vec();
+    // distance to the last left-out sample before, then after
+    let mut last: Option<usize> = None;
+    for k in 0..n {
+        if !keep[k] {
+            last = Some(k);
+        } else if last.is_some_and(|l| k - l <= grow) {
+            out[k] = false;
+        }
+    }
+    let mut next: Option<usize> = None;
+    for k in (0..n).rev() {
+        if !keep[k] {
+            next = Some(k);
+        } else if next.is_some_and(|x| x - k <= grow) {
+            out[k] = false;
+        }
+    }
+    out
+}
+
 /// Screens `r`; `margin` samples on each side of a flag are left out too (the half-width of
 /// the differentiation window: v and a there are made from flagged samples), and `memory`
 /// samples more after a flag in an input column (the length, the time, an extra column): a
@@ -716,6 +757,14 @@ mod tests {
             })
             .collect();
         Record::uniform("test.csv", t, l, f, fs, vec![], vec![])
+    }
+
+    #[test]
+    fn a_wider_window_leaves_out_more_around_a_flag() {
+        let keep: Vec<bool> = (0..20).map(|k| !(k == 5 || k == 12)).collect();
+        let d = dilate_exclusions(&keep, 2);
+        let out: Vec<usize> = (0..20).filter(|&k| !d[k]).collect();
+        assert_eq!(out, vec![3, 4, 5, 6, 7, 10, 11, 12, 13, 14]);
     }
 
     #[test]

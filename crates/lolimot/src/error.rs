@@ -21,6 +21,8 @@ pub enum LolimotError {
     TooFewSamples { got: usize, inputs: usize, need: usize },
     #[error("input {input} ('{name}') is constant over the training data: it cannot be scaled")]
     ConstantInput { input: usize, name: String },
+    #[error("input {input} ('{name}') spans [{lo:e}, {hi:e}]: its range is not a number, so it cannot be scaled")]
+    RangeOverflow { input: usize, name: String, lo: f64, hi: f64 },
     #[error("input {input} ('{name}') has a non-finite value at sample {sample}")]
     NonFinite { input: usize, name: String, sample: usize },
     #[error("the output has a non-finite value at sample {0}")]

@@ -465,6 +465,10 @@ impl ValidLolimotParams {
             if !(mx > mn) {
                 return Err(LolimotError::ConstantInput { input: j, name: data.name(j) });
             }
+            // the scaling divides by the range: it must be a number
+            if !(mx - mn).is_finite() {
+                return Err(LolimotError::RangeOverflow { input: j, name: data.name(j), lo: mn, hi: mx });
+            }
             lo[j] = mn;
             hi[j] = mx;
         }
@@ -656,6 +660,18 @@ mod tests {
     use super::*;
     use crate::LolimotParams;
     use approx::assert_relative_eq;
+
+    #[test]
+    fn an_input_whose_range_overflows_is_refused_by_name() {
+        // ±9e307: every value finite, the range 1.8e308 not
+        let x: Vec<f64> = (0..200).map(|i| if i % 2 == 0 { 9e307 } else { -9e307 }).collect();
+        let v: Vec<f64> = (0..200).map(|i| i as f64 / 200.0).collect();
+        let y: Vec<f64> = v.iter().map(|v| 2.0 * v).collect();
+        let data = Dataset::new(vec!["v".into(), "X".into()], vec![&v, &x], &y);
+        let err = LolimotParams::new().max_models(3).check().unwrap().fit(&data, None).unwrap_err();
+        assert!(matches!(err, LolimotError::RangeOverflow { input: 1, .. }), "{err:?}");
+        assert!(err.to_string().contains("input 1 ('X') spans"), "{err}");
+    }
 
     #[test]
     fn rejects_bad_hyperparameters_before_fitting() {
