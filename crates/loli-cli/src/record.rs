@@ -28,6 +28,8 @@ pub enum DataError {
     Csv { path: PathBuf, msg: String },
     #[error("{path}: no column '{column}' for the {role} (columns are: {available}); choose one with --{role}")]
     MissingColumn { path: PathBuf, column: String, role: &'static str, available: String },
+    #[error("{path}: the header names column '{column}' (the {role}) more than once (columns {positions}): rename one of them, or choose another with --{role}")]
+    DuplicateColumn { path: PathBuf, column: String, role: &'static str, positions: String },
     #[error("{path}, line {line}: column '{column}' is {problem}")]
     BadValue { path: PathBuf, line: u64, column: String, problem: String },
     #[error("{path}: {msg}")]
@@ -156,12 +158,18 @@ pub fn read_csv_from(reader: impl std::io::Read, path: &Path, map: &ColumnMap) -
         .collect();
     let available = headers.iter().filter(|h| !h.is_empty()).cloned().collect::<Vec<_>>().join(", ");
     let find = |name: &str, role: &'static str| {
-        headers.iter().position(|h| h == name).ok_or_else(|| DataError::MissingColumn {
-            path: p(),
-            column: name.into(),
-            role,
-            available: available.clone(),
-        })
+        let at: Vec<usize> = headers.iter().enumerate().filter(|(_, h)| *h == name).map(|(i, _)| i + 1).collect();
+        match at[..] {
+            [] => Err(DataError::MissingColumn { path: p(), column: name.into(), role, available: available.clone() }),
+            [i] => Ok(i - 1),
+            // which of two same-named columns is meant cannot be guessed
+            _ => Err(DataError::DuplicateColumn {
+                path: p(),
+                column: name.into(),
+                role,
+                positions: at.iter().map(|i| i.to_string()).collect::<Vec<_>>().join(", "),
+            }),
+        }
     };
     let it = find(&map.time, "time")?;
     let il = find(&map.length, "length")?;
@@ -456,6 +464,15 @@ mod tests {
         }
         s.push('\n');
         s
+    }
+
+    #[test]
+    fn a_used_column_named_twice_is_refused_naming_both_places() {
+        let text = "t,D,F,D\n0,0,1,5\n0.001,0,2,6\n0.002,0,3,7\n";
+        let err = read_csv_from(text.as_bytes(), Path::new("dup.csv"), &map()).unwrap_err();
+        let msg = err.to_string();
+        assert!(matches!(err, DataError::DuplicateColumn { .. }), "{msg}");
+        assert!(msg.contains("column 'D' (the length) more than once (columns 2, 4)"), "{msg}");
     }
 
     fn map() -> ColumnMap {
