@@ -49,11 +49,20 @@ fn resources() -> PathBuf {
 }
 
 fn instantiate(name: &str, guid: &str, location: &str) -> fmi2Component {
+    instantiate_as(fmi2Type_fmi2CoSimulation, name, guid, location)
+}
+
+/// A quarter car for Model Exchange, with the packed resources.
+fn instantiate_me(name: &str) -> fmi2Component {
+    instantiate_as(fmi2Type_fmi2ModelExchange, name, QC, &uri(&resources()))
+}
+
+fn instantiate_as(kind: fmi2Type, name: &str, guid: &str, location: &str) -> fmi2Component {
     let cb = Box::leak(Box::new(callbacks()));
     let n = CString::new(name).unwrap();
     let g = CString::new(guid).unwrap();
     let l = CString::new(location).unwrap();
-    unsafe { fmi2Instantiate(n.as_ptr(), fmi2Type_fmi2CoSimulation, g.as_ptr(), l.as_ptr(), cb, 0, 1) }
+    unsafe { fmi2Instantiate(n.as_ptr(), kind, g.as_ptr(), l.as_ptr(), cb, 0, 1) }
 }
 
 fn uri(p: &Path) -> String {
@@ -337,9 +346,7 @@ fn a_state_is_refused_by_an_instance_that_runs_another_damper() {
 
 #[test]
 fn a_state_saved_by_the_other_interface_is_refused_naming_both() {
-    let cb = Box::leak(Box::new(callbacks()));
-    let (n, g, l) = (CString::new("me_state").unwrap(), CString::new(QC).unwrap(), CString::new(uri(&resources())).unwrap());
-    let me = unsafe { fmi2Instantiate(n.as_ptr(), fmi2Type_fmi2ModelExchange, g.as_ptr(), l.as_ptr(), cb, 0, 1) };
+    let me = instantiate_me("me_state");
     let cs = instantiate("cs_state", QC, &uri(&resources()));
     init(me);
     init(cs);
@@ -353,13 +360,13 @@ fn a_state_saved_by_the_other_interface_is_refused_naming_both() {
         assert_eq!(fmi2SerializedFMUstateSize(cs, st, &mut size), fmi2Status_fmi2OK);
         let mut buf = vec![0 as fmi2Byte; size];
         assert_eq!(fmi2SerializeFMUstate(cs, st, buf.as_mut_ptr(), size), fmi2Status_fmi2OK);
-        let me2 = fmi2Instantiate(n.as_ptr(), fmi2Type_fmi2ModelExchange, g.as_ptr(), l.as_ptr(), cb, 0, 1);
+        let me2 = instantiate_me("me_state");
         init(me2);
         let mut st2: fmi2FMUstate = std::ptr::null_mut();
         assert_eq!(fmi2DeSerializeFMUstate(me2, buf.as_ptr(), size, &mut st2), fmi2Status_fmi2Error);
         // and the reverse: a Model Exchange state into co-simulation
         let mut sm: fmi2FMUstate = std::ptr::null_mut();
-        let me3 = fmi2Instantiate(n.as_ptr(), fmi2Type_fmi2ModelExchange, g.as_ptr(), l.as_ptr(), cb, 0, 1);
+        let me3 = instantiate_me("me_state");
         init(me3);
         assert_eq!(fmi2GetFMUstate(me3, &mut sm), fmi2Status_fmi2OK);
         let cs2 = instantiate("cs_state2", QC, &uri(&resources()));
@@ -376,9 +383,7 @@ fn a_state_saved_by_the_other_interface_is_refused_naming_both() {
 
 #[test]
 fn model_exchange_runs_its_own_call_sequence_and_refuses_the_other() {
-    let cb = Box::leak(Box::new(callbacks()));
-    let (n, g, l) = (CString::new("me_seq").unwrap(), CString::new(QC).unwrap(), CString::new(uri(&resources())).unwrap());
-    let c = unsafe { fmi2Instantiate(n.as_ptr(), fmi2Type_fmi2ModelExchange, g.as_ptr(), l.as_ptr(), cb, 0, 1) };
+    let c = instantiate_me("me_seq");
     assert!(!c.is_null());
     let nx = loli_fmu::registry::quarter_car::STATES.len();
     assert_eq!(nx, 6);
@@ -416,7 +421,7 @@ fn model_exchange_runs_its_own_call_sequence_and_refuses_the_other() {
         assert!(messages("me_seq").contains("nx = 3, but this model has 6 continuous states"));
         fmi2FreeInstance(c);
     }
-    let c = unsafe { fmi2Instantiate(n.as_ptr(), fmi2Type_fmi2ModelExchange, g.as_ptr(), l.as_ptr(), cb, 0, 1) };
+    let c = instantiate_me("me_seq");
     init(c);
     unsafe {
         assert_eq!(fmi2DoStep(c, 0.0, 0.1, 0), fmi2Status_fmi2Error);

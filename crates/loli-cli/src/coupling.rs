@@ -6,8 +6,8 @@
 
 use loli_model::features::{Base, Transform};
 use loli_model::params::Damper;
-use loli_model::quarter_car::{Guarantee, QcParams, QuarterCar, CERTIFY_BUDGET, MEMORY_BOX_WORK, MIN_MARGIN};
-use loli_model::wellposed::{self, Budget};
+use loli_model::quarter_car::{box_budget, Guarantee, QcParams, QuarterCar, MIN_MARGIN};
+use loli_model::wellposed;
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
@@ -53,24 +53,23 @@ fn min_wheel(d: f64, m2: f64) -> Option<f64> {
 pub fn check(damper: &Damper, samples: Option<&[Vec<f64>]>) -> Coupling {
     let p = QcParams::default();
     let (m1, m2) = (p.m1, p.m2);
-    let guarantee = match QuarterCar::new(p, damper.clone()) {
-        Ok(qc) => match qc.guarantee() {
-            Guarantee::Explicit => "explicit".into(),
-            Guarantee::Box => "box".into(),
-            Guarantee::PerSolve(_) => "per solve".into(),
-        },
-        Err(e) => format!("refused: {e}"),
-    };
     let m = &damper.model;
     let ia = damper.features.iter().position(|f| f.base == Base::A && f.transform == Transform::Raw);
-    let memory =
-        damper.features.iter().any(|f| f.transform != Transform::Raw || !matches!(f.base, Base::V | Base::A | Base::L | Base::External(_)));
-    // the budget the quarter car's own initialization spends
-    let work = if memory { MEMORY_BOX_WORK } else { f64::INFINITY };
     let mu = 1.0 / m1 + 1.0 / m2;
+    // the car's own box proof, or, where it refuses, the same proof run here for its figures
+    let (guarantee, certificate) = match QuarterCar::new(p, damper.clone()) {
+        Ok(qc) => {
+            let g = match qc.guarantee() {
+                Guarantee::Explicit => "explicit",
+                Guarantee::Box => "box",
+                Guarantee::PerSolve(_) => "per solve",
+            };
+            (g.to_string(), qc.certificate().cloned())
+        }
+        Err(e) => (format!("refused: {e}"), ia.map(|ia| wellposed::certify_within(m, ia, mu, MIN_MARGIN, box_budget(&damper.features)))),
+    };
     let (mut bound, mut worst, mut point) = (f64::INFINITY, f64::INFINITY, Vec::new());
-    if let Some(ia) = ia {
-        let c = wellposed::certify_within(m, ia, mu, MIN_MARGIN, Budget { boxes: CERTIFY_BUDGET, work });
+    if let Some(c) = &certificate {
         bound = (c.bound - 1.0) / mu;
         worst = (c.worst - 1.0) / mu;
         point = damper.features.iter().zip(&c.worst_point).map(|(f, x)| (f.to_string(), *x)).collect();

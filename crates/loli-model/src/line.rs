@@ -366,9 +366,7 @@ impl Line {
         let k = act.len();
         let lo: Vec<f64> = act.iter().map(|a| a.1).collect();
         let hi: Vec<f64> = act.iter().map(|a| a.2).collect();
-        let (others_lo, others_hi) = (sums_without_each(&lo), sums_without_each(&hi));
-        let phi_lo: Vec<f64> = (0..k).map(|r| lo[r] / (lo[r] + others_hi[r] + rest)).collect();
-        let phi_hi: Vec<f64> = (0..k).map(|r| (hi[r] / (hi[r] + others_lo[r])).min(1.0)).collect();
+        let (phi_lo, phi_hi) = normalized_bounds(&lo, &hi, rest);
         sc.items.clear();
         let mut it = sc.ts.iter();
         for r in 0..k {
@@ -380,33 +378,49 @@ impl Line {
         }
         let rest_w = if s_lo > 0.0 { (2.0 * rest / s_lo).min(1.0) } else { 1.0 };
         sc.items.push((floor - theta, 0.0, rest_w));
-        let items = &mut sc.items;
-        let mut base = 0.0;
-        let mut left = 1.0;
-        for &(t, wl, _) in items.iter() {
-            base += wl * t;
-            left -= wl;
-        }
-        items.sort_unstable_by(|x, y| x.0.total_cmp(&y.0));
-        for &(t, wl, wh) in items.iter() {
-            if left <= 0.0 {
-                break;
-            }
-            let take = (wh - wl).min(left);
-            base += take * t;
-            left -= take;
-        }
-        if left > 0.0 {
-            base += left * items[0].0;
-        }
+        let base = lowest_mean(&mut sc.items);
         let b = if b.is_nan() { theta + base } else { b.max(theta + base) };
         (if b.is_nan() { f64::NEG_INFINITY } else { b }, work)
     }
 }
 
+/// Bounds of the normalized weights φ_k = μ_k / Σ μ from bounds of the μ (and the lumped rest,
+/// whose upper bound counts against every φ_k's lower one).
+pub(crate) fn normalized_bounds(lo: &[f64], hi: &[f64], rest: f64) -> (Vec<f64>, Vec<f64>) {
+    let (others_lo, others_hi) = (sums_without_each(lo), sums_without_each(hi));
+    let phi_lo = (0..lo.len()).map(|k| lo[k] / (lo[k] + others_hi[k] + rest)).collect();
+    let phi_hi = (0..hi.len()).map(|k| (hi[k] / (hi[k] + others_lo[k])).min(1.0)).collect();
+    (phi_lo, phi_hi)
+}
+
+/// The smallest mean Σ w·t over weights w ∈ [w_lo, w_hi] that sum to one, for items (t, w_lo,
+/// w_hi): the lower bounds at their t, the rest of the unit mass onto the lowest t first (a
+/// fractional knapsack). Sorts `items` by t.
+pub(crate) fn lowest_mean(items: &mut [(f64, f64, f64)]) -> f64 {
+    let mut base = 0.0;
+    let mut left = 1.0;
+    for &(t, wl, _) in items.iter() {
+        base += wl * t;
+        left -= wl;
+    }
+    items.sort_unstable_by(|x, y| x.0.total_cmp(&y.0));
+    for &(t, wl, wh) in items.iter() {
+        if left <= 0.0 {
+            break;
+        }
+        let take = (wh - wl).min(left);
+        base += take * t;
+        left -= take;
+    }
+    if left > 0.0 {
+        base += left * items[0].0;
+    }
+    base
+}
+
 /// Σ_{j≠k} x_j for every k, without the cancellation of (Σ x) − x_k: where x_k dominates, that
 /// difference rounds to 0 and a weight's bound would claim the whole mass.
-pub(crate) fn sums_without_each(x: &[f64]) -> Vec<f64> {
+fn sums_without_each(x: &[f64]) -> Vec<f64> {
     let n = x.len();
     let mut out = vec![0.0; n];
     let mut acc = 0.0;

@@ -9,7 +9,7 @@
 //! The state carries the road work W = ∫ k1(z0 − z1)·ż0 dt and the damper energy
 //! E = ∫ F_d·l̇ dt, so that W = ΔE_stored + E − F_d,0·Δl holds as a check.
 
-use crate::features::{Base, FeatureState, Raw, Transform};
+use crate::features::{Base, Feature, FeatureState, Raw, Transform};
 use crate::line::Line;
 use crate::model::MAX_INPUTS;
 use crate::newton::{self, Convergence, NewtonError};
@@ -378,6 +378,18 @@ pub const CERTIFY_BUDGET: usize = 200_000;
 /// at initialization before the guarantee moves to every solve (about 0.2 s).
 pub const MEMORY_BOX_WORK: f64 = 5e6;
 
+/// Whether a damper has derived or memory inputs (lags, delays, Dahl or heat states, `vsign`):
+/// the product box of its inputs then holds combinations no trajectory reaches.
+pub fn has_memory_inputs(features: &[Feature]) -> bool {
+    features.iter().any(|f| f.transform != Transform::Raw || !matches!(f.base, Base::V | Base::A | Base::L | Base::External(_)))
+}
+
+/// What the box proof at initialization may spend on a damper with these inputs.
+pub fn box_budget(features: &[Feature]) -> Budget {
+    let work = if has_memory_inputs(features) { MEMORY_BOX_WORK } else { f64::INFINITY };
+    Budget { boxes: CERTIFY_BUDGET, work }
+}
+
 /// The per-solve certificate's cache, shared by clones of one quarter car.
 type SharedCertifier = Arc<Mutex<SolveCertifier>>;
 
@@ -522,17 +534,8 @@ impl QuarterCar {
     fn check_well_posed(&self) -> Result<(Option<Certificate>, Option<SharedCertifier>), QcError> {
         let Some(ia) = self.a_index else { return Ok((None, None)) };
         let m = &self.damper.model;
-        let memory = self
-            .damper
-            .features
-            .iter()
-            .any(|f| f.transform != Transform::Raw || !matches!(f.base, Base::V | Base::A | Base::L | Base::External(_)));
-        let budget = if memory {
-            Budget { boxes: CERTIFY_BUDGET, work: MEMORY_BOX_WORK }
-        } else {
-            Budget { boxes: CERTIFY_BUDGET, work: f64::INFINITY }
-        };
-        let c = wellposed::certify_within(m, ia, self.mu(), MIN_MARGIN, budget);
+        let memory = has_memory_inputs(&self.damper.features);
+        let c = wellposed::certify_within(m, ia, self.mu(), MIN_MARGIN, box_budget(&self.damper.features));
         if c.proven {
             return Ok((Some(c), None));
         }

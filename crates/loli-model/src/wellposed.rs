@@ -16,7 +16,7 @@
 //! Only models whose Gaussian can matter on a box are visited (a k-d tree over the centres finds
 //! them); the rest are lumped, with a global floor of t, into a weight below e^−36 of the largest.
 
-use crate::line::{sums_without_each, Line, Proof};
+use crate::line::{lowest_mean, normalized_bounds, Line, Proof};
 use crate::model::LoliModel;
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
@@ -254,12 +254,8 @@ impl Problem {
         let mu_hi: Vec<f64> = act.iter().map(|&(_, _, hi)| (hi - top).exp()).collect();
         let rest = rest * (-top).exp().min(1.0);
         let s_lo: f64 = mu_lo.iter().sum();
-        let _s_hi: f64 = mu_hi.iter().sum::<f64>() + rest;
         let n = act.len();
-        // the others' sums without subtracting (where one weight dominates, s − μ_k rounds to 0)
-        let (others_lo, others_hi) = (sums_without_each(&mu_lo), sums_without_each(&mu_hi));
-        let phi_lo: Vec<f64> = (0..n).map(|k| mu_lo[k] / (mu_lo[k] + others_hi[k] + rest)).collect();
-        let phi_hi: Vec<f64> = (0..n).map(|k| (mu_hi[k] / (mu_hi[k] + others_lo[k])).min(1.0)).collect();
+        let (phi_lo, phi_hi) = normalized_bounds(&mu_lo, &mu_hi, rest);
         // (t_lo, w_lo, w_hi) per pair
         let mut items: Vec<(f64, f64, f64)> = Vec::with_capacity(n * n + 1);
         // the box where the local models are evaluated
@@ -288,24 +284,7 @@ impl Problem {
         }
         let rest_w = if s_lo > 0.0 { (2.0 * rest / s_lo).min(1.0) } else { 1.0 };
         items.push((self.t_floor, 0.0, rest_w));
-        let mut base = 0.0;
-        let mut left = 1.0;
-        for &(t, wl, _) in &items {
-            base += wl * t;
-            left -= wl;
-        }
-        items.sort_by(|x, y| x.0.total_cmp(&y.0));
-        for &(t, wl, wh) in &items {
-            if left <= 0.0 {
-                break;
-            }
-            let take = (wh - wl).min(left);
-            base += take * t;
-            left -= take;
-        }
-        if left > 0.0 {
-            base += left * items[0].0;
-        }
+        let base = lowest_mean(&mut items);
         // A NaN anywhere proves nothing.
         let bound = if base.is_nan() { f64::NEG_INFINITY } else { base.min(centre) };
         (bound, centre, items.len() as f64)
