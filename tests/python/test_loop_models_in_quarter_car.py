@@ -1,6 +1,9 @@
-"""What `loli loop` writes for the measured MR damper runs in the quarter car as it is (all its
-local models and memory inputs, none shrunk to fit a proof), co-simulation and Model Exchange,
-under the guarantee that holds for it: uniqueness proven at every solve."""
+"""`loli loop` on the measured MR damper record, run once: what it finds (the coil voltage
+through a lag, then the fluid's yield; a final stage that earns its window and size), and that
+the model it writes runs in the quarter car as it is (all its local models and memory inputs,
+none shrunk to fit a proof), co-simulation and Model Exchange, under the guarantee that holds
+for it: uniqueness proven at every solve."""
+import re
 import json
 import subprocess
 
@@ -20,6 +23,31 @@ def mr_loop(loli, tmp_path_factory):
     subprocess.run([loli, "loop", "--data", str(MR), "--time", "t", "--length", "D", "--force", "F", "--length-scale", "0.01",
                     "--fs", "3004.8", "--json", str(d / "loop.json"), "--report", str(d / "rep")], check=True, capture_output=True)
     return json.loads((d / "loop.json").read_text())
+
+
+def test_the_loop_finds_the_coil_voltage_through_a_lag_then_the_fluid_yield(mr_loop):
+    rep = mr_loop
+    first = rep["effects"][0]["signal"]
+    m = re.fullmatch(r"Y:lowpass\(([0-9.]+)ms\)", first)
+    assert m and 1.0 <= float(m.group(1)) < 30.0, first
+    assert rep["baseline"]["nrmse_validation"] > 0.35, rep["baseline"]
+    # the yield of MR fluid: a velocity-sign term, by a time or a travel lag
+    assert any(e["signal"].startswith("vsign") for e in rep["effects"]), [e["signal"] for e in rep["effects"]]
+    # V and A echo the kinematics and are left out, not ranked as effects
+    v = next(c for c in rep["candidates"] if c["signal"] == "V")
+    assert "echoes" in (v["excluded"] or ""), v
+    # the final stage: a shorter window (the scan's best) and more local models, accepted by the
+    # paired test, and the test part (never seen) reaches the goal of 0.095
+    w = rep["final_window"]
+    assert w["window_ms"] == min(w["scan"], key=lambda p: p[1])[0], w
+    assert w["window_ms"] < w["selection_ms"] and rep["window_ms"] == w["window_ms"], w
+    fs = rep["final_stage"]
+    assert fs["accepted"] and fs["models"] > 21, fs
+    after_last = rep["effects"][-1]["nrmse_test_after"]
+    final_test = rep["final"]["nrmse_test"]
+    assert final_test <= 0.095 and final_test < after_last, (final_test, after_last)
+    assert fs["nrmse_test_after"] == final_test and fs["nrmse_test_before"] == after_last
+    assert all(rep["seconds"][k] > 0 for k in ["ranking", "acceptance", "final_stage", "total"]), rep["seconds"]
 
 
 def test_the_measured_dampers_loop_model_runs_in_the_quarter_car(mr_loop, tmp_path):
@@ -55,5 +83,5 @@ def test_the_measured_dampers_loop_model_runs_in_the_quarter_car(mr_loop, tmp_pa
     # The memory inputs (lags, delays, the Dahl state) are discrete states that Model Exchange
     # moves at each completed CVode step and co-simulation at each internal step: the two
     # discretize them on different step sequences, so they agree to a few per cent, not to the
-    # solver tolerance as a model without memory does (measured 1.2 %).
+    # solver tolerance as a model without memory does.
     assert np.max(np.abs(cs["z2"][:n] - me["z2"][:n])) <= 3e-2 * np.max(np.abs(cs["z2"])), "CS and ME agree"

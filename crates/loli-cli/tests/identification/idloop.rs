@@ -11,7 +11,17 @@ use std::path::Path;
 
 /// The loop and its report, as `loli loop` runs them.
 fn run_loop(p: &Prepared, dir: &Path) -> (LoopOutcome, serde_json::Value) {
-    let opts = LoopOptions::default();
+    run_loop_with(p, dir, LoopOptions::default())
+}
+
+/// The loop without its final stage (`final_models_max: None`), for the tests that assert on
+/// the effects alone: the final stage is a third of a loop's time, and it is tested by every
+/// `check` here, by `loop_excitations` and on the measured record.
+fn run_effects(p: &Prepared, dir: &Path) -> (LoopOutcome, serde_json::Value) {
+    run_loop_with(p, dir, LoopOptions { final_models_max: None, ..Default::default() })
+}
+
+fn run_loop_with(p: &Prepared, dir: &Path, opts: LoopOptions) -> (LoopOutcome, serde_json::Value) {
     let o = run(p, None, &opts).unwrap();
     let j = loli_cli::report::loop_report::write(&o, p, None, &opts, Provenance::default(), dir, None).unwrap();
     (o, j)
@@ -119,7 +129,7 @@ fn effect_free_data_yields_no_physical_effect_but_at_most_its_own_relaxation() {
     // That may be found, as compliance; friction, position, thermal, drift or control may not.
     for seed in [3, 4] {
         let dir = tempfile::tempdir().unwrap();
-        let (rep, json) = run_loop(&record(Effects::default(), seed), dir.path());
+        let (rep, json) = run_effects(&record(Effects::default(), seed), dir.path());
         for e in &rep.effects {
             assert!(e.kind == Kind::Compliance, "seed {seed}: {} is {}", e.signal, e.kind);
         }
@@ -168,7 +178,7 @@ fn force_sensor_drift_is_a_drift_not_thermal_fade() {
 fn semi_active_damper_is_traced_to_its_control_column_through_a_lag() {
     let dir = tempfile::tempdir().unwrap();
     let fx = Effects { semi_active: Some(Default::default()), ..Default::default() };
-    let (rep, _) = run_loop(&record(fx, 3), dir.path());
+    let (rep, _) = run_effects(&record(fx, 3), dir.path());
     let first = Feature::parse(&rep.effects[0].signal).unwrap();
     assert_eq!(first.base, Base::External("u".into()));
     assert_eq!(rep.effects[0].kind, Kind::Control);
@@ -177,6 +187,7 @@ fn semi_active_damper_is_traced_to_its_control_column_through_a_lag() {
         Transform::Lowpass(t) => assert!((0.008..0.03).contains(&t), "tau {t}"),
         other => panic!("expected a low-pass variant, got {other:?}"),
     }
+    // the effects alone (no final stage here) halve the error
     assert!(rep.final_model.nrmse_validation <= 0.5 * rep.baseline.nrmse_validation);
 }
 
@@ -188,7 +199,7 @@ fn a_column_that_echoes_the_velocity_cannot_win() {
     p.ext_names.push("V".into());
     p.ext.push(echo);
     let dir = tempfile::tempdir().unwrap();
-    let (rep, json) = run_loop(&p, dir.path());
+    let (rep, json) = run_effects(&p, dir.path());
     assert!(!rep.effects.iter().any(|e| e.signal == "V"), "{:?}", rep.effect_names());
     let cands = json["candidates"].as_array().unwrap();
     let v = cands.iter().find(|c| c["signal"] == "V").unwrap();

@@ -30,9 +30,16 @@ fn record(effects: Effects) -> Prepared {
     base.rewindow(&r, &Differentiator { window_s: w.window_ms * 1e-3, ..Default::default() }).unwrap()
 }
 
-/// The effects found (signal, kind, description) and the test NRMSE before and after.
+/// The loop without its final stage: this family tests what the effects find and how much of
+/// the error they cut; the final stage (a third of a loop's time) is tested in `idloop` and
+/// `loop_excitations`.
+fn effects_only() -> LoopOptions {
+    LoopOptions { final_models_max: None, ..Default::default() }
+}
+
+/// The effects found (signal, kind, description) and the test NRMSE before and after them.
 fn found(effects: Effects) -> (Vec<(String, Kind, String)>, f64, f64) {
-    let o = run(&record(effects), None, &LoopOptions::default()).unwrap();
+    let o = run(&record(effects), None, &effects_only()).unwrap();
     (o.effects.iter().map(|e| (e.signal.clone(), e.kind, e.description.clone())).collect(), o.baseline.nrmse_test, o.final_model.nrmse_test)
 }
 
@@ -52,7 +59,7 @@ fn a_soft_mount_linear_valve_family_names_each_effect() {
         assert!(effects.iter().any(|e| e.1 == kind && e.2.contains(shape)), "{name}: {effects:?}");
         assert!(after < 0.7 * before, "{name}: {before} -> {after}");
     }
-    let o = run(&record(Effects::default()), None, &LoopOptions::default()).unwrap();
+    let o = run(&record(Effects::default()), None, &effects_only()).unwrap();
     for e in &o.effects {
         assert!(e.kind == Kind::Compliance, "effect-free: {} is {}", e.signal, e.kind);
     }
