@@ -27,7 +27,11 @@ def semiactive_params(loli, tmp_path_factory):
     # six inputs): the quarter car proves its implicit equation at every solve
     rep = rig_loop(loli, tmp_path_factory.mktemp("loop"), "semiactive", 3)
     assert len(json.loads(open(rep["params"]).read())["local_models"]) > 100, "the loop's own model, not a smaller one"
-    assert rep["effects"][0]["signal"].startswith("u:lowpass(")
+    # the control column, through a lag near the rig's 15 ms field lag
+    first = rep["effects"][0]
+    m = re.fullmatch(r"u:lowpass\(([0-9.]+)ms\)", first["signal"])
+    assert m and 8.0 <= float(m.group(1)) < 30.0 and first["kind"] == "control", first
+    assert rep["final"]["nrmse_validation"] <= 0.5 * rep["baseline"]["nrmse_validation"]
     # the window chosen again for the final inputs: the scan's best, and the parameter file's
     w = rep["final_window"]
     assert w["window_ms"] == min(w["scan"], key=lambda p: p[1])[0]

@@ -5,7 +5,7 @@ use loli_cli::idloop::{run, Kind, LoopOptions, LoopOutcome};
 use loli_cli::pipeline::Prepared;
 use loli_cli::record::{Differentiator, Record};
 use loli_cli::rig::{self, Effects, Excitation, RigConfig};
-use loli_model::features::{Base, Feature, Transform};
+use loli_model::features::{Base, Feature};
 use loli_model::params::Provenance;
 use std::path::Path;
 
@@ -174,22 +174,9 @@ fn force_sensor_drift_is_a_drift_not_thermal_fade() {
     assert!(d.contains("time fits significantly better than energy") || d.contains("is an offset"), "{d}");
 }
 
-#[test]
-fn semi_active_damper_is_traced_to_its_control_column_through_a_lag() {
-    let dir = tempfile::tempdir().unwrap();
-    let fx = Effects { semi_active: Some(Default::default()), ..Default::default() };
-    let (rep, _) = run_effects(&record(fx, 3), dir.path());
-    let first = Feature::parse(&rep.effects[0].signal).unwrap();
-    assert_eq!(first.base, Base::External("u".into()));
-    assert_eq!(rep.effects[0].kind, Kind::Control);
-    // The field lag is 15 ms: the fitted low-pass should be near it.
-    match first.transform {
-        Transform::Lowpass(t) => assert!((0.008..0.03).contains(&t), "tau {t}"),
-        other => panic!("expected a low-pass variant, got {other:?}"),
-    }
-    // the effects alone (no final stage here) halve the error
-    assert!(rep.final_model.nrmse_validation <= 0.5 * rep.baseline.nrmse_validation);
-}
+// The semi-active damper (control column through a lag) is tested on this record through
+// `loli loop` itself, once, by tests/python/test_improved_model_fmus.py, which runs the model
+// it writes in both FMUs.
 
 #[test]
 fn a_column_that_echoes_the_velocity_cannot_win() {
