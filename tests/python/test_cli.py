@@ -147,6 +147,29 @@ def test_a_huge_spike_prints_short_figures(loli, tmp_path):
     assert not re.search(r"\d[\d.]{20,}", text), text
 
 
+def test_a_clock_coarser_than_the_sampling_is_accepted_and_said_once(loli, tmp_path):
+    """A 1 kHz record stamped by a 2 ms clock was refused even with --fs 1000, with a 32 KB wall
+    of duplicate-stamp flags."""
+    csv = tmp_path / "rig.csv"
+    assert run(loli, "rig", "--excitation", "random", "--duration", "5", "-o", str(csv)).returncode == 0
+    lines = csv.read_text().splitlines()
+    coarse = [lines[0]] + [f"{(k // 2) * 0.002:.3f}," + row.split(",", 1)[1] for k, row in enumerate(lines[1:])]
+    stamped = tmp_path / "coarse.csv"
+    stamped.write_text("\n".join(coarse) + "\n")
+    fine = run(loli, "train", "--data", str(csv), "-o", str(tmp_path / "fine.json"))
+    assert fine.returncode == 0, fine.stderr
+    for extra, says in [(["--fs", "1000"], "(--fs)"), ([], "give --fs")]:
+        out = tmp_path / f"coarse{len(extra)}.json"
+        r = run(loli, "train", "--data", str(stamped), "-o", str(out), *extra)
+        assert r.returncode == 0, r.stderr[-2000:]
+        text = r.stdout + r.stderr
+        assert len(text) < 3000 and "duplicate_time" not in text, text[-2000:]
+        notes = [ln for ln in text.splitlines() if "coarser than the sampling" in ln]
+        assert len(notes) == 1 and "2500 of 5001 stamps repeat" in notes[0] and says in notes[0], notes
+        # the stamps' resolution changes nothing: the same model as from the resolved clock
+        assert json.loads(out.read_text())["local_models"] == json.loads((tmp_path / "fine.json").read_text())["local_models"]
+
+
 def test_a_flagged_spike_steers_neither_the_window_scan_nor_the_loop(loli, tmp_path):
     """A 0.1 m length spike, flagged as an outlier, entered the scan's fits for windows of 20 ms
     and up (it picked 14 ms, against 40 ms without the spike); one 1e308 cell gave the loop an

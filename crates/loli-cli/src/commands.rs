@@ -380,7 +380,6 @@ fn same_file(a: &Path, b: &Path) -> bool {
     }
 }
 
-/// Refuses a NaN or infinite numeric flag (clap parses "nan" and "inf" as numbers).
 /// An error figure for a log line: four decimals, or three significant digits with an exponent
 /// where it is large (a spike of 1e100 in a record printed 101 digits).
 fn short(e: f64) -> String {
@@ -391,6 +390,7 @@ fn short(e: f64) -> String {
     }
 }
 
+/// Refuses a NaN or infinite numeric flag (clap parses "nan" and "inf" as numbers).
 fn finite_flag(flag: &str, v: f64) -> Result<f64> {
     if v.is_finite() {
         Ok(v)

@@ -129,6 +129,29 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
     sorted[i.min(sorted.len() - 1)]
 }
 
+fn mean_step(t: &[f64]) -> f64 {
+    (t[t.len() - 1] - t[0]) / (t.len() - 1).max(1) as f64
+}
+
+/// A clock coarser than the sampling: the stamps advance in quanta (their median non-zero step)
+/// larger than the mean step, so that samples share a stamp by rounding. Returns the quantum
+/// and how many stamps repeat the one before. The ratio 0.75 sits between a resolved clock
+/// (mean step = quantum, jitter aside) and the coarsest that still resolves (quantum = 1.5
+/// mean steps repeats every third stamp), so it is no property of one rig.
+pub fn coarse_clock(t: &[f64]) -> Option<(f64, usize)> {
+    let dt: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
+    if dt.iter().any(|d| !d.is_finite()) {
+        return None;
+    }
+    let pos: Vec<f64> = dt.iter().copied().filter(|d| *d > 0.0).collect();
+    let repeats = dt.iter().filter(|d| **d == 0.0).count();
+    if pos.is_empty() || repeats == 0 {
+        return None;
+    }
+    let quantum = median(pos);
+    (mean_step(t) < 0.75 * quantum).then_some((quantum, repeats))
+}
+
 fn median(mut x: Vec<f64>) -> f64 {
     x.sort_by(|a, b| a.total_cmp(b));
     percentile(&x, 0.5)
@@ -686,11 +709,13 @@ pub fn screen(r: &Record, margin: usize, memory: usize) -> Quality {
         }
         m
     };
-    // Stamps coarser than the sampling (the median step is zero) repeat by rounding, not by fault.
-    let resolved = median(dt.clone()) > 0.0;
-    s.flag("duplicate_time", &r.time_column, &at(&|d| resolved && d == 0.0));
+    // Stamps coarser than the sampling repeat by rounding, not by fault (see `coarse_clock`);
+    // a gap is then a step beyond one quantum plus the sampling's own advance.
+    let coarse = coarse_clock(&r.raw_t).is_some();
+    let gap_at = if coarse { step + 1.5 * mean_step(&r.raw_t) } else { 1.5 * step };
+    s.flag("duplicate_time", &r.time_column, &at(&|d| !coarse && d == 0.0));
     s.flag("non_monotonic_time", &r.time_column, &at(&|d| d < 0.0));
-    s.flag("gap", &r.time_column, &at(&|d| step > 0.0 && d > 1.5 * step));
+    s.flag("gap", &r.time_column, &at(&|d| step > 0.0 && d > gap_at));
     for (column, rows) in &r.missing {
         let mut m = vec![false; n];
         rows.iter().for_each(|&k| m[k] = true);
@@ -765,6 +790,26 @@ mod tests {
         let d = dilate_exclusions(&keep, 2);
         let out: Vec<usize> = (0..20).filter(|&k| !d[k]).collect();
         assert_eq!(out, vec![3, 4, 5, 6, 7, 10, 11, 12, 13, 14]);
+    }
+
+    #[test]
+    fn a_clock_coarser_than_the_sampling_is_no_fault() {
+        // a 1 kHz record stamped by a 2 ms clock: every other stamp repeats the one before
+        let mut r = record(8000);
+        r.raw_t = (0..8000).map(|k| (k / 2) as f64 * 0.002).collect();
+        let q = screen(&r, 7, 0);
+        assert!(q.flags.is_empty(), "{:?}", q.flags);
+        let (quantum, repeats) = coarse_clock(&r.raw_t).unwrap();
+        assert!((quantum - 0.002).abs() < 1e-12 && repeats == 4000, "{quantum} {repeats}");
+        // a lost stretch is still a gap on that clock, a backward stamp still a fault
+        r.raw_t[6000..].iter_mut().for_each(|t| *t += 0.01);
+        r.raw_t.swap(3000, 3002);
+        let kinds: Vec<&str> = screen(&r, 7, 0).flags.iter().map(|f| f.kind).collect();
+        assert!(kinds.contains(&"gap") && kinds.contains(&"non_monotonic_time") && !kinds.contains(&"duplicate_time"), "{kinds:?}");
+        // a resolved clock is not coarse: one repeated stamp in it stays a fault
+        let mut r = record(8000);
+        r.raw_t[4000] = r.raw_t[3999];
+        assert!(coarse_clock(&r.raw_t).is_none());
     }
 
     #[test]

@@ -132,6 +132,15 @@ fn parse_cell(s: &str) -> Option<f64> {
 }
 
 /// Reads a rig CSV through the column map.
+/// A time step for a message: in ms below a second.
+fn seconds(x: f64) -> String {
+    if x < 1.0 {
+        format!("{:.4} ms", x * 1e3)
+    } else {
+        format!("{x:.4} s")
+    }
+}
+
 pub fn read_csv(path: &Path, map: &ColumnMap) -> Result<Record, DataError> {
     let file = std::fs::File::open(path).map_err(|source| DataError::Io { path: path.into(), source })?;
     read_csv_from(file, path, map)
@@ -247,7 +256,10 @@ pub fn read_csv_from(reader: impl std::io::Read, path: &Path, map: &ColumnMap) -
         s.sort_by(|a, b| a.total_cmp(b));
         s.get(s.len() / 2).copied().unwrap_or(0.0)
     };
-    let time_faults = steps.iter().any(|d| *d < 0.0 || *d > 1.5 * typical);
+    let coarse = crate::quality::coarse_clock(&t);
+    // on a coarse clock a step of one quantum plus the sampling's own advance is no jump
+    let jump = if coarse.is_some() { typical + 1.5 * span / (n - 1) as f64 } else { 1.5 * typical };
+    let time_faults = steps.iter().any(|d| *d < 0.0 || *d > jump);
     let fs = match map.fs {
         Some(fs) => fs,
         // Repeated or backward stamps make the mean step meaningless: the median step holds.
@@ -269,7 +281,7 @@ pub fn read_csv_from(reader: impl std::io::Read, path: &Path, map: &ColumnMap) -
             let fs = (n - 1) as f64 / span;
             let dts: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
             let jitter = dts.iter().map(|d| (d * fs - 1.0).abs()).fold(0.0, f64::max);
-            if jitter > 0.01 {
+            if jitter > 0.01 && coarse.is_none() {
                 notes.push(format!(
                     "time stamps are not uniform (largest step deviates {:.0}% from the mean): using a uniform time base at the mean rate {fs:.4} Hz; give --fs to set it",
                     jitter * 100.0
@@ -278,6 +290,15 @@ pub fn read_csv_from(reader: impl std::io::Read, path: &Path, map: &ColumnMap) -
             fs
         }
     };
+    if let Some((q, repeats)) = coarse {
+        // said once, with a count: a coarse clock is a property of the logger, not a fault
+        notes.push(format!(
+            "time stamps are coarser than the sampling: a {} resolution against a mean step of {} ({repeats} of {n} stamps repeat the one before); the time base is uniform at {fs:.4} Hz{}",
+            seconds(q),
+            seconds((t[n - 1] - t[0]) / (n - 1) as f64),
+            if map.fs.is_some() { " (--fs)" } else { ", the mean rate; give --fs to set it" }
+        ));
+    }
     let t0 = t[0];
     let raw_t = t;
     let t: Vec<f64> = (0..n).map(|k| t0 + k as f64 / fs).collect();

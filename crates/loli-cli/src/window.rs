@@ -57,6 +57,8 @@ fn cv_nrmse(p: &Prepared, models: usize) -> f64 {
 /// Scans the grid on `r`; `base` is the record prepared as the fit will see it (measured
 /// kinematics, the screen's findings), of which only v and a change with the window.
 pub fn choose(r: &Record, base: &Prepared) -> Result<WindowScan, PipelineError> {
+    // a record the screen leaves too little of is refused before a scan of NaNs
+    base.check_enough()?;
     let mut seen = Vec::new();
     let mut scan = Vec::new();
     for ms in GRID_MS {

@@ -413,6 +413,35 @@ pub enum Guarantee {
     PerSolve(wellposed::SolveStats),
 }
 
+/// Box proofs made in this process, by (damper fingerprint, implicit input, μ bits): the proof
+/// is a function of those alone, so a restored state, a reset or another instance of the same
+/// damper and masses takes it as made (it cost a deserialize about 15 ms). The oldest goes
+/// beyond `BOX_PROOFS_KEPT`.
+type ProofKey = (u64, usize, u64);
+static BOX_PROOFS: Mutex<Vec<(ProofKey, Certificate)>> = Mutex::new(Vec::new());
+const BOX_PROOFS_KEPT: usize = 64;
+
+fn box_proof(fingerprint: u64, ia: usize, mu: f64, prove: impl FnOnce() -> Certificate) -> Certificate {
+    let key = (fingerprint, ia, mu.to_bits());
+    let hit = BOX_PROOFS.lock().ok().and_then(|c| c.iter().find(|(k, _)| *k == key).map(|(_, c)| c.clone()));
+    if let Some(c) = hit {
+        return c;
+    }
+    let c = prove();
+    if let Ok(mut cache) = BOX_PROOFS.lock() {
+        if cache.len() >= BOX_PROOFS_KEPT {
+            cache.remove(0);
+        }
+        cache.push((key, c.clone()));
+    }
+    c
+}
+
+/// Whether the box proof for this damper, implicit input and μ is already made in this process.
+pub fn box_proof_cached(fingerprint: u64, ia: usize, mu: f64) -> bool {
+    BOX_PROOFS.lock().is_ok_and(|c| c.iter().any(|(k, _)| *k == (fingerprint, ia, mu.to_bits())))
+}
+
 impl QuarterCar {
     pub fn new(p: QcParams, damper: Damper) -> Result<Self, QcError> {
         for (name, value) in [("m1", p.m1), ("m2", p.m2), ("k1", p.k1), ("k2", p.k2), ("internal_step", p.internal_step)] {
@@ -535,7 +564,9 @@ impl QuarterCar {
         let Some(ia) = self.a_index else { return Ok((None, None)) };
         let m = &self.damper.model;
         let memory = has_memory_inputs(&self.damper.features);
-        let c = wellposed::certify_within(m, ia, self.mu(), MIN_MARGIN, box_budget(&self.damper.features));
+        let c = box_proof(self.damper.file.fingerprint(), ia, self.mu(), || {
+            wellposed::certify_within(m, ia, self.mu(), MIN_MARGIN, box_budget(&self.damper.features))
+        });
         if c.proven {
             return Ok((Some(c), None));
         }
@@ -1014,6 +1045,26 @@ mod tests {
         .unwrap();
         let f = ParamsFile::from_model(&[Feature::raw(Base::V), Feature::raw(Base::A)], &model, 0.33, Provenance::default());
         f.to_damper(std::path::Path::new("linear")).unwrap()
+    }
+
+    #[test]
+    fn a_box_proof_is_made_once_per_damper_and_masses() {
+        // a damper of its own (no other test's instance fills the cache for it)
+        let d = linear_damper(1234.5, 2.5);
+        let fp = d.file.fingerprint();
+        let p = QcParams { m1: 41.0, ..Default::default() };
+        let mu = 1.0 / p.m1 + 1.0 / p.m2;
+        assert!(!box_proof_cached(fp, 1, mu));
+        let first = QuarterCar::new(p.clone(), d.clone()).unwrap();
+        assert!(box_proof_cached(fp, 1, mu));
+        let again = QuarterCar::new(p.clone(), d.clone()).unwrap();
+        assert_eq!(first.certificate(), again.certificate());
+        assert!(first.certificate().is_some_and(|c| c.proven));
+        // other masses are another proof: they decide the margin
+        let heavier = QcParams { m1: 80.0, ..p };
+        assert!(!box_proof_cached(fp, 1, 1.0 / heavier.m1 + 1.0 / heavier.m2));
+        let other = QuarterCar::new(heavier, d).unwrap();
+        assert_ne!(other.certificate().unwrap().bound, first.certificate().unwrap().bound);
     }
 
     #[test]
