@@ -92,8 +92,10 @@ def test_quarter_car_runs_the_improved_damper_with_its_control_input(fmus, semia
 
 def test_length_effect_is_computed_by_the_quarter_car(fmus, loli, tmp_path):
     # A 10 % floor keeps the model to the gas spring and the large terms: each further small
-    # memory term (the 3 % default takes up to five) widens the box the FMU must prove.
-    rep = rig_loop(loli, tmp_path, "gas", 3, "--min-gain", "0.1")
+    # memory term (the 3 % default takes up to five) widens the box the FMU must prove. Without
+    # the final stage (a third of the loop's time): the loop's final-stage models run in the car
+    # in the semi-active test above and in test_loop_models_in_quarter_car.py.
+    rep = rig_loop(loli, tmp_path, "gas", 3, "--min-gain", "0.1", "--final-models-max", "0")
     # the gas spring: a force of the length (plain, or lagged a little: a position effect either way)
     assert rep["final"]["inputs"][:2] == ["v", "a"] and rep["final"]["inputs"][2].split(":")[0] == "l"
     assert rep["final"]["nrmse_validation"] < 0.5 * rep["baseline"]["nrmse_validation"]
