@@ -47,7 +47,7 @@ models=(--model "semiactive=$OUT/loop_rig/damper_final.json=step+sine")
 .venv/bin/python scripts/loop_models_in_car.py --fmu "$OUT/fmu/quarter_car.fmu" "${models[@]}" --out "$OUT"
 
 echo "== benchmarks"
-$L bench --quick --json "$OUT/bench.json"
+$L bench --quick --loop --json "$OUT/bench.json"
 .venv/bin/python scripts/lolimot_numpy.py --n 50000 --json "$OUT/bench_numpy.json"
 
 .venv/bin/python scripts/report.py --out "$OUT"

@@ -126,6 +126,22 @@ def main():
             for r in sc:
                 L.append(f"| {r['inputs']} | {r['models']} | {r['init_seconds']:.3f} | {r['guarantee']} | {r['seconds_per_simulated_second']:.4f} | "
                          f"{r['ratio_to_smallest']:.1f} | {100 * r['certificate_share']:.0f} % | {r['line_models'] or '-'} |")
+        lp = be.get("loop_scaling")
+        if lp:
+            L += ["", "### The identification loop against the record's length (`loli bench --loop`: semi-active rig records, 1 kHz, the loop's defaults at the default window)", "",
+                  "| samples | seconds | ranking | acceptance | final stage | effects | final local models | test NRMSE |", "|---|---|---|---|---|---|---|---|"]
+            for r in lp:
+                s = r["seconds"]
+                L.append(f"| {r['samples']} | {s['total']:.1f} | {s['ranking']:.1f} | {s['acceptance']:.1f} | {s['final_stage']:.1f} | "
+                         f"{r['effects']} | {r['final_models']} | {r['nrmse_test']:.4f} |")
+            if be.get("loop_exponent") is not None:
+                L.append(f"\nThe loop's time grows as N^{be['loop_exponent']:.2f} over these lengths (least squares of log t against log N); "
+                         "the ranking works on a subsample of at most 20 000 samples, the cross-validation and the final stage on all of the training part.")
+        for title, j in [("measured MR damper", lm), ("semi-active rig damper", lr)]:
+            s = (j or {}).get("seconds")
+            if s:
+                L.append(f"\nThe loop on the {title} record (the main job's run above): {s['total']:.1f} s — ranking {s['ranking']:.1f}, "
+                         f"acceptance {s['acceptance']:.1f}, final stage {s['final_stage']:.1f}.")
         c = be.get("certify")
         if c:
             L += ["", "### Well-posedness proof against the number of local models (synthetic LOLIMOT-like dampers, 40 kg / 300 kg)", "",

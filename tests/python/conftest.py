@@ -1,7 +1,10 @@
 """Fixtures: the FMUs under test are packed from this repository's own release build."""
+import atexit
 import json
 import os
+import shutil
 import subprocess
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -50,14 +53,33 @@ class LogCapture:
         return "\n".join(m for _, _, m in self.messages)
 
 
+_UNZIPPED = {}
+_UNZIP_ROOT = []
+
+
+def unzipped(fmu_path):
+    """The FMU unpacked once per process (by path, size and time), removed at exit: fmpy's
+    `extract` leaves an 18 MB folder in the temp dir at every call, which filled the disk."""
+    from fmpy import extract
+
+    st = os.stat(fmu_path)
+    key = (os.path.abspath(fmu_path), st.st_size, st.st_mtime_ns)
+    if key not in _UNZIPPED:
+        if not _UNZIP_ROOT:
+            _UNZIP_ROOT.append(tempfile.mkdtemp(prefix="loli-fmus-"))
+            atexit.register(shutil.rmtree, _UNZIP_ROOT[0], True)
+        _UNZIPPED[key] = extract(fmu_path, unzipdir=tempfile.mkdtemp(dir=_UNZIP_ROOT[0]))
+    return _UNZIPPED[key]
+
+
 def slave(fmu_path, capture=None, name="instance"):
     """An instantiated fmpy FMU2Slave, with an optional capturing logger."""
-    from fmpy import calloc, extract, free, read_model_description
+    from fmpy import calloc, free, read_model_description
     from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                            fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 
     md = read_model_description(fmu_path)
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(fmu_path), modelIdentifier=md.coSimulation.modelIdentifier,
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipped(fmu_path), modelIdentifier=md.coSimulation.modelIdentifier,
                     instanceName=name)
     callbacks = None
     if capture is not None:

@@ -13,7 +13,7 @@ import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
-from conftest import DEFAULT_PARAMS, LogCapture, initialized, pack, refused_set, simulate_logged, slave
+from conftest import DEFAULT_PARAMS, LogCapture, initialized, pack, refused_set, simulate_logged, slave, unzipped
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -131,7 +131,6 @@ def test_quarter_car_outputs_depend_on_exactly_the_declared_inputs(fmus, tmp_pat
 
 
 def test_derivatives_depend_on_exactly_the_declared_states_and_inputs(fmus, tmp_path):
-    from fmpy import extract
     from fmpy.fmi2 import FMU2Model
     fmu_paths = pack(linear_ut_damper(tmp_path / "ut.json"), tmp_path / "fmu")
     md = read_model_description(fmu_paths["quarter_car"])
@@ -139,7 +138,7 @@ def test_derivatives_depend_on_exactly_the_declared_states_and_inputs(fmus, tmp_
     ders = [d.variable.name for d in md.derivatives]
     states = [md.modelVariables[[v.name for v in md.modelVariables].index(d.variable.name)] for d in md.derivatives]
     state_names = ["z1", "z2", "z1_dot", "z2_dot", "W_road", "E_damper"]
-    m = FMU2Model(guid=md.guid, unzipDirectory=extract(fmu_paths["quarter_car"]), modelIdentifier="quarter_car", instanceName="d")
+    m = FMU2Model(guid=md.guid, unzipDirectory=unzipped(fmu_paths["quarter_car"]), modelIdentifier="quarter_car", instanceName="d")
     m.instantiate()
     m.setupExperiment(startTime=0.0)
     m.enterInitializationMode()

@@ -8,9 +8,8 @@ import numpy as np
 import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.fmi2 import FMU2Model
-from fmpy import extract
 
-from conftest import LogCapture
+from conftest import LogCapture, unzipped
 
 
 def test_both_interfaces_are_declared_with_one_binary(fmus):
@@ -81,7 +80,7 @@ def test_energy_balance_closes_in_model_exchange(fmus):
 def raw_me(fmu_path, log):
     """An fmpy FMU2Model, instantiated and initialized, in continuous-time mode."""
     md = read_model_description(fmu_path)
-    m = FMU2Model(guid=md.guid, unzipDirectory=extract(fmu_path), modelIdentifier=md.modelExchange.modelIdentifier,
+    m = FMU2Model(guid=md.guid, unzipDirectory=unzipped(fmu_path), modelIdentifier=md.modelExchange.modelIdentifier,
                   instanceName="me")
     m.instantiate(loggingOn=True)
     m.setupExperiment(startTime=0.0)
@@ -117,7 +116,7 @@ def test_derivatives_are_the_state_variables_rates(fmus):
 def test_a_wrong_state_count_is_refused_with_the_right_one(fmus):
     log = LogCapture()
     md = read_model_description(fmus["damper"])
-    m = FMU2Model(guid=md.guid, unzipDirectory=extract(fmus["damper"]), modelIdentifier="damper", instanceName="me")
+    m = FMU2Model(guid=md.guid, unzipDirectory=unzipped(fmus["damper"]), modelIdentifier="damper", instanceName="me")
     from conftest import _KEEP
     from fmpy.fmi2 import fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE
     from fmpy import calloc, free

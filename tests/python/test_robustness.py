@@ -8,10 +8,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fmpy import extract, read_model_description, simulate_fmu
+from fmpy import read_model_description, simulate_fmu
 from fmpy.fmi1 import FMICallException
 
-from conftest import LogCapture, initialized, refused_set, simulate_logged, slave, step
+from conftest import LogCapture, initialized, refused_set, simulate_logged, slave, step, unzipped
 from loli_ref import linear_damper_file
 
 HERE = Path(__file__).resolve().parent
@@ -239,7 +239,7 @@ def test_a_far_box_warning_prints_a_short_number(fmus):
 
 def test_non_utf8_names_are_told_apart_from_null(fmus):
     md = read_model_description(fmus["damper"])
-    d = extract(fmus["damper"])
+    d = unzipped(fmus["damper"])
     lib = ctypes.CDLL(str(Path(d) / "binaries" / "linux64" / "damper.so"))
     messages = []
     LOGGER = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_char_p)
@@ -363,3 +363,208 @@ def test_a_bounded_fuzz_ends_every_case_in_a_result_or_a_logged_error(fmus):
         assert not failed or c["logged"], f"a failure without a message: {c}"
     ok = sum(1 for c in report if "exception" not in c and all(s == 0 for s in c["statuses"]))
     assert 10 < ok < 120, ok  # both paths are exercised
+
+
+# --- a bounded fuzz of Model Exchange sequences, declared ranges and saved states ------------
+
+FUZZ_ME = r"""
+import ctypes, json, math, random, sys
+sys.path.insert(0, sys.argv[1])
+from conftest import LogCapture, _KEEP, slave, unzipped
+from fmpy import calloc, free, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (FMU2Model, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
+                       fmi2CallbackLoggerTYPE)
+rng = random.Random(int(sys.argv[3]))
+fmu_path = sys.argv[2]
+md = read_model_description(fmu_path)
+unzip = unzipped(fmu_path)
+var = {v.name: v for v in md.modelVariables}
+nx = md.numberOfContinuousStates
+tunable = [v for v in md.modelVariables if v.type == "Real" and v.causality == "parameter" and v.variability != "constant"]
+
+def model(log, name):
+    cb = fmi2CallbackFunctions()
+    cb.logger = fmi2CallbackLoggerTYPE(log)
+    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    _KEEP.append(cb)
+    m = FMU2Model(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.modelExchange.modelIdentifier, instanceName=name)
+    m.instantiate(callbacks=cb, loggingOn=True)
+    return m
+
+def value_for(v):
+    # inside, at, or beyond the declared range, or not a number
+    lo = float(v.min) if v.min is not None else -1e6
+    hi = float(v.max) if v.max is not None else 1e6
+    r = rng.random()
+    if r < 0.75:
+        return lo + (hi - lo) * rng.random() ** 3, "inside"
+    if r < 0.9:
+        return rng.choice([lo, hi]), "inside"
+    beyond = [x for x, b in [(lo - abs(lo) - 1.0, v.min), (hi + abs(hi) + 1.0, v.max)] if b is not None]
+    if r < 0.96 and beyond:
+        return rng.choice(beyond), "beyond"
+    return rng.choice([math.nan, math.inf, -math.inf]), "beyond"
+
+report = []
+for case in range(int(sys.argv[4])):
+    log = LogCapture()
+    m = model(log, f"me{case}")
+    out = {"calls": [], "silent": [], "nonfinite": [], "accepted_beyond": []}
+    def call(name, f, *a):
+        n = len(log.messages)
+        try:
+            r = f(*a)
+            out["calls"].append((name, 0))
+            return r
+        except FMICallException as e:
+            out["calls"].append((name, e.status))
+            if len(log.messages) == n:
+                out["silent"].append(name)
+            return None
+    call("setupExperiment", m.setupExperiment, None, 0.0)
+    for v in rng.sample(tunable, min(len(tunable), rng.randint(0, 4))):
+        x, where = value_for(v)
+        n = len(out["calls"])
+        call("setReal " + v.name, m.setReal, [v.valueReference], [x])
+        if where == "beyond" and out["calls"][n][1] == 0:
+            out["accepted_beyond"].append((v.name, x))
+    call("enterInitializationMode", m.enterInitializationMode)
+    call("exitInitializationMode", m.exitInitializationMode)
+    call("newDiscreteStates", m.newDiscreteStates)
+    call("enterContinuousTimeMode", m.enterContinuousTimeMode)
+    t, saved = 0.0, None
+    buf = (ctypes.c_double * nx)()
+    for _ in range(rng.randint(3, 25)):
+        op = rng.choice(["time", "states", "deriv", "deriv", "step", "event", "get_state", "set_state", "to_cs"])
+        if op == "time":
+            # a refused call ends the sequence (the instance is in Error): bad ones are rarer
+            t = rng.choice([t + 10 ** rng.uniform(-6, 0)] * 6 + [t - 0.5, math.nan, 1.7e9])
+            call("setTime", m.setTime, t)
+        elif op == "states":
+            bad = rng.random() < 0.2
+            x = [rng.choice([0.0, rng.gauss(0, 0.01), rng.gauss(0, 1.0)] + ([1e300, math.nan] if bad else [])) for _ in range(nx)]
+            call("setContinuousStates", m.setContinuousStates, (ctypes.c_double * nx)(*x), nx)
+        elif op == "deriv":
+            if call("getDerivatives", m.getDerivatives, buf, nx) is not None or out["calls"][-1][1] == 0:
+                if out["calls"][-1][1] == 0 and not all(math.isfinite(d) for d in buf):
+                    out["nonfinite"].append(list(buf))
+        elif op == "step":
+            call("completedIntegratorStep", m.completedIntegratorStep)
+        elif op == "event":
+            call("enterEventMode", m.enterEventMode)
+            call("newDiscreteStates", m.newDiscreteStates)
+            call("enterContinuousTimeMode", m.enterContinuousTimeMode)
+        elif op == "get_state":
+            saved = call("getFMUstate", m.getFMUstate)
+        elif op == "set_state" and saved is not None:
+            call("setFMUstate", m.setFMUstate, saved)
+        elif op == "to_cs" and saved is not None:
+            # a Model Exchange state is no co-simulation state: refused, naming both
+            blob = call("serializeFMUstate", m.serializeFMUstate, saved)
+            if blob is not None:
+                cs_log = LogCapture()
+                s, _ = slave(fmu_path, cs_log, name=f"cs{case}")
+                try:
+                    st = s.deSerializeFMUstate(blob)
+                    s.setFMUstate(st)
+                    out["cross_accepted"] = True
+                except FMICallException:
+                    out["cross_refused_with"] = cs_log.text()[-300:]
+                s.freeInstance()
+    m.freeInstance()
+    out["ok"] = all(s == 0 for _, s in out["calls"])
+    report.append(out)
+print(json.dumps(report))
+"""
+
+
+@pytest.mark.parametrize("which", ["quarter_car", "damper"])
+def test_a_model_exchange_fuzz_ends_every_call_in_a_result_or_a_logged_error(fmus, which):
+    """Random Model Exchange call sequences (times forward, backward, NaN and on a Unix clock;
+    states small, huge and NaN; events; saved states restored and carried to co-simulation),
+    after parameters inside, at and beyond their declared ranges. Each call returns OK with
+    finite derivatives, or fails with a message; nothing beyond a declared range is taken; a
+    Model Exchange state never enters a co-simulation instance; no case hangs or crashes."""
+    r = subprocess.run([sys.executable, "-c", FUZZ_ME, str(HERE), fmus[which], "11", "60"], capture_output=True,
+                       text=True, timeout=110)
+    assert r.returncode == 0, r.stderr[-2000:]
+    report = json.loads(r.stdout.strip().splitlines()[-1])
+    assert len(report) == 60
+    for c in report:
+        assert not c["silent"], f"a failure without a message: {c}"
+        assert not c["nonfinite"], f"non-finite derivatives returned OK: {c}"
+        assert not c["accepted_beyond"], f"a value beyond its declared range taken: {c}"
+        assert "cross_accepted" not in c, c
+        if "cross_refused_with" in c:
+            assert "Model Exchange" in c["cross_refused_with"] and "co-simulation" in c["cross_refused_with"], c
+    ok = sum(1 for c in report if c["ok"])
+    assert 5 < ok < 60, ok  # both paths are exercised
+    assert any("cross_refused_with" in c for c in report)
+
+
+# --- a bounded fuzz of malformed rig records through the CLI ---------------------------------
+
+def corrupt(rng, lines):
+    """One random corruption of a CSV record's lines (the header is line 0)."""
+    rows = list(lines)
+    k = rng.randrange(1, len(rows))
+    kind = rng.choice(["cell", "cells", "short", "long", "truncate", "header", "bom_crlf", "swap", "blank", "repeat", "huge"])
+    if kind in ("cell", "cells", "huge"):
+        for _ in range(1 if kind != "cells" else rng.randint(2, 200)):
+            k = rng.randrange(1, len(rows))
+            cells = rows[k].split(",")
+            cells[rng.randrange(len(cells))] = rng.choice(
+                ["", "nan", "inf", "-inf", "abc", "1e308", "-1e308", "1,5", '"7"', "0x10", "１"] if kind != "huge" else ["1e308", "-9e307", "1e-320"])
+            rows[k] = ",".join(cells)
+    elif kind == "short":
+        rows[k] = rows[k].rsplit(",", 1)[0]
+    elif kind == "long":
+        rows[k] += ",1,2"
+    elif kind == "truncate":
+        text = "\n".join(rows)
+        return text[: rng.randrange(len(rows[0]), len(text))], kind
+    elif kind == "header":
+        rows[0] = rng.choice(["time_s,length_m,length_m", "time_s;length_m;force_N", "", "time_s,length_m", "t,l,f"])
+    elif kind == "bom_crlf":
+        return "\ufeff" + "\r\n".join(rows) + "\r\n", kind
+    elif kind == "swap":
+        for _ in range(rng.randint(1, 50)):
+            a, b = rng.randrange(1, len(rows)), rng.randrange(1, len(rows))
+            rows[a], rows[b] = rows[b], rows[a]
+    elif kind == "blank":
+        rows.insert(k, "")
+    elif kind == "repeat":
+        rows[k:k] = [rows[k]] * rng.randint(1, 300)
+    return "\n".join(rows) + "\n", kind
+
+
+def test_malformed_rig_records_end_in_a_model_or_an_error_that_names_the_file(loli, tmp_path):
+    """Corrupted copies of a rig record (cells, rows, header, encoding, order, truncation):
+    `loli train` ends within its time limit in a model with finite weights, or in rc 1 with a
+    short message that names the file; never a panic, a hang or a half-written output."""
+    import random
+    base = tmp_path / "rig.csv"
+    assert run(loli, "rig", "--excitation", "random", "--duration", "4", "-o", str(base)).returncode == 0
+    lines = base.read_text().splitlines()
+    rng = random.Random(5)
+    outcomes = []
+    for case in range(24):
+        text, kind = corrupt(rng, lines)
+        data = tmp_path / f"bad{case}.csv"
+        data.write_text(text, encoding="utf-8")
+        out = tmp_path / f"p{case}.json"
+        r = subprocess.run([loli, "train", "--data", str(data), "-o", str(out)], capture_output=True, text=True, timeout=60)
+        outcomes.append((kind, r.returncode))
+        assert r.returncode in (0, 1), (kind, r.returncode, r.stderr[-1500:])
+        assert len(r.stdout) + len(r.stderr) < 20_000, (kind, len(r.stderr))
+        if r.returncode == 1:
+            assert f"bad{case}.csv" in r.stderr and "panicked" not in r.stderr, (kind, r.stderr[-1500:])
+            assert not out.exists(), kind
+        else:
+            p = json.loads(out.read_text())
+            assert p["local_models"] and all(np.isfinite(w) for lm in p["local_models"] for w in lm["weights"]), kind
+        assert not list(tmp_path.glob(f"p{case}.json.*")), "no temporary file left"
+    codes = {c for _, c in outcomes}
+    assert codes == {0, 1}, outcomes  # both paths are exercised

@@ -370,6 +370,9 @@ pub struct BenchOutcome {
     pub window_scan: Option<WindowScanTiming>,
     /// the quarter car's initialization and run time against the damper's inputs and models
     pub scaling: Vec<ScalingRow>,
+    /// `--loop`: the identification loop against the record's length, and its exponent
+    pub loop_scaling: Vec<LoopRow>,
+    pub loop_exponent: Option<f64>,
     #[serde(skip)]
     pub quarter_car_error: Option<String>,
 }
@@ -382,6 +385,44 @@ pub struct WindowScanTiming {
     /// scan / training (the target: at most 3)
     pub ratio: f64,
     pub chosen_ms: f64,
+}
+
+/// The whole identification loop on one rig record.
+#[derive(Debug, Clone, Serialize)]
+pub struct LoopRow {
+    pub samples: usize,
+    pub seconds: crate::idloop::Seconds,
+    pub effects: usize,
+    pub final_models: usize,
+    pub nrmse_test: f64,
+}
+
+/// The loop's cost against the record's length: `loli loop`'s defaults (at the fixed default
+/// window, so that only the loop is timed) on semi-active rig records (1 kHz, random
+/// excitation, one seed) of `sizes` samples, and the least-squares exponent of its seconds.
+pub fn loop_scaling(sizes: &[usize]) -> (Vec<LoopRow>, Option<f64>) {
+    let mut rows = Vec::new();
+    for &n in sizes {
+        let fx = rig::Effects { semi_active: Some(Default::default()), ..Default::default() };
+        let out = rig::simulate(
+            &RigConfig { effects: fx, seed: 3, ..Default::default() },
+            Excitation::Random { duration: n as f64 / 1000.0, v_rms: 0.15 },
+        );
+        let names = out.columns.iter().map(|c| c.0.clone()).collect();
+        let r = Record::uniform("bench", out.t, out.l, out.f, 1000.0, names, out.columns.into_iter().map(|c| c.1).collect());
+        let Ok(p) = Prepared::new(&r, &Differentiator::default()) else { continue };
+        let Ok(o) = crate::idloop::run(&p, None, &crate::idloop::LoopOptions::default()) else { continue };
+        rows.push(LoopRow {
+            samples: r.len(),
+            seconds: o.seconds,
+            effects: o.effects.len(),
+            final_models: o.final_trained().fitted.model().n_models(),
+            nrmse_test: o.final_model.nrmse_test,
+        });
+    }
+    let pts: Vec<(f64, f64)> = rows.iter().map(|r| (r.samples as f64, r.seconds.total)).collect();
+    let e = (pts.len() >= 2).then(|| scaling_exponent(&pts)).filter(|e| e.is_finite());
+    (rows, e)
 }
 
 /// Times the window scan and one 21-model F(v, a) training on a 20 s rig record (medians of 5).
@@ -515,7 +556,7 @@ pub fn time_quarter_car(resources: &Path, seconds: f64) -> Result<QuarterCarTimi
 
 /// Training times against N (10 k … 200 k, or … 1 M without `quick`) and the quarter car with
 /// the damper in `resources`.
-pub fn run(quick: bool, resources: &Path) -> BenchOutcome {
+pub fn run(quick: bool, with_loop: bool, resources: &Path) -> BenchOutcome {
     let sizes: Vec<usize> = if quick {
         vec![10_000, 20_000, 50_000, 100_000, 200_000]
     } else {
@@ -532,6 +573,11 @@ pub fn run(quick: bool, resources: &Path) -> BenchOutcome {
     }
     let at50 = training.iter().find(|r| r.n == 50_000);
     let qc = time_quarter_car(resources, if quick { 5.0 } else { 20.0 });
+    let loops = match (with_loop, quick) {
+        (false, _) => (Vec::new(), None),
+        (true, true) => loop_scaling(&[10_000, 20_000, 40_000]),
+        (true, false) => loop_scaling(&[10_000, 20_000, 50_000, 100_000, 200_000, 500_000]),
+    };
     BenchOutcome {
         training_seconds_50k: at50.map_or(f64::NAN, |r| r.seconds),
         training_min_seconds_50k: at50.map_or(f64::NAN, |r| r.min_seconds),
@@ -548,6 +594,8 @@ pub fn run(quick: bool, resources: &Path) -> BenchOutcome {
         },
         quarter_car_error: qc.as_ref().err().map(|e| e.to_string()),
         quarter_car: qc.ok(),
+        loop_scaling: loops.0,
+        loop_exponent: loops.1,
     }
 }
 

@@ -364,6 +364,10 @@ pub struct BenchArgs {
     /// quick run (fewer sizes)
     #[arg(long)]
     pub quick: bool,
+    /// also time the whole identification loop against the record's length (10 k … 40 k
+    /// samples with --quick, 10 k … 500 k without: minutes)
+    #[arg(long = "loop")]
+    pub with_loop: bool,
     /// folder with the damper (damper.json) for the quarter-car timing
     #[arg(long, default_value = "resources")]
     pub resources: PathBuf,
@@ -520,7 +524,7 @@ pub fn run_loop(a: LoopArgs) -> Result<()> {
 /// `loli bench`
 pub fn bench(a: BenchArgs) -> Result<()> {
     println!("LOLIMOT, 2 inputs, 21 local models (threads: {})", rayon::current_num_threads());
-    let o = bench::run(a.quick, &a.resources);
+    let o = bench::run(a.quick, a.with_loop, &a.resources);
     for r in &o.training {
         println!(
             "  N = {:>8}: median {:.4} s, min {:.4} s of {}  ({:.2} µs per sample)",
@@ -538,6 +542,16 @@ pub fn bench(a: BenchArgs) -> Result<()> {
             q.local_models, q.internal_steps_per_second, q.newton_mean, q.newton_max
         ),
         (None, e) => println!("quarter car: {}", e.as_deref().unwrap_or("not timed")),
+    }
+    for r in &o.loop_scaling {
+        let s = &r.seconds;
+        println!(
+            "identification loop, {:>7} samples: {:.1} s (ranking {:.1}, acceptance {:.1}, final stage {:.1}), {} effects, {} final local models, test NRMSE {:.4}",
+            r.samples, s.total, s.ranking, s.acceptance, s.final_stage, r.effects, r.final_models, r.nrmse_test
+        );
+    }
+    if let Some(e) = o.loop_exponent {
+        println!("  loop time ∝ N^{e:.2} (least squares over the sizes)");
     }
     for c in &o.certify {
         println!("well-posedness proof, {:>6} models: {:.4} s, {} boxes, certified bound {:.4}", c.models, c.seconds, c.boxes, c.bound);
