@@ -153,6 +153,41 @@ def main():
     tmp = out / ".report.md.tmp"
     tmp.write_text(text)
     tmp.replace(out / "report.md")
+    check_readme(out, tr, lr, lm)
+
+
+def key_figures(tr, lr, lm):
+    """The README's key figures, as this run gives them (rounded as the README writes them)."""
+    rows = []
+    if tr:
+        rows.append(("F(v, a), 21 local models, validation NRMSE (rig)", f"{tr['nrmse_validation']:.3f}"))
+    for name, j in [("semi-active rig record", lr), ("measured MR record", lm)]:
+        if j:
+            rows.append((f"loop on the {name}: final test NRMSE", f"{j['final']['nrmse_test']:.4f}"))
+            rows.append((f"loop on the {name}: final local models", str(j["final_stage"]["models"])))
+    return rows
+
+
+def check_readme(out, tr, lr, lm):
+    """The key-figure table of README.md against this run: said, never silently stale. The
+    table is written to out/key_figures.md; the README's block between the markers must match."""
+    rows = key_figures(tr, lr, lm)
+    table = "\n".join(["| figure | value |", "|---|---|"] + [f"| {k} | {v} |" for k, v in rows])
+    (out / "key_figures.md").write_text(table + "\n")
+    readme = Path(__file__).resolve().parents[1] / "README.md"
+    text = readme.read_text() if readme.exists() else ""
+    a, b = "<!-- key-figures -->", "<!-- /key-figures -->"
+    if a not in text or b not in text:
+        print("README key figures: no block to check")
+        return
+    block = text.split(a, 1)[1].split(b, 1)[0]
+    stale = [f"{k}: README {cell}, this run {v}" for k, v in rows
+             for cell in [next((ln.split("|")[2].strip() for ln in block.splitlines() if ln.startswith(f"| {k} |")), "missing")]
+             if cell != v]
+    if stale:
+        print("README key figures differ from this run (out/key_figures.md has the table):\n  " + "\n  ".join(stale))
+    else:
+        print(f"README key figures: all {len(rows)} match this run")
 
 
 if __name__ == "__main__":
