@@ -81,6 +81,22 @@ def test_a_huge_communication_step_is_discarded_within_the_work_budget(fmus):
     assert abs(out["values"]["z1"]) < 0.02 and out["values"]["z1"] != 0.0, out
 
 
+@pytest.mark.parametrize("hz", [2.0, 5.0, 11.0])
+def test_the_loosest_declared_tolerances_still_control_the_adaptive_integrator(fmus, hz):
+    """With atol = 1e300 the adaptive path ran away (max|z1| = 1.2e32 m) with every status OK.
+    The declared ranges now end at rtol = 0.1 and atol = 1e-3, where the error control still
+    controls: the response at those limits stays the response (within a factor of two of a
+    tight run's), at fine and coarse communication steps."""
+    ref = simulate_fmu(fmus["quarter_car"], start_values={"road_frequency": hz}, stop_time=3.0, output_interval=1e-3,
+                       output=["z1", "z2"])
+    for step in [1e-3, 0.05]:
+        loose = simulate_fmu(fmus["quarter_car"], start_values={"road_frequency": hz, "rtol": 0.1, "atol": 1e-3},
+                             stop_time=3.0, output_interval=step, output=["z1", "z2"])
+        for name in ["z1", "z2"]:
+            peak, got = np.abs(ref[name]).max(), np.abs(loose[name]).max()
+            assert np.all(np.isfinite(loose[name])) and 0.5 * peak <= got <= 2.0 * peak, (hz, step, name, got, peak)
+
+
 def test_a_fixed_step_beyond_the_stability_limit_is_refused_with_the_limit(fmus):
     out = scenario(fmus["quarter_car"], {"ints": {"integrator": 1}, "reals": {"internal_step": 0.05}, "steps": [0.05] * 5})
     assert "exception" in out and "stability limit" in out["log"], out
