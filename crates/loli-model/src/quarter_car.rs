@@ -42,6 +42,8 @@ pub enum QcError {
     BudgetSpent { t: f64, h: f64, reached: f64, budget: u64 },
     #[error("the adaptive step fell to {step:e} s at t = {t} s without meeting the tolerance")]
     StepTooSmall { t: f64, step: f64 },
+    #[error("the integration ran away in the doStep from t = {t} s: the stored energy reached {stored:.3e} J, beyond twice the {bound:.3e} J that the road work and the damper allow (tighten rtol or atol)")]
+    Diverged { t: f64, stored: f64, bound: f64 },
     #[error("internal_step = {h} s is beyond the fixed RK4 stability limit {limit:.4e} s of the linearized quarter car (damper slopes ∂F/∂v = {c:.1} N·s/m, ∂F/∂a = {md:.2} kg); use a step below the limit or integrator = 0 (adaptive)")]
     Unstable { h: f64, limit: f64, c: f64, md: f64 },
 }
@@ -871,6 +873,7 @@ impl QuarterCar {
         // 1.7e9 s) t itself resolves only 2.4e-7 s, and an end test relative to |t| would
         // swallow every step.
         let (t0, t_end) = (self.state.t, self.state.t + h);
+        let energy0 = self.energy_snapshot();
         let mut done = 0.0;
         let mut stages = 0u64;
         let mut step = if self.state.h_next > 0.0 { self.state.h_next } else { self.p.internal_step };
@@ -908,6 +911,25 @@ impl QuarterCar {
         }
         self.state.h_next = step;
         self.state.t = t_end;
+        self.check_energy(t0, energy0)
+    }
+
+    /// Stored energy, road work, damper energy and length: what the adaptive path's guard compares.
+    fn energy_snapshot(&self) -> [f64; 4] {
+        let y = &self.state.y;
+        [self.stored_energy(), y[WROAD], y[EDAMP], y[Z2] - y[Z1]]
+    }
+
+    /// The adaptive path's physical guard (the fixed path has its stability limit): over a step
+    /// W = ΔE_stored + ΔE_d − F_d,0·Δl, so the stored energy grows by at most |ΔW| + |ΔE_d| +
+    /// |F_d,0·Δl|. Beyond twice that, the integration runs away (error control gave out), and no
+    /// physics does; an accurate run stays below it by construction, a loose one (rtol 0.1) too.
+    fn check_energy(&self, t0: f64, e0: [f64; 4]) -> Result<(), QcError> {
+        let e1 = self.energy_snapshot();
+        let bound = e0[0] + (e1[1] - e0[1]).abs() + (e1[2] - e0[2]).abs() + (self.f_d0 * (e1[3] - e0[3])).abs();
+        if e1[0] > 2.0 * bound + 1e-9 {
+            return Err(QcError::Diverged { t: t0, stored: e1[0], bound });
+        }
         Ok(())
     }
 
@@ -1045,6 +1067,22 @@ mod tests {
         .unwrap();
         let f = ParamsFile::from_model(&[Feature::raw(Base::V), Feature::raw(Base::A)], &model, 0.33, Provenance::default());
         f.to_damper(std::path::Path::new("linear")).unwrap()
+    }
+
+    #[test]
+    fn a_run_away_adaptive_integration_is_refused_by_the_energy_guard() {
+        // error control switched off beyond the declared range (atol = 1e300 ran to |z1| = 1e32 m)
+        let mut qc = QuarterCar::new(QcParams { road_frequency: 5.0, ..Default::default() }, linear_damper(1500.0, 0.0)).unwrap();
+        qc.p.atol = 1e300;
+        qc.p.internal_step = 0.05;
+        let r = (0..200).try_for_each(|_| qc.advance(0.05));
+        assert!(matches!(r, Err(QcError::Diverged { .. })), "{r:?} z1 = {}", qc.state.y[Z1]);
+        // the same run within the declared range passes the guard, with the energy balance closed
+        let mut ok =
+            QuarterCar::new(QcParams { road_frequency: 5.0, rtol: 0.1, atol: 1e-3, ..Default::default() }, linear_damper(1500.0, 0.0))
+                .unwrap();
+        (0..200).try_for_each(|_| ok.advance(0.05)).unwrap();
+        assert!(ok.state.y[Z1].abs() < 0.05, "{}", ok.state.y[Z1]);
     }
 
     #[test]
