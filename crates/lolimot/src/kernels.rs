@@ -70,7 +70,22 @@ impl<S: Simd, const P: usize> LaneSums<S, P> {
 /// Regressors [1, z] of point `i`.
 #[inline(always)]
 fn regressors<S: Simd, const D: usize, const P: usize>(one: S::f64s, z: &[&[S::f64s]; D], i: usize) -> [S::f64s; P] {
-    std::array::from_fn(|k| if k == 0 { one } else { z[k - 1][i] })
+    let mut x = [one; P];
+    for k in 1..P {
+        x[k] = z[k - 1][i];
+    }
+    x
+}
+
+/// Point `i` of every input. A loop, not `std::array::from_fn`: a closure handed to a generic
+/// function is compiled without the SIMD target features, so its intrinsics become calls.
+#[inline(always)]
+fn row<S: Simd, const D: usize>(z: &[&[S::f64s]; D], i: usize) -> [S::f64s; D] {
+    let mut r = [bytemuck::Zeroable::zeroed(); D];
+    for j in 0..D {
+        r[j] = z[j][i];
+    }
+    r
 }
 
 /// A Gaussian as centre and 1/(2σ²) per input.
@@ -84,16 +99,15 @@ pub(super) struct Gauss<const D: usize> {
 /// < 2e-16 on |r| ≤ ln2/2), branch-free; clamped at −700 (e^−700 ≈ 1e−304, still normal).
 #[inline(always)]
 fn exp_neg_v<S: Simd>(sd: S, x: S::f64s) -> S::f64s {
-    let c = |v: f64| sd.splat_f64s(v);
-    let x = sd.max_f64s(x, c(-700.0));
+    let x = sd.max_f64s(x, sd.splat_f64s(-700.0));
     // Round to nearest by the 1.5·2^52 trick: an add and a subtract, no libm call.
     const MAGIC: f64 = 6_755_399_441_055_744.0;
-    let shifted = sd.mul_add_e_f64s(x, c(std::f64::consts::LOG2_E), c(MAGIC));
-    let k = sd.sub_f64s(shifted, c(MAGIC));
+    let shifted = sd.mul_add_e_f64s(x, sd.splat_f64s(std::f64::consts::LOG2_E), sd.splat_f64s(MAGIC));
+    let k = sd.sub_f64s(shifted, sd.splat_f64s(MAGIC));
     // Cody–Waite: ln 2 in two parts keeps r exact to the last bit for |k| up to ~1000.
-    let r = sd.mul_add_e_f64s(k, c(-6.931_471_803_691_238e-1), x);
-    let r = sd.mul_add_e_f64s(k, c(-1.908_214_929_270_587_7e-10), r);
-    let mut p = c(1.0 / 6_227_020_800.0);
+    let r = sd.mul_add_e_f64s(k, sd.splat_f64s(-6.931_471_803_691_238e-1), x);
+    let r = sd.mul_add_e_f64s(k, sd.splat_f64s(-1.908_214_929_270_587_7e-10), r);
+    let mut p = sd.splat_f64s(1.0 / 6_227_020_800.0);
     for q in [
         1.0 / 479_001_600.0,
         1.0 / 39_916_800.0,
@@ -109,7 +123,7 @@ fn exp_neg_v<S: Simd>(sd: S, x: S::f64s) -> S::f64s {
         1.0,
         1.0,
     ] {
-        p = sd.mul_add_e_f64s(p, r, c(q));
+        p = sd.mul_add_e_f64s(p, r, sd.splat_f64s(q));
     }
     // 2^k from the exponent bits: k sits in the low mantissa bits of k + MAGIC (k ≥ −1010).
     let mut bits = sd.transmute_u64s_f64s(shifted);
@@ -203,7 +217,7 @@ fn children_body<S: Simd, const D: usize, const P: usize>(
 ) -> [Sums<P>; 2] {
     let zero = sd.splat_f64s(0.0);
     let one = sd.splat_f64s(1.0);
-    let mut acc: [LaneSums<S, P>; 2] = std::array::from_fn(|_| LaneSums::new(sd));
+    let mut acc: [LaneSums<S, P>; 2] = [LaneSums::new(sd), LaneSums::new(sd)];
     // Two loops per block of SUB vectors, each light enough to keep its constants and
     // accumulators in registers: the Gaussians and weights, then the normal equations.
     const SUB: usize = 32;
@@ -213,7 +227,7 @@ fn children_body<S: Simd, const D: usize, const P: usize>(
     while start < n {
         let end = (start + SUB).min(n);
         for i in start..end {
-            let zi: [S::f64s; D] = std::array::from_fn(|j| z[j][i]);
+            let zi = row::<S, D>(&z, i);
             let (ma, mb) = (gauss_v(sd, &g[0], &zi), gauss_v(sd, &g[1], &zi));
             mu_a[i] = ma;
             mu_b[i] = mb;
@@ -264,7 +278,7 @@ fn loss_body<S: Simd, const D: usize, const P: usize>(
 ) -> f64 {
     let mut acc = sd.splat_f64s(0.0);
     for i in 0..y.len() {
-        let zi: [S::f64s; D] = std::array::from_fn(|j| z[j][i]);
+        let zi = row::<S, D>(&z, i);
         let (ya, yb, yp) = (affine_v::<S, D, P>(sd, &v[0], &zi), affine_v::<S, D, P>(sd, &v[1], &zi), affine_v::<S, D, P>(sd, &v[2], &zi));
         let top = sd.mul_add_e_f64s(mb[i], yb, sd.mul_add_e_f64s(ma[i], ya, sd.negate_mul_add_e_f64s(mp[i], yp, num[i])));
         let den = sd.add_f64s(sd.sub_f64s(s[i], mp[i]), sd.add_f64s(ma[i], mb[i]));
@@ -323,8 +337,8 @@ fn update_body<S: Simd, const D: usize, const P: usize>(
 ) -> f64 {
     let mut acc = sd.splat_f64s(0.0);
     for i in 0..y.len() {
-        let zi: [S::f64s; D] = std::array::from_fn(|j| z[j][i]);
-        let yv: [S::f64s; 3] = std::array::from_fn(|m| affine_v::<S, D, P>(sd, &v[m], &zi));
+        let zi = row::<S, D>(&z, i);
+        let yv = [affine_v::<S, D, P>(sd, &v[0], &zi), affine_v::<S, D, P>(sd, &v[1], &zi), affine_v::<S, D, P>(sd, &v[2], &zi)];
         let si = sd.sub_f64s(sd.add_f64s(s[i], sd.add_f64s(ma[i], mb[i])), mp[i]);
         let ni = sd.negate_mul_add_e_f64s(mp[i], yv[2], sd.mul_add_e_f64s(mb[i], yv[1], sd.mul_add_e_f64s(ma[i], yv[0], num[i])));
         let inv = sd.div_f64s(sd.splat_f64s(1.0), si);
@@ -417,10 +431,10 @@ impl<const D: usize> WithSimd for GaussOp<'_, D> {
         let (zv, zt) = split::<S, D>(self.z, head);
         let (ov, ot) = split_mut::<S>(self.out, head);
         for (i, o) in ov.iter_mut().enumerate() {
-            *o = gauss_v(sd, self.g, &std::array::from_fn(|j| zv[j][i]));
+            *o = gauss_v(sd, self.g, &row::<S, D>(&zv, i));
         }
         for (i, o) in ot.iter_mut().enumerate() {
-            *o = gauss_v(Scalar::new(), self.g, &std::array::from_fn(|j| zt[j][i]));
+            *o = gauss_v(Scalar::new(), self.g, &row::<Scalar, D>(&zt, i));
         }
     }
 }
