@@ -290,6 +290,20 @@ pub struct TrainArgs {
     /// summary JSON: inputs, models, nrmse_train, nrmse_validation, seconds
     #[arg(long)]
     pub json: Option<PathBuf>,
+    #[command(flatten)]
+    pub car: CarSafeArgs,
+}
+
+#[derive(Args, Clone, Copy, Debug)]
+pub struct CarSafeArgs {
+    /// make the damper well-posed in the quarter car by construction for every wheel of at
+    /// least this mass [kg]: of the trees the growth passed, the largest whose whole training
+    /// box is proven is kept, and its cost in NRMSE is printed
+    #[arg(long, value_name = "M1_KG")]
+    pub car_safe: Option<f64>,
+    /// the lightest body `--car-safe` covers [kg]
+    #[arg(long, value_name = "M2_KG", default_value_t = 300.0)]
+    pub car_safe_body: f64,
 }
 
 #[derive(Args)]
@@ -679,6 +693,9 @@ pub struct TrainSummary<'a> {
     pub window_scan: Option<&'a [window::ScanPoint]>,
     /// how the damper couples into the quarter car
     pub coupling: crate::coupling::Coupling,
+    /// what `--car-safe` did: the guarantee's masses and its cost
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub car_safe: Option<crate::coupling::CarSafe>,
 }
 
 /// `loli train`
@@ -710,9 +727,18 @@ pub fn train(a: TrainArgs) -> Result<()> {
     let seconds = start.elapsed().as_secs_f64();
     let mut prov = provenance(&a.data, "");
     prov.window_ms = Some(window_ms);
-    let file = trained.params_file(prov);
+    let mut file = trained.params_file(prov);
     // Write only what the FMUs will load.
-    let damper = file.to_damper(&a.out)?;
+    let mut damper = file.to_damper(&a.out)?;
+    let mut car_safe = None;
+    if let Some(m1) = a.car.car_safe {
+        let test = split.has_validation().then_some((split.val_x.as_slice(), split.val_y.as_slice()));
+        let (safe, r) =
+            crate::coupling::make_safe(&damper, &trained.fitted, (&split.train_x, &split.train_y), test, m1, a.car.car_safe_body)
+                .map_err(|e| anyhow::anyhow!("{}: {e}", a.out.display()))?;
+        (damper, file) = (safe.clone(), safe.file);
+        car_safe = Some(r);
+    }
     report::write_atomic(&a.out, file.to_json().as_bytes())?;
     let names: Vec<String> = features.iter().map(|f| f.to_string()).collect();
     println!(
@@ -724,14 +750,17 @@ pub fn train(a: TrainArgs) -> Result<()> {
         seconds,
         a.out.display()
     );
+    if let Some(r) = &car_safe {
+        println!("{r}");
+    }
     let coupling = crate::coupling::check(&damper, Some(&split.train_x));
     println!("{coupling}");
     if let Some(j) = a.json {
         let summary = TrainSummary {
             inputs: names,
-            models: trained.fitted.model().n_models(),
-            nrmse_train: trained.nrmse_train,
-            nrmse_validation: trained.nrmse_validation,
+            models: damper.model.n_models(),
+            nrmse_train: car_safe.as_ref().map_or(trained.nrmse_train, |r| r.nrmse_train_after),
+            nrmse_validation: car_safe.as_ref().map_or(trained.nrmse_validation, |r| r.nrmse_test_after),
             seconds,
             params: a.out.clone(),
             data_quality: &data.quality.flags,
@@ -739,6 +768,7 @@ pub fn train(a: TrainArgs) -> Result<()> {
             window_ms,
             window_scan: scan.as_ref().map(|s| s.scan.as_slice()),
             coupling,
+            car_safe,
         };
         write_json(&j, &summary)?;
         if let Some(s) = &scan {

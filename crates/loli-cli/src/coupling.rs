@@ -5,9 +5,9 @@
 //! ∂F/∂a, over the model's training box (certified) and over the data it was trained on.
 
 use loli_model::features::{Base, Transform};
-use loli_model::params::Damper;
+use loli_model::params::{Damper, ParamsFile};
 use loli_model::quarter_car::{box_budget, Guarantee, QcParams, QuarterCar, MIN_MARGIN};
-use loli_model::wellposed;
+use loli_model::wellposed::{self, Budget};
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
@@ -143,6 +143,150 @@ impl fmt::Display for Coupling {
     }
 }
 
+/// What `--car-safe` did to a damper (see [`make_safe`]).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct CarSafe {
+    /// the lightest wheel and body the damper is made safe for [kg]
+    pub m1: f64,
+    pub m2: f64,
+    pub models_before: usize,
+    pub models_after: usize,
+    /// box certificates run
+    pub proofs: usize,
+    /// the certified lower bound of 1 + μ·∂F/∂a over the whole training box afterwards (None:
+    /// F does not depend on a)
+    pub margin_bound: Option<f64>,
+    /// the force NRMSE on the training data, and on the test (validation) record where one was
+    /// given, before and after: the cost of the guarantee
+    pub nrmse_train_before: f64,
+    pub nrmse_train_after: f64,
+    pub nrmse_test_before: Option<f64>,
+    pub nrmse_test_after: Option<f64>,
+    pub seconds: f64,
+}
+
+impl fmt::Display for CarSafe {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "car-safe for m1 ≥ {} kg, m2 ≥ {} kg: {} → {} local models ({} proofs), 1 + μ·∂F/∂a ≥ {} proven over the whole training box; NRMSE train {:.4} → {:.4}{} ({:.2} s)",
+            self.m1,
+            self.m2,
+            self.models_before,
+            self.models_after,
+            self.proofs,
+            self.margin_bound.map_or("1 (F does not depend on a)".into(), |b| format!("{b:.4}")),
+            self.nrmse_train_before,
+            self.nrmse_train_after,
+            match (self.nrmse_test_before, self.nrmse_test_after) {
+                (Some(b), Some(a)) => format!(", test {b:.4} → {a:.4}"),
+                _ => String::new(),
+            },
+            self.seconds
+        )
+    }
+}
+
+/// Makes `damper` well-posed in the quarter car for every wheel of at least `m1` and body of at
+/// least `m2` by construction: of the trees its growth `fitted` passed through (the tree at m
+/// local models is the one a fit to m returns), the largest is kept whose box certificate (the
+/// car's own, at the largest μ) proves 1 + μ·∂F/∂a > MIN_MARGIN over the whole training box.
+/// The counts are scanned down from the damper's in steps of a sixteenth, then up one by one
+/// from the first proven count to the last before a refusal. Undoing the last splits, not
+/// refitting, because the ill-posed corners are those of small local models with little data
+/// (merging such a model into its neighbours and refitting was tried: the blend of a wide and
+/// a narrow Gaussian next to each other is what bends ∂F/∂a, and it took the default family's
+/// tree to one model). `(x, y)`: the training data (columns in the damper's input order),
+/// and `test` a test record, for the cost. Fails only where even one local model is not well-posed, with the figures.
+pub fn make_safe(
+    damper: &Damper,
+    fitted: &lolimot::Fitted,
+    (x, y): (&[Vec<f64>], &[f64]),
+    test: Option<(&[Vec<f64>], &[f64])>,
+    m1: f64,
+    m2: f64,
+) -> Result<(Damper, CarSafe), String> {
+    if !(m1 > 0.0 && m2 > 0.0 && m1.is_finite() && m2.is_finite()) {
+        return Err(format!("--car-safe needs positive, finite masses, got m1 = {m1} kg, m2 = {m2} kg"));
+    }
+    let start = std::time::Instant::now();
+    let on = |m: &loli_model::model::LoliModel, (x, y): (&[Vec<f64>], &[f64])| {
+        lolimot::nrmse(y, &lolimot::predict(m, &x.iter().map(|c| c.as_slice()).collect::<Vec<_>>()))
+    };
+    let fit_nrmse = |m: &loli_model::model::LoliModel| on(m, (x, y));
+    let before = fit_nrmse(&damper.model);
+    let ia = damper.features.iter().position(|f| f.base == Base::A && f.transform == Transform::Raw);
+    let mu = 1.0 / m1 + 1.0 / m2;
+    let n0 = damper.model.n_models();
+    let (mut model, mut bound, mut proofs) = (damper.model.clone(), None, 0);
+    if let Some(ia) = ia {
+        let mut prove = |m: usize| {
+            proofs += 1;
+            let model = fitted.model_at(m).unwrap_or_else(|| damper.model.clone());
+            // a tenth of the car's box budget: a count this short proof does not settle counts
+            // as refused, which makes the choice more cautious, never unsound
+            let full = box_budget(&damper.features);
+            let c = wellposed::prove_within(&model, ia, mu, MIN_MARGIN, Budget { boxes: full.boxes / 10, work: full.work / 10.0 });
+            (c, model)
+        };
+        let step = (n0 / 16).max(1);
+        let (mut m, mut refused) = (n0, None);
+        let proven = loop {
+            let (c, mm) = prove(m);
+            if c.proven {
+                break (c, mm);
+            }
+            if m == 1 {
+                let at = names_at(damper, &c.worst_point);
+                return Err(format!(
+                    "the damper cannot be made well-posed for m1 = {m1} kg, m2 = {m2} kg: even its first local model gives 1 + μ·∂F/∂a = {:.4} at [{}] (it must exceed {MIN_MARGIN}): its ∂F/∂a = {:.4e} N·s²/m, these masses need more than {:.4e}",
+                    c.worst,
+                    at.join(", "),
+                    (c.worst - 1.0) / mu,
+                    -(1.0 - MIN_MARGIN) / mu
+                ));
+            }
+            refused = Some(m);
+            m = m.saturating_sub(step).max(1);
+        };
+        let (mut c, mut mm) = proven;
+        for up in m + 1..refused.unwrap_or(m + 1) {
+            let (c2, m2) = prove(up);
+            if !c2.proven {
+                break;
+            }
+            (c, mm) = (c2, m2);
+        }
+        // the bound to report, refined once
+        bound = Some(wellposed::certify_within(&mm, ia, mu, MIN_MARGIN, box_budget(&damper.features)).bound.max(c.bound));
+        model = mm;
+    }
+    let mut file = ParamsFile::from_model(&damper.features, &model, damper.file.k_sigma, damper.file.provenance.clone());
+    file.provenance.nrmse_train = Some(fit_nrmse(&model));
+    if let Some(t) = test {
+        file.provenance.nrmse_validation = Some(on(&model, t));
+    }
+    let out = file.to_damper(std::path::Path::new("(car-safe model)")).map_err(|e| e.to_string())?;
+    let safe = CarSafe {
+        m1,
+        m2,
+        models_before: n0,
+        models_after: model.n_models(),
+        proofs,
+        margin_bound: bound,
+        nrmse_train_before: before,
+        nrmse_train_after: fit_nrmse(&model),
+        nrmse_test_before: test.map(|t| on(&damper.model, t)),
+        nrmse_test_after: test.map(|t| on(&model, t)),
+        seconds: start.elapsed().as_secs_f64(),
+    };
+    Ok((out, safe))
+}
+
+fn names_at(damper: &Damper, x: &[f64]) -> Vec<String> {
+    damper.features.iter().zip(x).map(|(f, v)| format!("{f} = {v:.4e}")).collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -185,5 +329,78 @@ mod on_files {
             other => panic!("expected a refusal at m1 = {}: {other:?}", 0.9 * breaking),
         }
         assert!(c.to_string().contains(&format!("m1 ≥ {m1:.1} kg proven")), "{c}");
+    }
+}
+
+#[cfg(test)]
+mod car_safe {
+    use super::*;
+    use crate::pipeline::{train, Prepared, Split};
+    use crate::record::Differentiator;
+    use crate::record::Record;
+    use crate::rig::{self, Excitation, GasSpring, RigConfig, Valve};
+    use loli_model::features::Feature;
+    use loli_model::quarter_car::QcParams;
+    use lolimot::LolimotParams;
+
+    fn prepared(cfg: &RigConfig, ex: Excitation, seed: u64) -> Prepared {
+        let out = rig::simulate(&RigConfig { seed, ..cfg.clone() }, ex);
+        let r = Record::uniform("rig", out.t, out.l, out.f, cfg.fs, vec![], vec![]);
+        Prepared::new(&r, &Differentiator::default()).unwrap()
+    }
+
+    /// On rig families with other valves, compliances and noise, with and without a gas
+    /// spring: a large tree is refused at a wheel lighter than its proven one; made car-safe
+    /// there, it initializes with the box proven, at a stated cost on an unseen record.
+    #[test]
+    fn a_damper_made_car_safe_initializes_at_the_stated_wheel_and_costs_little_on_unseen_data() {
+        let soft =
+            RigConfig { k_series: 0.3e6, valve: Valve::linear(3000.0), noise_length: 20e-6, noise_force: 10.0, ..Default::default() };
+        let mut gas = RigConfig::default();
+        gas.effects.gas = Some(GasSpring::default());
+        let families = [("default", RigConfig::default(), "v,a"), ("soft mount, linear valve", soft, "v,a"), ("gas spring", gas, "v,a,l")];
+        for (name, cfg, inputs) in families {
+            let features: Vec<Feature> = crate::pipeline::parse_inputs(inputs).unwrap();
+            let tr = prepared(&cfg, Excitation::Training, 1);
+            let te = prepared(&cfg, Excitation::Random { duration: 20.0, v_rms: 0.15 }, 2);
+            let split = Split::two(&tr, &te, &features);
+            let params = LolimotParams::new().max_models(80).check().unwrap();
+            let trained = train(&split, &features, &params, |_| {}).unwrap();
+            let damper = trained.params_file(Default::default()).to_damper(std::path::Path::new("t")).unwrap();
+            let c = check(&damper, Some(&split.train_x));
+            // half the lightest proven wheel, at most the default wheel
+            let m1 = c.min_wheel_mass_box.map_or(QcParams::default().m1, |m| (0.5 * m).min(QcParams::default().m1));
+            let m2 = QcParams::default().m2;
+            let car = |d: &Damper| QuarterCar::new(QcParams { m1, ..Default::default() }, d.clone());
+            let ia = features.iter().position(|f| f.base == Base::A).unwrap();
+            let mu = 1.0 / m1 + 1.0 / m2;
+            assert!(!wellposed::certify_within(&damper.model, ia, mu, MIN_MARGIN, box_budget(&features)).proven, "{name}: {c}");
+            let (safe, report) =
+                make_safe(&damper, &trained.fitted, (&split.train_x, &split.train_y), Some((&split.val_x, &split.val_y)), m1, m2).unwrap();
+            // proven by the certificate itself, not by the report's word, and the car agrees
+            let proof = wellposed::certify_within(&safe.model, ia, mu, MIN_MARGIN, box_budget(&features));
+            assert!(proof.proven && proof.bound > MIN_MARGIN, "{name}: {proof:?}");
+            assert!(matches!(car(&safe).map(|q| q.guarantee()), Ok(Guarantee::Box)), "{name}: {report}");
+            assert_eq!(report.models_after, safe.model.n_models());
+            assert!(report.proofs >= 2 && report.models_after < report.models_before, "{name}: {report}");
+            // the cost on the unseen record, computed here, not taken from the report
+            let vx: Vec<&[f64]> = split.val_x.iter().map(|c| c.as_slice()).collect();
+            let (before, after) = (
+                lolimot::nrmse(&split.val_y, &lolimot::predict(&damper.model, &vx)),
+                lolimot::nrmse(&split.val_y, &lolimot::predict(&safe.model, &vx)),
+            );
+            println!("{name}: m1 = {m1:.1} kg: {report}");
+            assert!((report.nrmse_test_after.unwrap() - after).abs() < 1e-12 && (report.nrmse_test_before.unwrap() - before).abs() < 1e-12);
+            assert!(after <= 1.5 * before + 0.005, "{name}: test NRMSE {before} → {after}");
+            // a wheel so light that no affine damper the data allow is well-posed is refused,
+            // with the figures
+            match make_safe(&damper, &trained.fitted, (&split.train_x, &split.train_y), None, 1e-3, m2) {
+                Err(e) => assert!(e.contains("cannot be made well-posed for m1 = 0.001 kg"), "{e}"),
+                Ok((d, r)) => {
+                    // possible only if ∂F/∂a ≥ 0 everywhere after the merges: then the car agrees
+                    assert!(QuarterCar::new(QcParams { m1: 1e-3, ..Default::default() }, d).is_ok(), "{r}")
+                }
+            }
+        }
     }
 }

@@ -352,9 +352,19 @@ pub struct Budget {
 
 /// [`certify`] with a budget of boxes and work.
 pub fn certify_within(m: &LoliModel, a: usize, mu: f64, threshold: f64, budget: Budget) -> Certificate {
+    whole_box(m, a, mu, threshold, budget, true)
+}
+
+/// [`certify_within`] that stops as soon as the bound clears the threshold (or a point breaks
+/// it): the same yes or no, without refining the bound to report it.
+pub fn prove_within(m: &LoliModel, a: usize, mu: f64, threshold: f64, budget: Budget) -> Certificate {
+    whole_box(m, a, mu, threshold, budget, false)
+}
+
+fn whole_box(m: &LoliModel, a: usize, mu: f64, threshold: f64, budget: Budget, tight: bool) -> Certificate {
     let p = Problem::new(m, a, mu);
     let d = m.n_inputs();
-    let mut c = p.branch_and_bound(vec![0.0; d], vec![1.0; d], &vec![0.0; d], Aim { threshold, budget, corners: true, tight: true });
+    let mut c = p.branch_and_bound(vec![0.0; d], vec![1.0; d], &vec![0.0; d], Aim { threshold, budget, corners: true, tight });
     c.worst_point = p.to_phys(&c.worst_point);
     c
 }
