@@ -1,0 +1,53 @@
+"""`loli train --car-safe`: a damper that the quarter car refuses is made well-posed by
+construction for the stated wheel, and the chain rig record → train → pack → quarter car runs."""
+import json
+import subprocess
+
+import numpy as np
+import pytest
+from conftest import LogCapture, initialized, pack, simulate_logged
+
+
+def run(*args):
+    return subprocess.run([str(a) for a in args], check=True, capture_output=True, text=True)
+
+
+def test_a_gas_spring_damper_the_car_refuses_is_made_car_safe_and_runs(loli, tmp_path):
+    from fmpy.fmi1 import FMICallException
+
+    tr, te = tmp_path / "tr.csv", tmp_path / "te.csv"
+    run(loli, "rig", "--effects", "gas", "-o", tr)
+    run(loli, "rig", "--effects", "gas", "--excitation", "random", "--seed", "2", "-o", te)
+    common = ["train", "--data", tr, "--validate", te, "--inputs", "v,a,l", "--models", "80"]
+    run(loli, *common, "-o", tmp_path / "plain.json")
+    # as grown, the quarter car at its default masses (m1 = 40 kg) refuses the damper
+    plain = pack(tmp_path / "plain.json", tmp_path / "plain")
+    log = LogCapture()
+    with pytest.raises(FMICallException):
+        initialized(plain["quarter_car"], log)
+    assert "ill-posed" in log.text() or "cannot be proven" in log.text(), log.text()
+
+    out = run(loli, *common, "-o", tmp_path / "safe.json", "--car-safe", "40", "--json", tmp_path / "safe_summary.json").stdout
+    s = json.loads((tmp_path / "safe_summary.json").read_text())
+    cs = s["car_safe"]
+    assert cs["m1"] == 40 and cs["m2"] == 300, cs
+    assert cs["models_after"] < cs["models_before"] == 80 and s["models"] == cs["models_after"], cs
+    assert cs["margin_bound"] > 0.02, cs
+    assert len(json.loads((tmp_path / "safe.json").read_text())["local_models"]) == cs["models_after"]
+    # the cost is printed and bounded on the unseen record
+    assert "car-safe for m1 ≥ 40 kg" in out and "test" in out, out
+    assert cs["nrmse_test_after"] <= 1.5 * cs["nrmse_test_before"] + 0.005, cs
+    assert s["coupling"]["guarantee"] == "box", s["coupling"]
+
+    safe = pack(tmp_path / "safe.json", tmp_path / "safe")
+    log = LogCapture()
+    r = simulate_logged(safe["quarter_car"], log, stop_time=2.0, output_interval=1e-3,
+                        output=["z2", "l", "F_d", "W_road", "E_stored", "E_damper"])
+    # the car's own proof at initialization, with the bound the trainer reported
+    assert "well-posedness proven over the model's box" in log.text(), log.text()
+    assert f">= {cs['margin_bound']:.4f}" in log.text(), (cs, log.text())
+    for name in r.dtype.names:
+        assert np.all(np.isfinite(r[name])), name
+    W = r["W_road"][-1]
+    bal = W - (r["E_stored"][-1] + r["E_damper"][-1] - r["F_d"][0] * r["l"][-1])
+    assert abs(bal) <= 1e-6 * abs(W), (bal, W)
