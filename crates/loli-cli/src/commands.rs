@@ -352,6 +352,8 @@ pub struct LoopArgs {
     /// folder for the report (Markdown), plots and the final parameter file
     #[arg(long)]
     pub report: PathBuf,
+    #[command(flatten)]
+    pub car: CarSafeArgs,
 }
 
 #[derive(Args)]
@@ -507,6 +509,15 @@ pub fn run_loop(a: LoopArgs) -> Result<()> {
         fs.p_value,
         fs.folds_improved
     );
+    if let Some(m1) = a.car.car_safe {
+        // the final model's own records: refitted at another window, or the loop's
+        let d = match &refit {
+            Some((p, v)) => idloop::loop_data(p, v.as_ref(), &opts),
+            None => idloop::loop_data(&data, validate.as_ref(), &opts),
+        };
+        o.make_car_safe(&d, m1, a.car.car_safe_body).map_err(|e| anyhow::anyhow!("{}: {e}", a.data.display()))?;
+        eprintln!("{}", o.car_safe.as_ref().expect("just made"));
+    }
     let final_ms = if refit.is_some() { o.final_window.as_ref().map_or(window_ms, |w| w.window_ms) } else { window_ms };
     o.window_ms = Some(final_ms);
     o.window_scan = scan.as_ref().map(|s| s.scan.clone());

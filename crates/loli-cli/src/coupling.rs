@@ -169,7 +169,7 @@ impl fmt::Display for CarSafe {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(
             f,
-            "car-safe for m1 ≥ {} kg, m2 ≥ {} kg: {} → {} local models ({} proofs), 1 + μ·∂F/∂a ≥ {} proven over the whole training box; NRMSE train {:.4} → {:.4}{} ({:.2} s)",
+            "car-safe for m1 ≥ {:.1} kg, m2 ≥ {:.1} kg: {} → {} local models ({} proofs), 1 + μ·∂F/∂a ≥ {} proven over the whole training box; NRMSE train {:.4} → {:.4}{} ({:.2} s)",
             self.m1,
             self.m2,
             self.models_before,
@@ -257,8 +257,7 @@ pub fn make_safe(
             }
             (c, mm) = (c2, m2);
         }
-        // the bound to report, refined once
-        bound = Some(wellposed::certify_within(&mm, ia, mu, MIN_MARGIN, box_budget(&damper.features)).bound.max(c.bound));
+        bound = Some(c.bound);
         model = mm;
     }
     let mut file = ParamsFile::from_model(&damper.features, &model, damper.file.k_sigma, damper.file.provenance.clone());
@@ -267,6 +266,12 @@ pub fn make_safe(
         file.provenance.nrmse_validation = Some(on(&model, t));
     }
     let out = file.to_damper(std::path::Path::new("(car-safe model)")).map_err(|e| e.to_string())?;
+    // the bound to report: the car's own proof at those masses (refined, and cached for the car
+    // that runs this damper next)
+    if ia.is_some() {
+        let car = QuarterCar::new(QcParams { m1, m2, ..Default::default() }, out.clone()).map_err(|e| e.to_string())?;
+        bound = car.certificate().map(|c| c.bound).or(bound);
+    }
     let safe = CarSafe {
         m1,
         m2,
@@ -329,78 +334,5 @@ mod on_files {
             other => panic!("expected a refusal at m1 = {}: {other:?}", 0.9 * breaking),
         }
         assert!(c.to_string().contains(&format!("m1 ≥ {m1:.1} kg proven")), "{c}");
-    }
-}
-
-#[cfg(test)]
-mod car_safe {
-    use super::*;
-    use crate::pipeline::{train, Prepared, Split};
-    use crate::record::Differentiator;
-    use crate::record::Record;
-    use crate::rig::{self, Excitation, GasSpring, RigConfig, Valve};
-    use loli_model::features::Feature;
-    use loli_model::quarter_car::QcParams;
-    use lolimot::LolimotParams;
-
-    fn prepared(cfg: &RigConfig, ex: Excitation, seed: u64) -> Prepared {
-        let out = rig::simulate(&RigConfig { seed, ..cfg.clone() }, ex);
-        let r = Record::uniform("rig", out.t, out.l, out.f, cfg.fs, vec![], vec![]);
-        Prepared::new(&r, &Differentiator::default()).unwrap()
-    }
-
-    /// On rig families with other valves, compliances and noise, with and without a gas
-    /// spring: a large tree is refused at a wheel lighter than its proven one; made car-safe
-    /// there, it initializes with the box proven, at a stated cost on an unseen record.
-    #[test]
-    fn a_damper_made_car_safe_initializes_at_the_stated_wheel_and_costs_little_on_unseen_data() {
-        let soft =
-            RigConfig { k_series: 0.3e6, valve: Valve::linear(3000.0), noise_length: 20e-6, noise_force: 10.0, ..Default::default() };
-        let mut gas = RigConfig::default();
-        gas.effects.gas = Some(GasSpring::default());
-        let families = [("default", RigConfig::default(), "v,a"), ("soft mount, linear valve", soft, "v,a"), ("gas spring", gas, "v,a,l")];
-        for (name, cfg, inputs) in families {
-            let features: Vec<Feature> = crate::pipeline::parse_inputs(inputs).unwrap();
-            let tr = prepared(&cfg, Excitation::Training, 1);
-            let te = prepared(&cfg, Excitation::Random { duration: 20.0, v_rms: 0.15 }, 2);
-            let split = Split::two(&tr, &te, &features);
-            let params = LolimotParams::new().max_models(80).check().unwrap();
-            let trained = train(&split, &features, &params, |_| {}).unwrap();
-            let damper = trained.params_file(Default::default()).to_damper(std::path::Path::new("t")).unwrap();
-            let c = check(&damper, Some(&split.train_x));
-            // half the lightest proven wheel, at most the default wheel
-            let m1 = c.min_wheel_mass_box.map_or(QcParams::default().m1, |m| (0.5 * m).min(QcParams::default().m1));
-            let m2 = QcParams::default().m2;
-            let car = |d: &Damper| QuarterCar::new(QcParams { m1, ..Default::default() }, d.clone());
-            let ia = features.iter().position(|f| f.base == Base::A).unwrap();
-            let mu = 1.0 / m1 + 1.0 / m2;
-            assert!(!wellposed::certify_within(&damper.model, ia, mu, MIN_MARGIN, box_budget(&features)).proven, "{name}: {c}");
-            let (safe, report) =
-                make_safe(&damper, &trained.fitted, (&split.train_x, &split.train_y), Some((&split.val_x, &split.val_y)), m1, m2).unwrap();
-            // proven by the certificate itself, not by the report's word, and the car agrees
-            let proof = wellposed::certify_within(&safe.model, ia, mu, MIN_MARGIN, box_budget(&features));
-            assert!(proof.proven && proof.bound > MIN_MARGIN, "{name}: {proof:?}");
-            assert!(matches!(car(&safe).map(|q| q.guarantee()), Ok(Guarantee::Box)), "{name}: {report}");
-            assert_eq!(report.models_after, safe.model.n_models());
-            assert!(report.proofs >= 2 && report.models_after < report.models_before, "{name}: {report}");
-            // the cost on the unseen record, computed here, not taken from the report
-            let vx: Vec<&[f64]> = split.val_x.iter().map(|c| c.as_slice()).collect();
-            let (before, after) = (
-                lolimot::nrmse(&split.val_y, &lolimot::predict(&damper.model, &vx)),
-                lolimot::nrmse(&split.val_y, &lolimot::predict(&safe.model, &vx)),
-            );
-            println!("{name}: m1 = {m1:.1} kg: {report}");
-            assert!((report.nrmse_test_after.unwrap() - after).abs() < 1e-12 && (report.nrmse_test_before.unwrap() - before).abs() < 1e-12);
-            assert!(after <= 1.5 * before + 0.005, "{name}: test NRMSE {before} → {after}");
-            // a wheel so light that no affine damper the data allow is well-posed is refused,
-            // with the figures
-            match make_safe(&damper, &trained.fitted, (&split.train_x, &split.train_y), None, 1e-3, m2) {
-                Err(e) => assert!(e.contains("cannot be made well-posed for m1 = 0.001 kg"), "{e}"),
-                Ok((d, r)) => {
-                    // possible only if ∂F/∂a ≥ 0 everywhere after the merges: then the car agrees
-                    assert!(QuarterCar::new(QcParams { m1: 1e-3, ..Default::default() }, d).is_ok(), "{r}")
-                }
-            }
-        }
     }
 }

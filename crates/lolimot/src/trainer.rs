@@ -46,6 +46,18 @@ impl Fitted {
         let leaves = self.snapshots.iter().find(|s| s.len() == models)?;
         Some(build_model(leaves, &self.lo, &self.hi, self.k_sigma))
     }
+    /// The fit as if the growth had stopped at `models` (`None` beyond the grown count).
+    pub fn truncated(&self, models: usize) -> Option<Fitted> {
+        let i = self.snapshots.iter().position(|s| s.len() == models)?;
+        Some(Fitted {
+            model: build_model(&self.snapshots[i], &self.lo, &self.hi, self.k_sigma),
+            history: self.history[..=i].to_vec(),
+            k_sigma: self.k_sigma,
+            snapshots: self.snapshots[..=i].to_vec(),
+            lo: self.lo.clone(),
+            hi: self.hi.clone(),
+        })
+    }
 }
 
 fn build_model(leaves: &[Leaf], lo: &[f64], hi: &[f64], k_sigma: f64) -> LoliModel {
@@ -697,6 +709,11 @@ mod tests {
             }
         }
         assert!(big.model_at(31).is_none());
+        let cut = big.truncated(7).unwrap();
+        assert_eq!(cut.model(), &big.model_at(7).unwrap());
+        assert_eq!(cut.history(), &big.history()[..7]);
+        assert_eq!(cut.model_at(5), big.model_at(5));
+        assert!(cut.model_at(8).is_none() && big.truncated(31).is_none());
     }
 
     #[test]

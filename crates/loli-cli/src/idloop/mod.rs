@@ -304,6 +304,7 @@ pub fn run_with_window<E: From<LoopError>>(
         folds: opts.folds,
         models: opts.models,
         seconds,
+        car_safe: None,
         baseline_trained: baseline,
         final_trained: fin.trained,
     };

@@ -205,6 +205,9 @@ pub struct LoopOutcome {
     pub folds: usize,
     pub models: usize,
     pub seconds: Seconds,
+    /// what `--car-safe` did to the final model (`final` then describes the model it kept)
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub car_safe: Option<crate::coupling::CarSafe>,
     #[serde(skip)]
     pub(crate) baseline_trained: Trained,
     #[serde(skip)]
@@ -218,5 +221,22 @@ impl LoopOutcome {
     /// The final model, as its parameter file holds it.
     pub fn final_trained(&self) -> &Trained {
         &self.final_trained
+    }
+
+    /// Makes the final model well-posed in the quarter car for wheels ≥ `m1` and bodies ≥ `m2`
+    /// ([`crate::coupling::make_safe`]), on its own training and test parts `d`.
+    pub fn make_car_safe(&mut self, d: &super::LoopData, m1: f64, m2: f64) -> Result<(), String> {
+        let t = &self.final_trained;
+        let split = d.split(&t.features);
+        let damper = t.params_file(Default::default()).to_damper(std::path::Path::new("damper_final.json")).map_err(|e| e.to_string())?;
+        let test = split.has_validation().then_some((split.val_x.as_slice(), split.val_y.as_slice()));
+        let (_, r) = crate::coupling::make_safe(&damper, &t.fitted, (&split.train_x, &split.train_y), test, m1, m2)?;
+        let fitted =
+            t.fitted.truncated(r.models_after).ok_or_else(|| format!("no tree of {} local models in the growth", r.models_after))?;
+        self.final_trained =
+            Trained { fitted, nrmse_train: r.nrmse_train_after, nrmse_validation: r.nrmse_test_after, features: t.features.clone() };
+        self.final_model = ModelSummary::of(&self.final_trained);
+        self.car_safe = Some(r);
+        Ok(())
     }
 }

@@ -170,6 +170,13 @@ fn markdown(j: &serde_json::Value) -> String {
         f(&j["final"]["nrmse_train"]),
         f(&j["final"]["nrmse_validation"])
     );
+    if let Some(c) = j.get("car_safe").filter(|c| !c.is_null()) {
+        let _ = writeln!(
+            s,
+            "\nMade car-safe (`--car-safe`) for wheels ≥ {} kg and bodies ≥ {} kg: {} → {} local models, 1 + μ·∂F/∂a ≥ {} proven over the whole training box; test NRMSE {} → {} (the `final` row is the model kept).\n",
+            c["m1"], c["m2"], c["models_before"], c["models_after"], f(&c["margin_bound"]), f(&c["nrmse_test_before"]), f(&c["nrmse_test_after"])
+        );
+    }
     if let Some(w) = j.get("final_window").filter(|w| !w.is_null()) {
         let scan: Vec<String> = w["scan"].as_array().into_iter().flatten().map(|p| format!("{} ms: {}", p[0], f(&p[1]))).collect();
         let _ = writeln!(
