@@ -223,6 +223,40 @@ impl Part {
 }
 
 impl Motion {
+    /// v(time(i)) for i < count, on a grid of spacing `dt`: what `eval(time(i)).1` gives, with
+    /// each sine advanced from point to point by a rotation and re-anchored every `ANCHOR`
+    /// points (the rounding it adds stays near 1e-14 of the amplitude) — the rig's RK4 visits
+    /// twenty such points a sample, and libm's sin_cos for each of 80 sines was a tenth of the
+    /// test suite's time.
+    fn velocity_grid(&self, count: usize, dt: f64, time: impl Fn(usize) -> f64) -> Vec<f64> {
+        const ANCHOR: usize = 64;
+        let mut out = vec![0.0; count];
+        for p in &self.parts {
+            // the points of the part's support, one more each side (the envelope decides)
+            let i0 = ((p.t0 / dt).floor().max(0.0) as usize).saturating_sub(1).min(count);
+            let i1 = (((p.t1 / dt).ceil().max(0.0) as usize).saturating_add(2)).min(count);
+            let m = i1.saturating_sub(i0);
+            let (mut s, mut ds) = (vec![0.0; m], vec![0.0; m]);
+            for &(amp, w, ph) in &p.sines {
+                let (rs, rc) = (w * dt).sin_cos();
+                let (mut sn, mut cs) = (0.0, 1.0);
+                for k in 0..m {
+                    (sn, cs) = if k % ANCHOR == 0 { (w * time(i0 + k) + ph).sin_cos() } else { (sn * rc + cs * rs, cs * rc - sn * rs) };
+                    s[k] += amp * sn;
+                    ds[k] += amp * w * cs;
+                }
+            }
+            for k in 0..m {
+                let (e, de, dde) = p.envelope(time(i0 + k));
+                if e == 0.0 && de == 0.0 && dde == 0.0 {
+                    continue;
+                }
+                out[i0 + k] += de * s[k] + e * ds[k];
+            }
+        }
+        out
+    }
+
     fn eval(&self, t: f64) -> (f64, f64, f64) {
         let (mut l, mut v, mut a) = (0.0, 0.0, 0.0);
         for p in &self.parts {
@@ -361,7 +395,7 @@ pub fn simulate(cfg: &RigConfig, ex: Excitation) -> RigOutput {
     };
     // The velocity on the half-substep grid that RK4 visits, computed once.
     let half = 2 * cfg.substeps;
-    let v_grid: Vec<f64> = (0..n * half + 1).map(|i| motion.eval(i as f64 * 0.5 * h).1).collect();
+    let v_grid = motion.velocity_grid(n * half + 1, 0.5 * h, |i| i as f64 * 0.5 * h);
     let rhs = |i: usize, t: f64, y: &[f64; 3]| -> [f64; 3] {
         let v = v_grid[i];
         let s = scale(y);
@@ -552,5 +586,25 @@ mod tests {
         dl.effects.sensor_delay = Some(0.005);
         let d = simulate(&dl, ex);
         assert!((d.f[5000] - plain.f_true[4995]).abs() < 1e-9);
+    }
+
+    #[test]
+    fn the_velocity_grid_is_the_motion_evaluated_point_by_point() {
+        let h = 1.0 / 10_000.0;
+        for ex in [
+            Excitation::Training,
+            Excitation::Random { duration: 12.0, v_rms: 0.15 },
+            Excitation::Duty { duration: 25.0 },
+            Excitation::Harmonic { freq: 7.0, amplitude: 0.01, duration: 3.0 },
+        ] {
+            let mut rng = rand::rngs::StdRng::seed_from_u64(5);
+            let m = Motion::new(ex, &mut rng);
+            let count = (m.duration / (0.5 * h)) as usize + 1;
+            let time = |i: usize| i as f64 * 0.5 * h;
+            let grid = m.velocity_grid(count, 0.5 * h, time);
+            let scale = (0..count).step_by(101).map(|i| m.eval(time(i)).1.abs()).fold(0.0, f64::max);
+            let worst = (0..count).step_by(7).map(|i| (grid[i] - m.eval(time(i)).1).abs()).fold(0.0, f64::max);
+            assert!(worst <= 1e-12 * scale, "{ex:?}: {worst:e} against |v| up to {scale}");
+        }
     }
 }
