@@ -261,9 +261,10 @@ pub fn make_safe(
         model = mm;
     }
     let mut file = ParamsFile::from_model(&damper.features, &model, damper.file.k_sigma, damper.file.provenance.clone());
-    file.provenance.nrmse_train = Some(fit_nrmse(&model));
-    if let Some(t) = test {
-        file.provenance.nrmse_validation = Some(on(&model, t));
+    let (train_after, test_after) = (fit_nrmse(&model), test.map(|t| on(&model, t)));
+    file.provenance.nrmse_train = Some(train_after);
+    if test_after.is_some() {
+        file.provenance.nrmse_validation = test_after;
     }
     let out = file.to_damper(std::path::Path::new("(car-safe model)")).map_err(|e| e.to_string())?;
     // the bound to report: the car's own proof at those masses (refined, and cached for the car
@@ -280,9 +281,9 @@ pub fn make_safe(
         proofs,
         margin_bound: bound,
         nrmse_train_before: before,
-        nrmse_train_after: fit_nrmse(&model),
+        nrmse_train_after: train_after,
         nrmse_test_before: test.map(|t| on(&damper.model, t)),
-        nrmse_test_after: test.map(|t| on(&model, t)),
+        nrmse_test_after: test_after,
         seconds: start.elapsed().as_secs_f64(),
     };
     Ok((out, safe))
