@@ -68,7 +68,7 @@ fn main() {
         let xml_path = Path::new(&manifest).join(file);
         writeln!(
             registry,
-            "    ModelInfo {{ id: {module}::MODEL_IDENTIFIER, guid: {module}::GUID, xml: include_str!({:?}), variables: {module}::VARIABLES, states: {module}::STATES }},",
+            "    ModelInfo {{ id: {module}::MODEL_IDENTIFIER, guid: {module}::GUID, xml: include_str!({:?}), variables: {module}::VARIABLES, states: {module}::STATES, structure: {module}::STRUCTURE }},",
             xml_path.display().to_string()
         )
         .unwrap();
@@ -104,6 +104,7 @@ fn main() {
             let causality = sv.attribute("causality").unwrap_or("local");
             let ty = sv.children().find(|n| n.is_element()).unwrap_or_else(|| panic!("{file}: {name} has no type"));
             // An Enumeration is read and written as an Integer.
+            let enumeration = ty.tag_name().name() == "Enumeration";
             let kind = match ty.tag_name().name() {
                 "Enumeration" => "Integer",
                 k => k,
@@ -129,7 +130,7 @@ fn main() {
             };
             writeln!(
                 table,
-                "        Variable {{ name: {name:?}, vr: {vr}, kind: Kind::{kind}, causality: Causality::{caus}, start: {start:?}, min: {min}, max: {max} }},"
+                "        Variable {{ name: {name:?}, vr: {vr}, kind: Kind::{kind}, enumeration: {enumeration}, causality: Causality::{caus}, start: {start:?}, min: {min}, max: {max} }},"
             )
             .unwrap();
         }
@@ -141,6 +142,21 @@ fn main() {
             writeln!(out, "    }}").unwrap();
         }
         writeln!(out, "    pub const VARIABLES: &[Variable] = &[\n{table}    ];").unwrap();
+        // The model structure by variable index (1-based, the order of ModelVariables).
+        let mut structure = String::new();
+        let ms = root.descendants().find(|n| n.has_tag_name("ModelStructure")).unwrap_or_else(|| panic!("{file}: no ModelStructure"));
+        for (list, role) in [("Outputs", "Output"), ("Derivatives", "Derivative"), ("InitialUnknowns", "Initial")] {
+            for u in ms.children().filter(|n| n.has_tag_name(list)).flat_map(|l| l.children().filter(|n| n.has_tag_name("Unknown"))) {
+                let index: u32 = u.attribute("index").unwrap().parse().unwrap();
+                let deps: Vec<u32> = match u.attribute("dependencies") {
+                    Some(d) => d.split_whitespace().map(|x| x.parse().unwrap()).collect(),
+                    None => panic!("{file}: unknown {index} lists no dependencies"),
+                };
+                assert!(u.attribute("dependenciesKind").is_none(), "{file}: dependenciesKind is not read");
+                write!(structure, "Unknown {{ index: {index}, role: Role::{role}, dependencies: &{deps:?} }}, ").unwrap();
+            }
+        }
+        writeln!(out, "    pub const STRUCTURE: &[super::Unknown] = {{ use super::{{Unknown, Role}}; &[{structure}] }};").unwrap();
         writeln!(out, "    /// Model Exchange's continuous states: (state, derivative) Real value references.").unwrap();
         writeln!(out, "    pub const STATES: &[(u32, u32)] = &[{states}];").unwrap();
         writeln!(out, "}}").unwrap();

@@ -23,6 +23,8 @@ pub struct Variable {
     pub name: &'static str,
     pub vr: u32,
     pub kind: Kind,
+    /// an Enumeration (FMI 2.0 reads it as an Integer, FMI 3.0 as an Int64)
+    pub enumeration: bool,
     pub causality: Causality,
     pub start: Option<&'static str>,
     /// The declared range (an Enumeration's: its items'), enforced when the variable is set.
@@ -40,6 +42,23 @@ pub struct ModelInfo {
     pub variables: &'static [Variable],
     /// Model Exchange's continuous states: (state, derivative) Real value references.
     pub states: &'static [(u32, u32)],
+    /// The model structure: which unknown depends on which variables (by 1-based index in
+    /// ModelVariables, which is also the FMI 3.0 value reference).
+    pub structure: &'static [Unknown],
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Role {
+    Output,
+    Derivative,
+    Initial,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Unknown {
+    pub index: u32,
+    pub role: Role,
+    pub dependencies: &'static [u32],
 }
 
 include!(concat!(env!("OUT_DIR"), "/model_descriptions.rs"));

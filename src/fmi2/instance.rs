@@ -38,7 +38,7 @@ impl State {
 /// Allowed-state masks, one per group of API functions.
 pub mod mask {
     use super::State::*;
-    const fn b(s: super::State) -> u32 {
+    pub const fn b(s: super::State) -> u32 {
         1 << (s as u32)
     }
     const ME: u32 = b(EventMode) | b(ContinuousTimeMode);
@@ -110,6 +110,8 @@ pub struct Instance {
     /// Model Exchange's (state, derivative) value references; `me`: instantiated for it.
     states: &'static [(u32, u32)],
     me: bool,
+    /// serves the FMI 3.0 API (the same state machine; messages name the FMI 3.0 functions)
+    fmi3: bool,
     pub time: f64,
     start_time: f64,
     stop_time: Option<f64>,
@@ -138,6 +140,7 @@ impl Instance {
         mut model: Box<dyn FmuModel>,
         log: LogFn,
         logging_on: bool,
+        fmi3: bool,
     ) -> Self {
         if me {
             model.set_model_exchange();
@@ -156,11 +159,39 @@ impl Instance {
             vars,
             states,
             me,
+            fmi3,
             time: 0.0,
             start_time: 0.0,
             stop_time: None,
             last_successful_time: 0.0,
             string_buf: Vec::new(),
+        }
+    }
+
+    /// The name of the API function `fmi2` stands for, in the API this instance serves.
+    pub fn f(&self, fmi2: &'static str) -> &'static str {
+        if !self.fmi3 {
+            return fmi2;
+        }
+        match fmi2 {
+            "fmi2SetupExperiment" => "fmi3EnterInitializationMode",
+            "fmi2GetReal" => "fmi3GetFloat64",
+            "fmi2SetReal" => "fmi3SetFloat64",
+            "fmi2GetInteger" => "fmi3GetInt32",
+            "fmi2SetInteger" => "fmi3SetInt32",
+            "fmi2SetFMUstate" => "fmi3SetFMUState",
+            "fmi2DeSerializeFMUstate" => "fmi3DeserializeFMUState",
+            "fmi2SetDebugLogging" => "fmi3SetDebugLogging",
+            "fmi2ExitInitializationMode" => "fmi3ExitInitializationMode",
+            "fmi2GetBoolean" => "fmi3GetBoolean",
+            "fmi2GetString" => "fmi3GetString",
+            "fmi2SetString" => "fmi3SetString",
+            "fmi2DoStep" => "fmi3DoStep",
+            "fmi2SetTime" => "fmi3SetTime",
+            "fmi2SetContinuousStates" => "fmi3SetContinuousStates",
+            "fmi2CompletedIntegratorStep" => "fmi3CompletedIntegratorStep",
+            "fmi2GetDirectionalDerivative" => "fmi3GetDirectionalDerivative",
+            other => other,
         }
     }
 
@@ -211,7 +242,7 @@ impl Instance {
     pub fn set_debug_logging(&mut self, on: bool, categories: Vec<String>) -> Status {
         for c in &categories {
             if !["logEvents", "logStatusWarning", "logStatusError", "logAll"].contains(&c.as_str()) {
-                let msg = format!("fmi2SetDebugLogging: unknown log category '{c}'");
+                let msg = format!("{}: unknown log category '{c}'", self.f("fmi2SetDebugLogging"));
                 return self.fail(Status::Error, &msg);
             }
         }
@@ -222,7 +253,7 @@ impl Instance {
 
     pub fn setup_experiment(&mut self, start: f64, stop: Option<f64>) -> Status {
         if !start.is_finite() || stop.is_some_and(|s| !(s >= start)) {
-            let msg = format!("fmi2SetupExperiment: start time {start} and stop time {stop:?} are not a valid interval");
+            let msg = format!("{}: start time {start} and stop time {stop:?} are not a valid interval", self.f("fmi2SetupExperiment"));
             return self.fail(Status::Error, &msg);
         }
         self.start_time = start;
@@ -247,7 +278,7 @@ impl Instance {
                 self.state = if self.me { State::EventMode } else { State::StepComplete };
                 self.flush_warnings()
             }
-            Err(e) => self.fail(Status::Error, &format!("fmi2ExitInitializationMode: {e}")),
+            Err(e) => self.fail(Status::Error, &format!("{}: {e}", self.f("fmi2ExitInitializationMode"))),
         }
     }
 
@@ -320,14 +351,14 @@ impl Instance {
 
     pub fn get_real(&mut self, vrs: &[u32], out: &mut [f64]) -> Status {
         for (vr, o) in vrs.iter().zip(out.iter_mut()) {
-            let v = match self.check_vr("fmi2GetReal", Kind::Real, *vr) {
+            let v = match self.check_vr(self.f("fmi2GetReal"), Kind::Real, *vr) {
                 Ok(v) => v,
                 Err(s) => return s,
             };
             match self.model.get_real(*vr) {
                 Ok(x) if x.is_finite() => *o = x,
-                Ok(x) => return self.fail(Status::Error, &format!("fmi2GetReal: {} = {x} is not finite", v.name)),
-                Err(e) => return self.fail(Status::Error, &format!("fmi2GetReal: {}: {e}", v.name)),
+                Ok(x) => return self.fail(Status::Error, &format!("{}: {} = {x} is not finite", self.f("fmi2GetReal"), v.name)),
+                Err(e) => return self.fail(Status::Error, &format!("{}: {}: {e}", self.f("fmi2GetReal"), v.name)),
             }
         }
         self.flush_warnings()
@@ -335,16 +366,16 @@ impl Instance {
 
     pub fn set_real(&mut self, vrs: &[u32], vals: &[f64]) -> Status {
         for (vr, x) in vrs.iter().zip(vals) {
-            match self.settable("fmi2SetReal", Kind::Real, *vr) {
+            match self.settable(self.f("fmi2SetReal"), Kind::Real, *vr) {
                 Ok(v) => {
-                    if let Err(s) = self.in_range("fmi2SetReal", v, *x) {
+                    if let Err(s) = self.in_range(self.f("fmi2SetReal"), v, *x) {
                         return s;
                     }
                 }
                 Err(s) => return s,
             }
             if let Err(e) = self.model.set_real(*vr, *x) {
-                return self.fail(Status::Error, &format!("fmi2SetReal: {e}"));
+                return self.fail(Status::Error, &format!("{}: {e}", self.f("fmi2SetReal")));
             }
         }
         Status::Ok
@@ -352,12 +383,12 @@ impl Instance {
 
     pub fn get_integer(&mut self, vrs: &[u32], out: &mut [i32]) -> Status {
         for (vr, o) in vrs.iter().zip(out.iter_mut()) {
-            if let Err(s) = self.check_vr("fmi2GetInteger", Kind::Integer, *vr) {
+            if let Err(s) = self.check_vr(self.f("fmi2GetInteger"), Kind::Integer, *vr) {
                 return s;
             }
             match self.model.get_integer(*vr) {
                 Ok(x) => *o = x,
-                Err(e) => return self.fail(Status::Error, &format!("fmi2GetInteger: {e}")),
+                Err(e) => return self.fail(Status::Error, &format!("{}: {e}", self.f("fmi2GetInteger"))),
             }
         }
         Status::Ok
@@ -365,16 +396,16 @@ impl Instance {
 
     pub fn set_integer(&mut self, vrs: &[u32], vals: &[i32]) -> Status {
         for (vr, x) in vrs.iter().zip(vals) {
-            match self.settable("fmi2SetInteger", Kind::Integer, *vr) {
+            match self.settable(self.f("fmi2SetInteger"), Kind::Integer, *vr) {
                 Ok(v) => {
-                    if let Err(s) = self.in_range("fmi2SetInteger", v, *x as f64) {
+                    if let Err(s) = self.in_range(self.f("fmi2SetInteger"), v, *x as f64) {
                         return s;
                     }
                 }
                 Err(s) => return s,
             }
             if let Err(e) = self.model.set_integer(*vr, *x) {
-                return self.fail(Status::Error, &format!("fmi2SetInteger: {e}"));
+                return self.fail(Status::Error, &format!("{}: {e}", self.f("fmi2SetInteger")));
             }
         }
         Status::Ok
@@ -383,17 +414,17 @@ impl Instance {
     pub fn get_boolean(&mut self, vrs: &[u32]) -> Status {
         match vrs.first() {
             None => Status::Ok,
-            Some(vr) => self.fail(Status::Error, &format!("fmi2GetBoolean: no Boolean variable with value reference {vr}")),
+            Some(vr) => self.fail(Status::Error, &format!("{}: no Boolean variable with value reference {vr}", self.f("fmi2GetBoolean"))),
         }
     }
 
     pub fn get_string(&mut self, vrs: &[u32]) -> Result<Vec<String>, Status> {
         let mut out = Vec::with_capacity(vrs.len());
         for vr in vrs {
-            self.check_vr("fmi2GetString", Kind::String, *vr)?;
+            self.check_vr(self.f("fmi2GetString"), Kind::String, *vr)?;
             match self.model.get_string(*vr) {
                 Ok(s) => out.push(s),
-                Err(e) => return Err(self.fail(Status::Error, &format!("fmi2GetString: {e}"))),
+                Err(e) => return Err(self.fail(Status::Error, &format!("{}: {e}", self.f("fmi2GetString")))),
             }
         }
         Ok(out)
@@ -401,11 +432,11 @@ impl Instance {
 
     pub fn set_string(&mut self, vrs: &[u32], vals: &[String]) -> Status {
         for (vr, x) in vrs.iter().zip(vals) {
-            if let Err(s) = self.settable("fmi2SetString", Kind::String, *vr) {
+            if let Err(s) = self.settable(self.f("fmi2SetString"), Kind::String, *vr) {
                 return s;
             }
             if let Err(e) = self.model.set_string(*vr, x) {
-                return self.fail(Status::Error, &format!("fmi2SetString: {e}"));
+                return self.fail(Status::Error, &format!("{}: {e}", self.f("fmi2SetString")));
             }
             self.log(Status::Ok, "logEvents", &format!("parameterFile set to '{x}'"));
         }
@@ -417,18 +448,18 @@ impl Instance {
         // communication point is refused even late in a run with small steps.
         let tol = (1e-9 * (1.0 + self.time.abs())).min(1e-3 * h.abs());
         if !(t.is_finite() && h.is_finite()) {
-            return self.fail(Status::Error, &format!("fmi2DoStep: communication point {t} or step {h} is not finite"));
+            return self.fail(Status::Error, &format!("{}: communication point {t} or step {h} is not finite", self.f("fmi2DoStep")));
         }
         if (t - self.time).abs() > tol {
-            let msg = format!("fmi2DoStep: currentCommunicationPoint = {t} but the FMU is at t = {}", self.time);
+            let msg = format!("{}: currentCommunicationPoint = {t} but the FMU is at t = {}", self.f("fmi2DoStep"), self.time);
             return self.fail(Status::Error, &msg);
         }
         if h <= 0.0 {
-            return self.fail(Status::Error, &format!("fmi2DoStep: communicationStepSize = {h} must be > 0"));
+            return self.fail(Status::Error, &format!("{}: communicationStepSize = {h} must be > 0", self.f("fmi2DoStep")));
         }
         if let Some(stop) = self.stop_time {
             if t + h > stop + 1e-9 * (1.0 + stop.abs()) {
-                let msg = format!("fmi2DoStep: the step to {} goes past the stop time {stop}", t + h);
+                let msg = format!("{}: the step to {} goes past the stop time {stop}", self.f("fmi2DoStep"), t + h);
                 return self.fail(Status::Error, &msg);
             }
         }
@@ -439,18 +470,18 @@ impl Instance {
                 self.flush_warnings()
             }
             Err(FmuError::Discard(m)) => {
-                self.log(Status::Discard, "logStatusError", &format!("fmi2DoStep: {m}"));
+                self.log(Status::Discard, "logStatusError", &format!("{}: {m}", self.f("fmi2DoStep")));
                 self.state = State::StepFailed;
                 Status::Discard
             }
-            Err(e) => self.fail(Status::Error, &format!("fmi2DoStep: {e}")),
+            Err(e) => self.fail(Status::Error, &format!("{}: {e}", self.f("fmi2DoStep"))),
         }
     }
 
     /// Model Exchange: `fmi2SetTime`.
     pub fn set_time(&mut self, t: f64) -> Status {
         if !t.is_finite() {
-            return self.fail(Status::Error, &format!("fmi2SetTime: time {t} is not finite"));
+            return self.fail(Status::Error, &format!("{}: time {t} is not finite", self.f("fmi2SetTime")));
         }
         self.time = t;
         self.model.set_time(t);
@@ -466,12 +497,12 @@ impl Instance {
     }
 
     pub fn set_continuous_states(&mut self, x: &[f64]) -> Status {
-        if let Err(s) = self.state_count("fmi2SetContinuousStates", x.len()) {
+        if let Err(s) = self.state_count(self.f("fmi2SetContinuousStates"), x.len()) {
             return s;
         }
         match self.model.set_states(x) {
             Ok(()) => Status::Ok,
-            Err(e) => self.fail(Status::Error, &format!("fmi2SetContinuousStates: {e}")),
+            Err(e) => self.fail(Status::Error, &format!("{}: {e}", self.f("fmi2SetContinuousStates"))),
         }
     }
 
@@ -503,10 +534,10 @@ impl Instance {
         match self.model.completed_step() {
             Ok(()) => self.flush_warnings(),
             Err(FmuError::Discard(m)) => {
-                self.log(Status::Discard, "logStatusError", &format!("fmi2CompletedIntegratorStep: {m}"));
+                self.log(Status::Discard, "logStatusError", &format!("{}: {m}", self.f("fmi2CompletedIntegratorStep")));
                 Status::Discard
             }
-            Err(e) => self.fail(Status::Error, &format!("fmi2CompletedIntegratorStep: {e}")),
+            Err(e) => self.fail(Status::Error, &format!("{}: {e}", self.f("fmi2CompletedIntegratorStep"))),
         }
     }
 
@@ -526,15 +557,39 @@ impl Instance {
             for (k, dk) in knowns.iter().zip(dv_known) {
                 match self.model.partial(*u, *k) {
                     Ok(p) => s += p * dk,
-                    Err(e) => return self.fail(Status::Error, &format!("fmi2GetDirectionalDerivative: {e}")),
+                    Err(e) => return self.fail(Status::Error, &format!("{}: {e}", self.f("fmi2GetDirectionalDerivative"))),
                 }
             }
             if !s.is_finite() {
-                return self.fail(Status::Error, "fmi2GetDirectionalDerivative: the derivative is not finite");
+                return self.fail(Status::Error, &format!("{}: the derivative is not finite", self.f("fmi2GetDirectionalDerivative")));
             }
             out[i] = s;
         }
         Status::Ok
+    }
+
+    /// FMI 3.0's adjoint derivative: out_k = Σ_i seed_i ∂unknown_i/∂known_k, the transposed
+    /// product of the same exact partials the directional derivative uses.
+    pub fn adjoint_derivative(&mut self, unknowns: &[u32], knowns: &[u32], seed: &[f64], out: &mut [f64]) -> Status {
+        for (k, o) in knowns.iter().zip(out.iter_mut()) {
+            let mut s = 0.0;
+            for (u, w) in unknowns.iter().zip(seed) {
+                match self.model.partial(*u, *k) {
+                    Ok(p) => s += p * w,
+                    Err(e) => return self.fail(Status::Error, &format!("fmi3GetAdjointDerivative: {e}")),
+                }
+            }
+            if !s.is_finite() {
+                return self.fail(Status::Error, "fmi3GetAdjointDerivative: the derivative is not finite");
+            }
+            *o = s;
+        }
+        Status::Ok
+    }
+
+    /// The start time the experiment was set up with.
+    pub fn start_time(&self) -> f64 {
+        self.start_time
     }
 
     pub fn snapshot(&self) -> Snapshot {
@@ -551,11 +606,11 @@ impl Instance {
 
     pub fn restore(&mut self, s: &Snapshot) -> Status {
         if s.me != self.me {
-            let msg = format!("fmi2SetFMUstate: the state was saved by a {} instance, this one is {}", interface(s.me), interface(self.me));
+            let msg = format!("{}: the state was saved by a {} instance, this one is {}", self.f("fmi2SetFMUstate"), interface(s.me), interface(self.me));
             return self.fail(Status::Error, &msg);
         }
         if let Err(msg) = same_damper(&*s.model, &*self.model) {
-            return self.fail(Status::Error, &format!("fmi2SetFMUstate: {msg}"));
+            return self.fail(Status::Error, &format!("{}: {msg}", self.f("fmi2SetFMUstate")));
         }
         self.model = s.model.boxed_clone();
         self.state = s.state;
@@ -584,7 +639,7 @@ impl Instance {
     }
 
     pub fn deserialize(&mut self, bytes: &[u8]) -> Result<Snapshot, Status> {
-        let err = |me: &mut Self, m: String| Err(me.fail(Status::Error, &format!("fmi2DeSerializeFMUstate: {m}")));
+        let err = |me: &mut Self, m: String| Err(me.fail(Status::Error, &format!("{}: {m}", me.f("fmi2DeSerializeFMUstate"))));
         let v: serde_json::Value = match serde_json::from_slice(bytes) {
             Ok(v) => v,
             Err(e) => return err(self, format!("not a serialized state of this FMU: {e}")),

@@ -171,7 +171,7 @@ pub unsafe extern "C" fn fmi2Instantiate(
         let model = crate::fmu::instantiate(info.id, &resources).map_err(|e| format!("fmi2Instantiate: {e}"))?;
         let log_logger = Logger { f: logger.f, env: logger.env, name: logger.name.clone() };
         let log: LogFn = Box::new(move |s, c, m| log_logger.call(s, c, m));
-        Ok(Box::new(Instance::new(name.clone(), info, me, model, log, loggingOn != 0)))
+        Ok(Box::new(Instance::new(name.clone(), info, me, model, log, loggingOn != 0, false)))
     }));
     match result {
         Ok(Ok(inst)) => Box::into_raw(inst) as fmi2Component,

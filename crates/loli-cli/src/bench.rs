@@ -522,6 +522,7 @@ pub fn time_quarter_car(resources: &Path, seconds: f64) -> Result<QuarterCarTimi
         Box::new(model),
         Box::new(|_, _, m| eprintln!("{m}")),
         false,
+        false,
     );
     inst.setup_experiment(0.0, None);
     inst.enter_initialization_mode();

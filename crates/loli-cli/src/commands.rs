@@ -368,6 +368,10 @@ pub struct PackArgs {
     /// FMI platforms, comma-separated (linux64, win64); default: every one built
     #[arg(long, value_delimiter = ',')]
     pub platforms: Option<Vec<String>>,
+    /// FMI versions, comma-separated: 2 writes <model>.fmu (FMI 2.0), 3 writes <model>-fmi3.fmu
+    /// (FMI 3.0, co-simulation and Model Exchange, the same binary and parameter files)
+    #[arg(long, value_delimiter = ',', default_value = "2,3")]
+    pub fmi: Vec<String>,
     #[arg(long, default_value = "out")]
     pub out: PathBuf,
 }
@@ -798,7 +802,8 @@ pub fn pack(a: PackArgs) -> Result<()> {
             .with_context(|| format!("cannot find {} next to loli; build with `cargo build --release` or give --lib", packing::LIBRARY))?,
     };
     let bins = packing::binaries(&lib, a.platforms.as_deref())?;
-    for p in packing::pack(&bins, &a.params, &a.out)? {
+    let versions = a.fmi.iter().map(|v| packing::Fmi::parse(v)).collect::<Result<Vec<_>, _>>()?;
+    for p in packing::pack(&bins, &a.params, &a.out, &versions)? {
         println!("wrote {}", p.display());
     }
     for p in &a.params {

@@ -12,13 +12,50 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use thiserror::Error;
 
+pub mod fmi3;
+
 /// The runtime's file name as cargo builds it for the host.
 pub const LIBRARY: &str = "libloli_fmu.so";
 
-/// The FMI platforms `loli pack` knows: (FMI folder, cargo target, file cargo writes, file
+/// The FMI platforms `loli pack` knows: (FMI 2.0 folder, cargo target, file cargo writes, file
 /// extension in the FMU).
 pub const PLATFORMS: [(&str, &str, &str, &str); 2] =
     [("linux64", "x86_64-unknown-linux-gnu", "libloli_fmu.so", "so"), ("win64", "x86_64-pc-windows-gnu", "loli_fmu.dll", "dll")];
+
+/// FMI 3.0's platform tuple for an FMI 2.0 platform folder.
+pub fn platform_tuple(fmi2: &str) -> &'static str {
+    match fmi2 {
+        "linux64" => "x86_64-linux",
+        "win64" => "x86_64-windows",
+        other => unreachable!("no FMI 3.0 tuple for platform {other}"),
+    }
+}
+
+/// The FMI versions `loli pack` writes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Fmi {
+    V2,
+    V3,
+}
+
+impl Fmi {
+    /// `--fmi 2,3`
+    pub fn parse(s: &str) -> Result<Fmi, PackError> {
+        match s.trim() {
+            "2" | "2.0" => Ok(Fmi::V2),
+            "3" | "3.0" => Ok(Fmi::V3),
+            other => Err(PackError::UnknownFmi(other.to_string())),
+        }
+    }
+
+    /// The `.fmu` file of model `id` in this version: FMI 2.0 keeps today's name.
+    pub fn file_name(self, id: &str) -> String {
+        match self {
+            Fmi::V2 => format!("{id}.fmu"),
+            Fmi::V3 => format!("{id}-fmi3.fmu"),
+        }
+    }
+}
 
 #[derive(Debug, Error)]
 pub enum PackError {
@@ -28,6 +65,8 @@ pub enum PackError {
     UnknownPlatform(String),
     #[error("--platforms {platform}: no binary at {path}{}; `bash scripts/build-platforms.sh` builds it", if *.stale { " that is newer than the host build" } else { "" })]
     MissingPlatform { platform: String, path: PathBuf, stale: bool },
+    #[error("--fmi: unknown FMI version '{0}' (known: 2, 3)")]
+    UnknownFmi(String),
     #[error("--params: give at least one parameter file")]
     NoParams,
     #[error("--params: at most {max} parameter files, {n} given")]
@@ -153,9 +192,21 @@ fn model_description(xml: &str, packed: &[Packed], date: &str) -> String {
 /// The largest number of packed parameter files (the Enumeration's values 1..=MAX_PARAMS).
 pub const MAX_PARAMS: usize = 99;
 
-/// Writes `<out>/<id>.fmu` for every model; returns their paths. The first parameter file is
-/// the default (`damper` = 1, resources/damper.json).
-pub fn pack(binaries: &[Binary], params: &[PathBuf], out: &Path) -> Result<Vec<PathBuf>, PackError> {
+/// The entry point of `documentation/licenses/` (FMI 3.0 requires one).
+fn license_entry() -> Vec<u8> {
+    format!(
+        "The loli FMU: {} (the project's own code).\n\nThe binaries link the Rust crates listed in index.tsv \
+         (crate, version, licence expression, files); each licence text that its crate ships is in this folder as \
+         <crate>-<version>-<file>.\n",
+        env!("CARGO_PKG_LICENSE")
+    )
+    .into_bytes()
+}
+
+/// Writes `<out>/<id>.fmu` (FMI 2.0) and `<out>/<id>-fmi3.fmu` (FMI 3.0) for every model and
+/// each version in `versions`; returns their paths. The first parameter file is the default
+/// (`damper` = 1, resources/damper.json).
+pub fn pack(binaries: &[Binary], params: &[PathBuf], out: &Path, versions: &[Fmi]) -> Result<Vec<PathBuf>, PackError> {
     if params.is_empty() {
         return Err(PackError::NoParams);
     }
@@ -181,16 +232,22 @@ pub fn pack(binaries: &[Binary], params: &[PathBuf], out: &Path) -> Result<Vec<P
         );
         packed.push(Packed { item, description, resource: packed_params(k as i32 + 1), json, damper, source: p.clone() });
     }
-    let license_files = crate::licenses::files();
+    let mut license_files = crate::licenses::files();
+    license_files.push(("license.txt".into(), license_entry()));
     let date = crate::report::now_iso8601();
     let png = model_card::force_map_png(&packed[0].damper, out)?;
     std::fs::create_dir_all(out).map_err(|source| ReportError::Write { path: out.into(), source })?;
     let mut written = Vec::new();
-    for m in MODELS {
-        let xml = model_description(m.xml, &packed, &date);
+    for (m, fmi) in MODELS.iter().flat_map(|m| versions.iter().map(move |v| (m, *v))) {
+        let xml2 = model_description(m.xml, &packed, &date);
+        let xml = match fmi {
+            Fmi::V2 => xml2.clone(),
+            Fmi::V3 => fmi3::model_description(&xml2),
+        };
         let card = Card {
             model: m.id,
-            xml: &xml,
+            // the card reads the FMI 2.0 description (the source of both)
+            xml: &xml2,
             date: &date,
             platforms: binaries.iter().map(|b| b.platform).collect(),
             dampers: packed
@@ -217,20 +274,29 @@ pub fn pack(binaries: &[Binary], params: &[PathBuf], out: &Path) -> Result<Vec<P
                 Ok(())
             };
             add("modelDescription.xml", xml.as_bytes(), 0o644)?;
-            add("model.png", &png, 0o644)?;
+            match fmi {
+                Fmi::V2 => add("model.png", &png, 0o644)?,
+                Fmi::V3 => {
+                    add("terminalsAndIcons/icon.png", &png, 0o644)?;
+                    if let Some(t) = fmi3::terminals(m.id) {
+                        add("terminalsAndIcons/terminalsAndIcons.xml", t.as_bytes(), 0o644)?;
+                    }
+                }
+            }
             add("documentation/index.html", html.as_bytes(), 0o644)?;
             for (name, bytes) in &license_files {
                 add(&format!("documentation/licenses/{name}"), bytes, 0o644)?;
             }
             for (b, bytes) in &libs {
-                add(&format!("binaries/{}/{}.{}", b.platform, m.id, b.ext), bytes, 0o755)?;
+                let folder = if fmi == Fmi::V3 { platform_tuple(b.platform) } else { b.platform };
+                add(&format!("binaries/{folder}/{}.{}", m.id, b.ext), bytes, 0o755)?;
             }
             for p in &packed {
                 add(&format!("resources/{}", p.resource), &p.json, 0o644)?;
             }
             z.finish()?;
         }
-        let path = out.join(format!("{}.fmu", m.id));
+        let path = out.join(fmi.file_name(m.id));
         write_atomic(&path, buf.get_ref())?;
         written.push(path);
     }
