@@ -5,7 +5,7 @@ set -euo pipefail
 for a in "$@"; do
   def=${a#-Wl,}
   if [[ "$def" == *.def && -f "$def" ]]; then
-    awk '/^EXPORTS/ || /^[[:space:]]*"?fmi2/ || !/^[[:space:]]/' "$def" > "$def.fmi" && mv "$def.fmi" "$def"
+    awk '/^EXPORTS/ || /^[[:space:]]*"?fmi[23]/ || !/^[[:space:]]/' "$def" > "$def.fmi" && mv "$def.fmi" "$def"
   fi
 done
 exec x86_64-w64-mingw32-gcc "$@"

@@ -606,7 +606,12 @@ impl Instance {
 
     pub fn restore(&mut self, s: &Snapshot) -> Status {
         if s.me != self.me {
-            let msg = format!("{}: the state was saved by a {} instance, this one is {}", self.f("fmi2SetFMUstate"), interface(s.me), interface(self.me));
+            let msg = format!(
+                "{}: the state was saved by a {} instance, this one is {}",
+                self.f("fmi2SetFMUstate"),
+                interface(s.me),
+                interface(self.me)
+            );
             return self.fail(Status::Error, &msg);
         }
         if let Err(msg) = same_damper(&*s.model, &*self.model) {

@@ -809,6 +809,7 @@ mod tests {
             Box::new(Panics),
             Box::new(move |_, _, m| sink.lock().unwrap().push(m.to_string())),
             true,
+            false,
         ));
         let c = Box::into_raw(inst) as fmi2Component;
         unsafe {

@@ -313,7 +313,11 @@ pub unsafe extern "C" fn fmi3InstantiateScheduledExecution(
     if let Some(f) = logMessage {
         let l = Logger { f, env: instanceEnvironment };
         let _ = catch_unwind(AssertUnwindSafe(|| {
-            l.call(Status::Error, "logStatusError", "fmi3InstantiateScheduledExecution: this FMU supports Model Exchange and co-simulation only")
+            l.call(
+                Status::Error,
+                "logStatusError",
+                "fmi3InstantiateScheduledExecution: this FMU supports Model Exchange and co-simulation only",
+            )
         }));
     }
     std::ptr::null_mut()
@@ -441,7 +445,10 @@ pub unsafe extern "C" fn fmi3SetFloat64(
             return null_arg(&mut f.inst, F);
         };
         if vrs.contains(&TIME_VR) {
-            return f.inst.fail(Status::Error, &format!("{F}: time (value reference 0) is the independent variable: fmi3SetTime or fmi3DoStep moves it"));
+            return f.inst.fail(
+                Status::Error,
+                &format!("{F}: time (value reference 0) is the independent variable: fmi3SetTime or fmi3DoStep moves it"),
+            );
         }
         match f.vrs2(F, vrs, "Float64") {
             Ok(v2) => f.inst.set_real(&v2, x),
@@ -774,7 +781,12 @@ pub unsafe extern "C" fn fmi3GetIntervalFraction(
 }
 
 #[unsafe(no_mangle)]
-pub unsafe extern "C" fn fmi3GetShiftDecimal(c: fmi3Instance, _vr: *const fmi3ValueReference, _n: usize, _shifts: *mut fmi3Float64) -> fmi3Status {
+pub unsafe extern "C" fn fmi3GetShiftDecimal(
+    c: fmi3Instance,
+    _vr: *const fmi3ValueReference,
+    _n: usize,
+    _shifts: *mut fmi3Float64,
+) -> fmi3Status {
     unsupported(c, "fmi3GetShiftDecimal", NO_CLOCKS)
 }
 
@@ -811,7 +823,12 @@ pub unsafe extern "C" fn fmi3SetIntervalFraction(
 }
 
 #[unsafe(no_mangle)]
-pub unsafe extern "C" fn fmi3SetShiftDecimal(c: fmi3Instance, _vr: *const fmi3ValueReference, _n: usize, _shifts: *const fmi3Float64) -> fmi3Status {
+pub unsafe extern "C" fn fmi3SetShiftDecimal(
+    c: fmi3Instance,
+    _vr: *const fmi3ValueReference,
+    _n: usize,
+    _shifts: *const fmi3Float64,
+) -> fmi3Status {
     unsupported(c, "fmi3SetShiftDecimal", NO_CLOCKS)
 }
 
@@ -1043,7 +1060,9 @@ pub unsafe extern "C" fn fmi3GetDirectionalDerivative(
     const F: &str = "fmi3GetDirectionalDerivative";
     entry(c, F, mask::DIRECTIONAL_DERIVATIVE, |f| {
         if nSeed != nKnowns || nSensitivity != nUnknowns {
-            let msg = format!("{F}: nSeed = {nSeed} and nSensitivity = {nSensitivity} must equal nKnowns = {nKnowns} and nUnknowns = {nUnknowns}");
+            let msg = format!(
+                "{F}: nSeed = {nSeed} and nSensitivity = {nSensitivity} must equal nKnowns = {nKnowns} and nUnknowns = {nUnknowns}"
+            );
             return f.inst.fail(Status::Error, &msg);
         }
         let args =
@@ -1073,7 +1092,9 @@ pub unsafe extern "C" fn fmi3GetAdjointDerivative(
     const F: &str = "fmi3GetAdjointDerivative";
     entry(c, F, mask::DIRECTIONAL_DERIVATIVE, |f| {
         if nSeed != nUnknowns || nSensitivity != nKnowns {
-            let msg = format!("{F}: nSeed = {nSeed} and nSensitivity = {nSensitivity} must equal nUnknowns = {nUnknowns} and nKnowns = {nKnowns}");
+            let msg = format!(
+                "{F}: nSeed = {nSeed} and nSensitivity = {nSensitivity} must equal nUnknowns = {nUnknowns} and nKnowns = {nKnowns}"
+            );
             return f.inst.fail(Status::Error, &msg);
         }
         let args =
@@ -1140,7 +1161,13 @@ pub unsafe extern "C" fn fmi3UpdateDiscreteStates(
 ) -> fmi3Status {
     const F: &str = "fmi3UpdateDiscreteStates";
     entry(c, F, mask::NEW_DISCRETE_STATES, |f| {
-        let outs = [discreteStatesNeedUpdate, terminateSimulation, nominalsOfContinuousStatesChanged, valuesOfContinuousStatesChanged, nextEventTimeDefined];
+        let outs = [
+            discreteStatesNeedUpdate,
+            terminateSimulation,
+            nominalsOfContinuousStatesChanged,
+            valuesOfContinuousStatesChanged,
+            nextEventTimeDefined,
+        ];
         if outs.iter().any(|p| p.is_null()) || nextEventTime.is_null() {
             return null_arg(&mut f.inst, F);
         }
@@ -1191,7 +1218,11 @@ pub unsafe extern "C" fn fmi3SetTime(c: fmi3Instance, time: fmi3Float64) -> fmi3
 }
 
 #[unsafe(no_mangle)]
-pub unsafe extern "C" fn fmi3SetContinuousStates(c: fmi3Instance, continuousStates: *const fmi3Float64, nContinuousStates: usize) -> fmi3Status {
+pub unsafe extern "C" fn fmi3SetContinuousStates(
+    c: fmi3Instance,
+    continuousStates: *const fmi3Float64,
+    nContinuousStates: usize,
+) -> fmi3Status {
     entry(c, "fmi3SetContinuousStates", mask::SET_CONTINUOUS_STATES, |f| match unsafe { slice(continuousStates, nContinuousStates) } {
         Some(x) => f.inst.set_continuous_states(x),
         None => null_arg(&mut f.inst, "fmi3SetContinuousStates"),
@@ -1199,7 +1230,11 @@ pub unsafe extern "C" fn fmi3SetContinuousStates(c: fmi3Instance, continuousStat
 }
 
 #[unsafe(no_mangle)]
-pub unsafe extern "C" fn fmi3GetContinuousStateDerivatives(c: fmi3Instance, derivatives: *mut fmi3Float64, nContinuousStates: usize) -> fmi3Status {
+pub unsafe extern "C" fn fmi3GetContinuousStateDerivatives(
+    c: fmi3Instance,
+    derivatives: *mut fmi3Float64,
+    nContinuousStates: usize,
+) -> fmi3Status {
     const F: &str = "fmi3GetContinuousStateDerivatives";
     entry(c, F, mask::GET_ME, |f| match unsafe { slice_mut(derivatives, nContinuousStates) } {
         Some(o) => f.inst.get_states(F, true, o),
@@ -1208,7 +1243,11 @@ pub unsafe extern "C" fn fmi3GetContinuousStateDerivatives(c: fmi3Instance, deri
 }
 
 #[unsafe(no_mangle)]
-pub unsafe extern "C" fn fmi3GetContinuousStates(c: fmi3Instance, continuousStates: *mut fmi3Float64, nContinuousStates: usize) -> fmi3Status {
+pub unsafe extern "C" fn fmi3GetContinuousStates(
+    c: fmi3Instance,
+    continuousStates: *mut fmi3Float64,
+    nContinuousStates: usize,
+) -> fmi3Status {
     const F: &str = "fmi3GetContinuousStates";
     entry(c, F, mask::GET_ME, |f| match unsafe { slice_mut(continuousStates, nContinuousStates) } {
         Some(o) => f.inst.get_states(F, false, o),
@@ -1217,7 +1256,11 @@ pub unsafe extern "C" fn fmi3GetContinuousStates(c: fmi3Instance, continuousStat
 }
 
 #[unsafe(no_mangle)]
-pub unsafe extern "C" fn fmi3GetNominalsOfContinuousStates(c: fmi3Instance, nominals: *mut fmi3Float64, nContinuousStates: usize) -> fmi3Status {
+pub unsafe extern "C" fn fmi3GetNominalsOfContinuousStates(
+    c: fmi3Instance,
+    nominals: *mut fmi3Float64,
+    nContinuousStates: usize,
+) -> fmi3Status {
     const F: &str = "fmi3GetNominalsOfContinuousStates";
     entry(c, F, mask::GET_NOMINALS, |f| {
         if nContinuousStates != f.inst.state_len() {
@@ -1235,7 +1278,11 @@ pub unsafe extern "C" fn fmi3GetNominalsOfContinuousStates(c: fmi3Instance, nomi
 }
 
 #[unsafe(no_mangle)]
-pub unsafe extern "C" fn fmi3GetEventIndicators(c: fmi3Instance, _eventIndicators: *mut fmi3Float64, nEventIndicators: usize) -> fmi3Status {
+pub unsafe extern "C" fn fmi3GetEventIndicators(
+    c: fmi3Instance,
+    _eventIndicators: *mut fmi3Float64,
+    nEventIndicators: usize,
+) -> fmi3Status {
     entry(c, "fmi3GetEventIndicators", mask::GET_ME, |f| {
         if nEventIndicators != 0 {
             let msg = format!("fmi3GetEventIndicators: nEventIndicators = {nEventIndicators}, but this model has no event indicators");

@@ -28,6 +28,12 @@ def fmus(tmp_path_factory):
 
 
 @pytest.fixture(scope="session")
+def fmus3(fmus):
+    """The FMI 3.0 FMUs that the same `loli pack` wrote beside the FMI 2.0 ones."""
+    return {k: v.replace(".fmu", "-fmi3.fmu") for k, v in fmus.items()}
+
+
+@pytest.fixture(scope="session")
 def default_params():
     return json.loads(DEFAULT_PARAMS.read_text())
 

@@ -12,8 +12,10 @@ from fmpy import read_model_description, simulate_fmu
 
 from conftest import ROOT
 
-# The 44 functions of the FMI 2.0 API: 25 common, 9 co-simulation, 10 Model Exchange.
+# The 44 functions of the FMI 2.0 API (25 common, 9 co-simulation, 10 Model Exchange) and the 75
+# of fmi3Functions.h (FMI 3.0 requires every one exported, even for capabilities not declared).
 FMI2_FUNCTIONS = 44
+FMI3_FUNCTIONS = 75
 PORTABLE = ROOT / "target" / "x86_64-unknown-linux-gnu" / "release" / "libloli_fmu.so"
 WIN64 = ROOT / "target" / "x86_64-pc-windows-gnu" / "release" / "loli_fmu.dll"
 
@@ -67,9 +69,11 @@ def test_every_binary_exports_the_fmi_functions_only(fmus, tmp_path):
             if member.endswith(".dll") and shutil.which("x86_64-w64-mingw32-objdump") is None:
                 continue
             symbols = exported(extract(fmu, member, tmp_path / name))
-            assert len(symbols) == FMI2_FUNCTIONS, (member, symbols)
-            assert all(s.startswith("fmi2") for s in symbols), (member, [s for s in symbols if not s.startswith("fmi2")])
-            assert {"fmi2DoStep", "fmi2GetDerivatives", "fmi2Instantiate"} <= set(symbols)
+            assert len([s for s in symbols if s.startswith("fmi2")]) == FMI2_FUNCTIONS, (member, symbols)
+            assert len([s for s in symbols if s.startswith("fmi3")]) == FMI3_FUNCTIONS, (member, symbols)
+            assert len(symbols) == FMI2_FUNCTIONS + FMI3_FUNCTIONS, (member, [s for s in symbols if not s.startswith(("fmi2", "fmi3"))])
+            assert {"fmi2DoStep", "fmi2GetDerivatives", "fmi2Instantiate", "fmi3DoStep", "fmi3GetAdjointDerivative",
+                    "fmi3InstantiateModelExchange"} <= set(symbols)
             seen += 1
     assert seen >= 2
 

@@ -52,17 +52,28 @@ pub fn model_description(xml2: &str) -> String {
     let doc = Document::parse(xml2).expect("the packed FMI 2.0 model description parses");
     let root = doc.root_element();
     let mut x = String::from("<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<fmiModelDescription\n  fmiVersion=\"3.0\"");
-    for a in ["modelName", "description", "author", "version", "copyright", "license", "generationTool", "generationDateAndTime", "variableNamingConvention"] {
+    for a in [
+        "modelName",
+        "description",
+        "author",
+        "version",
+        "copyright",
+        "license",
+        "generationTool",
+        "generationDateAndTime",
+        "variableNamingConvention",
+    ] {
         if let Some(v) = root.attribute(a) {
             write!(x, "\n  {a}=\"{}\"", esc(v)).unwrap();
         }
     }
     write!(x, "\n  instantiationToken=\"{}\">\n", esc(root.attribute("guid").expect("a GUID"))).unwrap();
     let common = |n: Node| {
-        let mut s = attrs(n, &["modelIdentifier", "canGetAndSetFMUstate", "canSerializeFMUstate"], &[
-            ("canGetAndSetFMUstate", "canGetAndSetFMUState"),
-            ("canSerializeFMUstate", "canSerializeFMUState"),
-        ]);
+        let mut s = attrs(
+            n,
+            &["modelIdentifier", "canGetAndSetFMUstate", "canSerializeFMUstate"],
+            &[("canGetAndSetFMUstate", "canGetAndSetFMUState"), ("canSerializeFMUstate", "canSerializeFMUState")],
+        );
         if provides_derivatives(n) {
             s.push_str(" providesDirectionalDerivatives=\"true\" providesAdjointDerivatives=\"true\"");
         }
@@ -86,7 +97,11 @@ pub fn model_description(xml2: &str) -> String {
         x.push_str("  <TypeDefinitions>\n");
         for st in types.children().filter(|n| n.has_tag_name("SimpleType")) {
             let ty = st.children().find(|n| n.is_element()).expect("a SimpleType has a type");
-            let head = format!("{}{}", attrs(st, &["name", "description"], &[]), attrs(ty, &["quantity", "unit", "displayUnit", "relativeQuantity", "min", "max", "nominal", "unbounded"], &[]));
+            let head = format!(
+                "{}{}",
+                attrs(st, &["name", "description"], &[]),
+                attrs(ty, &["quantity", "unit", "displayUnit", "relativeQuantity", "min", "max", "nominal", "unbounded"], &[])
+            );
             let tag = format!("{}Type", type3(ty.tag_name().name()));
             let items: Vec<Node> = ty.children().filter(|n| n.has_tag_name("Item")).collect();
             if items.is_empty() {
@@ -120,7 +135,23 @@ pub fn model_description(xml2: &str) -> String {
             k + 1,
             attrs(sv, &["description", "causality", "variability", "initial", "canHandleMultipleSetPerTimeInstant"], &[])
         );
-        let own = attrs(ty, &["declaredType", "quantity", "unit", "displayUnit", "relativeQuantity", "min", "max", "nominal", "unbounded", "derivative", "reinit"], &[]);
+        let own = attrs(
+            ty,
+            &[
+                "declaredType",
+                "quantity",
+                "unit",
+                "displayUnit",
+                "relativeQuantity",
+                "min",
+                "max",
+                "nominal",
+                "unbounded",
+                "derivative",
+                "reinit",
+            ],
+            &[],
+        );
         match (tag, ty.attribute("start")) {
             // a String's start is an element of its own
             ("String", Some(start)) => writeln!(x, "    <String{head}{own}><Start value=\"{}\"/></String>", esc(start)).unwrap(),
@@ -184,7 +215,7 @@ mod tests {
                 };
                 assert_eq!(v3.tag_name().name(), tag, "{}", v.name);
                 if let Some(start) = v.start {
-                    let got = if tag == "String" { child(**v3, "Start").and_then(|s| s.attribute("value")) } else { v3.attribute("start") };
+                    let got = if tag == "String" { child(*v3, "Start").and_then(|s| s.attribute("value")) } else { v3.attribute("start") };
                     assert_eq!(got, Some(start), "{}", v.name);
                 }
             }
