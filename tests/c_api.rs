@@ -436,3 +436,7 @@ fn model_exchange_runs_its_own_call_sequence_and_refuses_the_other() {
         fmi2FreeInstance(cs);
     }
 }
+
+/// The same checks through the FMI 3.0 exports (one test binary for both APIs).
+#[path = "c_api/fmi3.rs"]
+mod fmi3;
