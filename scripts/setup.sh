@@ -5,11 +5,13 @@
 #   bash scripts/setup.sh fmu    the host FMU runtime alone (libloli_fmu.so): libclang for bindgen
 #   bash scripts/setup.sh        the main job (scripts/main.sh): fonts for the plots, the Python venv
 #                                with fmpy, numpy and matplotlib (requirements.txt), the release
-#                                build, and the linux64 (glibc 2.17, zig and cargo-zigbuild from
-#                                their wheels) and win64 (mingw-w64) FMU binaries
+#                                build, and the linux64 and aarch64-linux (glibc 2.17, zig and
+#                                cargo-zigbuild from their wheels), win64 (mingw-w64) and macOS
+#                                (lld-14, llvm-14) FMU binaries
 #   bash scripts/setup.sh test   the tests (scripts/test.sh): pytest and the other masters
 #                                (requirements-test.txt: libcosim, fmutool), Wine for the win64
-#                                test, Chromium for the model card, the Rust fmi-sim
+#                                test, QEMU for the aarch64 one, Chromium for the model card, the
+#                                Rust fmi-sim
 set -euo pipefail
 cd "$(dirname "$0")/.."
 mode=${1:-main}
@@ -24,11 +26,15 @@ if [ "$mode" != fmu ]; then
   dpkg -s fonts-dejavu-core >/dev/null 2>&1 || need_apt+=(fonts-dejavu-core)
   python3 -m venv --help >/dev/null 2>&1 || need_apt+=(python3-venv)
   command -v x86_64-w64-mingw32-gcc >/dev/null 2>&1 || optional_apt+=(gcc-mingw-w64-x86-64) # the win64 DLL
+  command -v ld64.lld-14 >/dev/null 2>&1 || optional_apt+=(lld-14)                 # the macOS dylibs
+  command -v llvm-lipo-14 >/dev/null 2>&1 || optional_apt+=(llvm-14)               # their universal dylib, llvm-nm
 fi
 if [ "$mode" = test ]; then
   command -v nm >/dev/null 2>&1 || need_apt+=(binutils)                           # the export test
   command -v wine >/dev/null 2>&1 || test_apt+=(wine64 wine)                      # the win64 test
   command -v chromium >/dev/null 2>&1 || test_apt+=(chromium)                     # the model-card test
+  command -v qemu-aarch64 >/dev/null 2>&1 || test_apt+=(qemu-user)                # the aarch64-linux test
+  [ -e /usr/aarch64-linux-gnu/lib/ld-linux-aarch64.so.1 ] || test_apt+=(libc6-arm64-cross)
 fi
 if [ $((${#need_apt[@]} + ${#optional_apt[@]} + ${#test_apt[@]})) -gt 0 ]; then
   $SUDO apt-get update -qq
@@ -38,7 +44,7 @@ if [ $((${#need_apt[@]} + ${#optional_apt[@]} + ${#test_apt[@]})) -gt 0 ]; then
   # and Chromium with theirs (fonts and libraries a real window draws with).
   [ ${#need_apt[@]} -eq 0 ] || $SUDO apt-get install -y -qq --no-install-recommends "${need_apt[@]}" >/dev/null
   [ ${#optional_apt[@]} -eq 0 ] || $SUDO apt-get install -y -qq --no-install-recommends "${optional_apt[@]}" >/dev/null ||
-    echo "setup: cannot install ${optional_apt[*]}; no win64 binary"
+    echo "setup: cannot install ${optional_apt[*]}; no win64 or macOS binaries"
   [ ${#test_apt[@]} -eq 0 ] || $SUDO apt-get install -y -qq "${test_apt[@]}" >/dev/null ||
     echo "setup: cannot install ${test_apt[*]}; their tests skip"
 fi

@@ -365,7 +365,8 @@ pub struct PackArgs {
     /// the host's FMU binary (default: libloli_fmu.so next to this executable)
     #[arg(long)]
     pub lib: Option<PathBuf>,
-    /// FMI platforms, comma-separated (linux64, win64); default: every one built
+    /// FMI platforms, comma-separated (linux64, win64, aarch64-linux, darwin64, aarch64-darwin;
+    /// FMI 3.0 tuples are taken too); default: every one built
     #[arg(long, value_delimiter = ',')]
     pub platforms: Option<Vec<String>>,
     /// FMI versions, comma-separated: 2 writes <model>.fmu (FMI 2.0), 3 writes <model>-fmi3.fmu
@@ -811,7 +812,7 @@ pub fn pack(a: PackArgs) -> Result<()> {
         println!("{}: {}", p.display(), crate::coupling::check(&damper, None));
     }
     for b in &bins {
-        println!("  binaries/{}: {}", b.platform, b.path.display());
+        println!("  binaries/{}: {}", b.name(), b.path.display());
     }
     Ok(())
 }

@@ -17,18 +17,52 @@ pub mod fmi3;
 /// The runtime's file name as cargo builds it for the host.
 pub const LIBRARY: &str = "libloli_fmu.so";
 
-/// The FMI platforms `loli pack` knows: (FMI 2.0 folder, cargo target, file cargo writes, file
-/// extension in the FMU).
-pub const PLATFORMS: [(&str, &str, &str, &str); 2] =
-    [("linux64", "x86_64-unknown-linux-gnu", "libloli_fmu.so", "so"), ("win64", "x86_64-pc-windows-gnu", "loli_fmu.dll", "dll")];
+/// A platform `loli pack` knows: its folder in FMI 2.0 and in FMI 3.0 (None: not packed in
+/// that version), the cargo target whose build it takes, the file cargo writes there, and the
+/// extension in the FMU. FMI 2.0 names x86 platforms only; for the others FMI 2.0.4 refers to
+/// FMI 3.0's platform tuples, so aarch64 keeps its tuple in both versions.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Platform {
+    pub fmi2: Option<&'static str>,
+    pub fmi3: Option<&'static str>,
+    pub triple: &'static str,
+    pub file: &'static str,
+    pub ext: &'static str,
+}
 
-/// FMI 3.0's platform tuple for an FMI 2.0 platform folder.
-pub fn platform_tuple(fmi2: &str) -> &'static str {
-    match fmi2 {
-        "linux64" => "x86_64-linux",
-        "win64" => "x86_64-windows",
-        other => unreachable!("no FMI 3.0 tuple for platform {other}"),
+const fn platform(
+    fmi2: Option<&'static str>,
+    fmi3: Option<&'static str>,
+    triple: &'static str,
+    file: &'static str,
+    ext: &'static str,
+) -> Platform {
+    Platform { fmi2, fmi3, triple, file, ext }
+}
+
+/// Every platform. macOS: FMI 2.0's `darwin64` gets the universal (x86_64 + arm64) dylib, so an
+/// FMI 2.0 master on Apple silicon that looks only in `darwin64` loads it natively; FMI 3.0 has
+/// one tuple per architecture (and none for universal binaries), so it gets the thin ones.
+pub const PLATFORMS: [Platform; 6] = [
+    platform(Some("linux64"), Some("x86_64-linux"), "x86_64-unknown-linux-gnu", "libloli_fmu.so", "so"),
+    platform(Some("win64"), Some("x86_64-windows"), "x86_64-pc-windows-gnu", "loli_fmu.dll", "dll"),
+    platform(Some("aarch64-linux"), Some("aarch64-linux"), "aarch64-unknown-linux-gnu", "libloli_fmu.so", "so"),
+    platform(Some("darwin64"), None, "universal-apple-darwin", "libloli_fmu.dylib", "dylib"),
+    platform(None, Some("x86_64-darwin"), "x86_64-apple-darwin", "libloli_fmu.dylib", "dylib"),
+    platform(Some("aarch64-darwin"), Some("aarch64-darwin"), "aarch64-apple-darwin", "libloli_fmu.dylib", "dylib"),
+];
+
+/// The names `--platforms` takes for a platform: its FMI 2.0 folder and its FMI 3.0 tuple
+/// (`darwin64` and `x86_64-darwin` both mean macOS on x86_64).
+fn names(p: &Platform) -> Vec<&'static str> {
+    let mut n: Vec<&str> = p.fmi2.into_iter().chain(p.fmi3).collect();
+    if p.triple == "universal-apple-darwin" {
+        n.push("x86_64-darwin");
     }
+    if p.triple == "x86_64-apple-darwin" {
+        n.push("darwin64");
+    }
+    n
 }
 
 /// The FMI versions `loli pack` writes.
@@ -61,7 +95,7 @@ impl Fmi {
 pub enum PackError {
     #[error("{path}: cannot read the FMU binary: {source} (run `bash scripts/setup.sh` or `cargo build --release` first)")]
     Library { path: PathBuf, source: std::io::Error },
-    #[error("--platforms: unknown platform '{0}' (known: linux64, win64)")]
+    #[error("--platforms: unknown platform '{0}' (known: linux64, win64, aarch64-linux, darwin64 or x86_64-darwin, aarch64-darwin; FMI 3.0 tuples are taken too)")]
     UnknownPlatform(String),
     #[error("--platforms {platform}: no binary at {path}{}; `bash scripts/build-platforms.sh` builds it", if *.stale { " that is newer than the host build" } else { "" })]
     MissingPlatform { platform: String, path: PathBuf, stale: bool },
@@ -79,12 +113,26 @@ pub enum PackError {
     Write(#[from] ReportError),
 }
 
-/// One binary to pack: its FMI platform folder, the file, and the extension FMI wants.
+/// One binary to pack: its platform and the file.
 #[derive(Debug, Clone)]
 pub struct Binary {
-    pub platform: &'static str,
+    pub platform: Platform,
     pub path: PathBuf,
-    pub ext: &'static str,
+}
+
+impl Binary {
+    /// The platform's folder in the FMU of this FMI version, if it is packed there.
+    pub fn folder(&self, fmi: Fmi) -> Option<&'static str> {
+        match fmi {
+            Fmi::V2 => self.platform.fmi2,
+            Fmi::V3 => self.platform.fmi3,
+        }
+    }
+
+    /// The platform's name as `loli pack` reports it.
+    pub fn name(&self) -> &'static str {
+        self.platform.fmi2.or(self.platform.fmi3).unwrap_or(self.platform.triple)
+    }
 }
 
 /// Finds the cdylib next to the running executable (target/release/libloli_fmu.so).
@@ -107,27 +155,28 @@ pub fn binaries(host: &Path, requested: Option<&[String]>) -> Result<Vec<Binary>
     let target_dir = host.parent().and_then(|d| d.parent()).map(Path::to_path_buf).unwrap_or_default();
     let host_time = mtime(host);
     if let Some(req) = requested {
-        if let Some(bad) = req.iter().find(|r| !PLATFORMS.iter().any(|p| p.0 == r.as_str())) {
+        if let Some(bad) = req.iter().find(|r| !PLATFORMS.iter().any(|p| names(p).contains(&r.as_str()))) {
             return Err(PackError::UnknownPlatform(bad.clone()));
         }
     }
     let mut out = Vec::new();
-    for (platform, triple, file, ext) in PLATFORMS {
-        let wanted = requested.is_none_or(|r| r.iter().any(|x| x == platform));
+    for p in PLATFORMS {
+        let wanted = requested.is_none_or(|r| r.iter().any(|x| names(&p).contains(&x.as_str())));
         if !wanted {
             continue;
         }
-        let cross = target_dir.join(triple).join("release").join(file);
+        let cross = target_dir.join(p.triple).join("release").join(p.file);
         let fresh = cross.is_file() && mtime(&cross) >= host_time;
-        let path = match (platform, fresh) {
+        let path = match (p.triple, fresh) {
             (_, true) => cross,
-            ("linux64", false) => host.to_path_buf(),
+            ("x86_64-unknown-linux-gnu", false) => host.to_path_buf(),
             _ if requested.is_some() => {
-                return Err(PackError::MissingPlatform { platform: platform.into(), stale: cross.is_file(), path: cross })
+                let platform = names(&p).join(" / ");
+                return Err(PackError::MissingPlatform { platform, stale: cross.is_file(), path: cross });
             }
             _ => continue,
         };
-        out.push(Binary { platform, path, ext });
+        out.push(Binary { platform: p, path });
     }
     Ok(out)
 }
@@ -249,7 +298,7 @@ pub fn pack(binaries: &[Binary], params: &[PathBuf], out: &Path, versions: &[Fmi
             // the card reads the FMI 2.0 description (the source of both)
             xml: &xml2,
             date: &date,
-            platforms: binaries.iter().map(|b| b.platform).collect(),
+            platforms: binaries.iter().filter_map(|b| b.folder(fmi)).collect(),
             dampers: packed
                 .iter()
                 .enumerate()
@@ -288,8 +337,9 @@ pub fn pack(binaries: &[Binary], params: &[PathBuf], out: &Path, versions: &[Fmi
                 add(&format!("documentation/licenses/{name}"), bytes, 0o644)?;
             }
             for (b, bytes) in &libs {
-                let folder = if fmi == Fmi::V3 { platform_tuple(b.platform) } else { b.platform };
-                add(&format!("binaries/{folder}/{}.{}", m.id, b.ext), bytes, 0o755)?;
+                if let Some(folder) = b.folder(fmi) {
+                    add(&format!("binaries/{folder}/{}.{}", m.id, b.platform.ext), bytes, 0o755)?;
+                }
             }
             for p in &packed {
                 add(&format!("resources/{}", p.resource), &p.json, 0o644)?;
