@@ -8,6 +8,8 @@ import shutil
 import subprocess
 import zipfile
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from fmpy import extract, read_model_description, simulate_fmu
@@ -75,8 +77,15 @@ def test_the_fmi3_fmus_validate_and_carry_what_fmi3_defines(fmus, fmus3):
             assert f"binaries/x86_64-linux/{name}.so" in names and "documentation/index.html" in names
             assert "documentation/licenses/license.txt" in names, "FMI 3.0's licence entry point"
             assert not any(n.startswith("binaries/linux64") for n in names)
+            card = z.read("documentation/index.html").decode()
+            assert "FMI 3.0 (value references" in card and "co-simulation and Model Exchange" in card and "x86_64-linux" in card
             if name == "damper":
                 terminals = z.read("terminalsAndIcons/terminalsAndIcons.xml").decode()
+                # the FMI 3.0 schema of terminals and icons, as fmpy ships it
+                from lxml import etree
+                import fmpy
+                xsd = etree.XMLSchema(file=str(Path(fmpy.__file__).parent / "schema" / "fmi3" / "fmi3TerminalsAndIcons.xsd"))
+                assert xsd.validate(etree.fromstring(terminals.encode())), xsd.error_log
                 members = re.findall(r'variableName="([^"]+)"', terminals)
                 assert members == ["v", "a", "l", "F"] and all(m in kinds for m in members)
                 assert units["F"] == "N" and units["v"] == "m/s"

@@ -298,6 +298,10 @@ pub fn pack(binaries: &[Binary], params: &[PathBuf], out: &Path, versions: &[Fmi
             // the card reads the FMI 2.0 description (the source of both)
             xml: &xml2,
             date: &date,
+            fmi: match fmi {
+                Fmi::V2 => "FMI 2.0",
+                Fmi::V3 => "FMI 3.0 (value references: the variables' positions in the model description, 0 is time)",
+            },
             platforms: binaries.iter().filter_map(|b| b.folder(fmi)).collect(),
             dampers: packed
                 .iter()

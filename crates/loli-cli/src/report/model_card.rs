@@ -23,6 +23,8 @@ pub struct Card<'a> {
     /// the model description as packed
     pub xml: &'a str,
     pub date: &'a str,
+    /// "FMI 2.0" or "FMI 3.0"
+    pub fmi: &'a str,
     pub platforms: Vec<&'a str>,
     pub dampers: Vec<DamperCard<'a>>,
     pub licenses: &'a [(String, Vec<u8>)],
@@ -96,8 +98,9 @@ th{{background:#eee}}code{{background:#f4f4f4}}</style></head><body>\n<h1>{}</h1
     let _ = writeln!(
         h,
         "<p>A shock-absorber force model F(v, a, …) identified by LOLIMOT (local linear neuro-fuzzy model tree) from rig \
-         data, packed by <code>loli pack</code> on {}. FMI 2.0, co-simulation and Model Exchange; binaries: {}.</p>",
+         data, packed by <code>loli pack</code> on {}. {}, co-simulation and Model Exchange; binaries: {}.</p>",
         esc(card.date),
+        esc(card.fmi),
         esc(&card.platforms.join(", "))
     );
     if card.model == "quarter_car" {
