@@ -23,7 +23,7 @@ echo "== input-variant study (seed Fig. 2-5)"
 $L study --data "$OUT/data/rig_training.csv" --validate "$OUT/data/rig_validation.csv" --max-models 21 \
   --json "$OUT/study.json" --plot "$OUT/study.png"
 
-echo "== pack damper.fmu and quarter_car.fmu"
+echo "== pack damper.fmu and quarter_car.fmu (FMI 2.0) and their -fmi3.fmu (FMI 3.0)"
 $L pack --params "$OUT/damper.json" --out "$OUT/fmu"
 
 echo "== quarter car through fmpy (seed Fig. 7-8)"

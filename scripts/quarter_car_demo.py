@@ -44,6 +44,14 @@ def main():
             "wellposedness_margin": float(res["wellposedness_margin"][-1]),
             "energy_balance_relative": float(abs(bal) / abs(W)),
         })
+    # The FMI 3.0 FMU that `loli pack` wrote beside it: the same case through the FMI 3.0 API.
+    fmu3 = Path(a.fmu).with_name(Path(a.fmu).stem + "-fmi3.fmu")
+    if fmu3.exists():
+        kw = dict(stop_time=6.0, output_interval=0.0005, start_values={"road_frequency": 2.0, "road_amplitude": 0.005})
+        r2, r3 = simulate_fmu(a.fmu, **kw), simulate_fmu(str(fmu3), **kw)
+        names = ["z1", "z2", "l_ddot", "F_d", "E_damper"]
+        summary["fmi3"] = {"validate_problems": validate_fmu(str(fmu3)),
+                           "max_abs_difference": {n: float(np.max(np.abs(r3[n] - r2[n]))) for n in names}}
     fig.tight_layout()
     fig.savefig(out / "quarter_car_fd_ldot.png", dpi=110)
     (out / "quarter_car.json").write_text(json.dumps(summary, indent=2))

@@ -44,6 +44,12 @@ def main():
             L.append(f"| {c['road_frequency']:g} Hz, 5 mm | {c['l_dot_amplitude']:.4f} | {c['F_d_range'][0]:.0f} … {c['F_d_range'][1]:.0f} | "
                      f"{c['body_acc_rms']:.3f} | {c['newton_iterations_mean']:.2f} | {c['wellposedness_margin']:.3f} | {c['energy_balance_relative']:.1e} |")
         L += ["", "![F_d against dl/dt](quarter_car_fd_ldot.png)", ""]
+        if qc.get("fmi3"):
+            d = qc["fmi3"]["max_abs_difference"]
+            L += [f"The FMI 3.0 FMU (`quarter_car-fmi3.fmu`, `validate_fmu`: "
+                  f"{'no problem' if not qc['fmi3']['validate_problems'] else qc['fmi3']['validate_problems']}) on the 2 Hz case, "
+                  "co-simulation, against the FMI 2.0 one: largest difference "
+                  + ", ".join(f"{n} {v:.1e}" for n, v in d.items()) + ".", ""]
     for title, j, d in [("Identification loop: rig data with an undeclared semi-active control", lr, "loop_rig"),
                         ("Identification loop: measured MR damper record (Dyke, NEES-2012-1158, DOI 10.4231/D3V11VM6X)", lm, "loop_mr")]:
         if not j:
