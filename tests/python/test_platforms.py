@@ -211,3 +211,35 @@ def test_aarch64_linux_runs_under_qemu_as_x86_64_does(fmus3, tmp_path):
     # and the x86_64 master agrees with fmpy on the same FMU
     ref = simulate_fmu(fmus3["quarter_car"], stop_time=1.0, output_interval=1e-3, fmi_type="CoSimulation", output=outputs)
     assert np.max(np.abs(ref["z2"] - x[:, 1])) <= 1e-12 * max(1.0, np.max(np.abs(x[:, 1])))
+
+
+def test_win64_fmi3_under_wine_matches_linux64(fmus3, tmp_path):
+    """The FMI 3.0 API of the win64 DLL, driven by the same C master as the QEMU test (built by
+    mingw), with the native Windows resource path FMI 3.0 passes."""
+    if shutil.which("wine") is None or shutil.which("x86_64-w64-mingw32-gcc") is None:
+        pytest.skip("needs Wine and mingw-w64 (scripts/setup.sh installs them where the registries allow)")
+    if "binaries/x86_64-windows/quarter_car.dll" not in members(fmus3["quarter_car"]):
+        pytest.skip("no win64 binary in the FMU: the x86_64-pc-windows-gnu target could not be installed here")
+    exe = tmp_path / "master3.exe"
+    subprocess.run(["x86_64-w64-mingw32-gcc", "-O2", "-o", str(exe), str(ROOT / "tests/qemu/master3.c")], check=True)
+    subprocess.run(["x86_64-w64-mingw32-gcc", "-shared", "-O2", "-o", str(tmp_path / "bcryptprimitives.dll"),
+                    str(ROOT / "tests/wine/bcryptprimitives.c"), "-ladvapi32"], check=True)
+    src = tmp_path / "fmu"
+    with zipfile.ZipFile(fmus3["quarter_car"]) as z:
+        z.extractall(src)
+    md = read_model_description(fmus3["quarter_car"])
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    outputs = ["z2", "F_d"]
+    env = {"WINEDEBUG": "-all", "WINEPREFIX": str(tmp_path / "wineprefix"), "PATH": "/usr/bin:/bin"}
+    r = subprocess.run(["wine", str(exe), z_path(src / "binaries/x86_64-windows/quarter_car.dll"), md.instantiationToken,
+                        z_path(src / "resources") + "\\", "1.0", "0.001"] + [str(vr[o]) for o in outputs],
+                       capture_output=True, text=True, env=env, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "FMI version 3.0" in r.stderr and "damper model from Z:" in r.stderr, r.stderr[-2000:]
+    win = np.loadtxt(r.stdout.splitlines(), delimiter=",")
+    lin = simulate_fmu(fmus3["quarter_car"], stop_time=1.0, output_interval=1e-3, fmi_type="CoSimulation", output=outputs)
+    assert win.shape[0] == len(lin)
+    for k, o in enumerate(outputs):
+        scale = max(np.max(np.abs(lin[o])), 1.0)
+        # two compilers and two C libraries (exp, sin): the same numbers to rounding
+        assert np.max(np.abs(win[:, k + 1] - lin[o])) <= 1e-9 * scale, o

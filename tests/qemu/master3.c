@@ -1,5 +1,5 @@
-/* A minimal FMI 3.0 co-simulation master in C for POSIX systems, to run an FMU binary of
- * another architecture under QEMU user mode (and natively, for the reference):
+/* A minimal FMI 3.0 co-simulation master in C, to run an FMU binary of another architecture or
+ * system under QEMU user mode or Wine (and natively, for the reference):
  *
  *   master3 <library> <instantiation token> <resource path> <stop> <step> <vr>...
  *
@@ -7,11 +7,21 @@
  * "t,value(vr1),value(vr2),..." for every communication point (Float64, %.17g, so that the
  * output is the binary value). Log messages go to stderr. Exit code 0 on success, 1 on any
  * FMI error. The prototypes are written here from the FMI 3.0 standard's function types. */
-#include <dlfcn.h>
 #include <stdbool.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
+#ifdef _WIN32
+#include <windows.h>
+static void *open_library(const char *path) { return (void *)LoadLibraryA(path); }
+static void *symbol(void *lib, const char *name) { return (void *)GetProcAddress((HMODULE)lib, name); }
+static const char *load_error(void) { return "LoadLibrary failed"; }
+#else
+#include <dlfcn.h>
+static void *open_library(const char *path) { return dlopen(path, RTLD_NOW | RTLD_LOCAL); }
+static void *symbol(void *lib, const char *name) { return dlsym(lib, name); }
+static const char *load_error(void) { return dlerror(); }
+#endif
 
 typedef void *fmi3Instance;
 typedef uint32_t fmi3ValueReference;
@@ -32,7 +42,7 @@ static void log_message(void *env, fmi3Status status, const char *category, cons
 }
 
 static void *need(void *lib, const char *name) {
-  void *f = dlsym(lib, name);
+  void *f = symbol(lib, name);
   if (!f) {
     fprintf(stderr, "the library does not export %s\n", name);
     exit(1);
@@ -53,9 +63,9 @@ int main(int argc, char **argv) {
     fprintf(stderr, "usage: %s <library> <token> <resources> <stop> <step> <vr>...\n", argv[0]);
     return 2;
   }
-  void *lib = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
+  void *lib = open_library(argv[1]);
   if (!lib) {
-    fprintf(stderr, "dlopen: %s\n", dlerror());
+    fprintf(stderr, "%s: %s\n", argv[1], load_error());
     return 1;
   }
   Version version = (Version)need(lib, "fmi3GetVersion");
