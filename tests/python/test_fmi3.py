@@ -118,6 +118,14 @@ def test_model_exchange_with_cvode_matches_co_simulation_to_the_solver_tolerance
     for n in ["z2", "l", "E_damper"]:
         assert np.max(np.abs(me3[n] - me2[n])) <= 1e-9 * np.ptp(me2[n]), n
         assert np.max(np.abs(me3[n] - cs[n])) <= 1e-4 * np.ptp(cs[n]), n
+    # the damper's Model Exchange (its state: the dissipated energy) under the same inputs
+    sig = dampers_inputs(np.linspace(0, 1, 201))
+    kw = dict(input=sig, stop_time=1.0, output_interval=5e-3, output=["F", "energy"], fmi_type="ModelExchange",
+              solver="CVode", relative_tolerance=1e-8)
+    d2, d3 = simulate_fmu(fmus["damper"], **kw), simulate_fmu(fmus3["damper"], **kw)
+    for n in ["F", "energy"]:
+        assert np.max(np.abs(d3[n] - d2[n])) <= 1e-9 * np.ptp(d2[n]), n
+    assert d3["energy"][-1] > 0.0, "a damper dissipates"
 
 
 def test_adjoint_derivatives_are_the_transposed_directional_ones(fmus3):
@@ -300,3 +308,41 @@ def test_the_rust_fmi_sim_runs_the_fmi3_quarter_car(fmus3, tmp_path, interface):
     z2 = np.interp(ref["time"], data["time"], data["z2"])
     tol = 1e-6 if interface == "co-simulation" else 2e-2
     assert np.max(np.abs(z2 - ref["z2"])) <= tol * np.ptp(ref["z2"]), interface
+
+
+def test_several_packed_dampers_validate_and_are_chosen_by_the_int64_enumeration(tmp_path, default_params):
+    import copy
+    import json
+    from conftest import pack
+    d = copy.deepcopy(default_params)
+    for lm in d["local_models"]:
+        lm["weights"] = [1.5 * w for w in lm["weights"]]
+    (tmp_path / "soft.json").write_text(json.dumps(default_params))
+    (tmp_path / "hard.json").write_text(json.dumps(d))
+    out = tmp_path / "fmu"
+    from conftest import LOLI
+    subprocess.run([str(LOLI), "pack", "--params", f"{tmp_path / 'soft.json'},{tmp_path / 'hard.json'}", "--out", str(out)],
+                   check=True, capture_output=True)
+    fmu3 = str(out / "quarter_car-fmi3.fmu")
+    assert validate_fmu(fmu3) == [] and validate_fmu(str(out / "damper-fmi3.fmu")) == []
+    md = read_model_description(fmu3)
+    items = [i.name for i in next(t for t in md.typeDefinitions if t.name == "DamperChoice").items]
+    assert items == ["soft", "hard"]
+    forces = {}
+    for choice in [1, 2]:
+        fmu, vr, _ = slave3(fmu3)
+        fmu.setInt64([vr["damper"]], [choice])
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        for k in range(50):
+            fmu.doStep(k * 1e-3, 1e-3)
+        forces[choice] = fmu.getFloat64([vr["F_d"]])[0]
+        assert fmu.getInt64([vr["damper"]]) == [choice]
+        fmu.terminate()
+        fmu.freeInstance()
+    assert forces[1] != forces[2]
+    fmu, vr, _ = slave3(fmu3, Log3())
+    from fmpy.fmi1 import FMICallException
+    with pytest.raises(FMICallException):
+        fmu.setInt64([vr["damper"]], [2**40])
+    fmu.freeInstance()
