@@ -137,6 +137,13 @@
     <!-- 43 --><ScalarVariable name="damper_fingerprint" valueReference="102" causality="output" variability="discrete" initial="calculated" description="Fingerprint of the damper parameter file in use: its FNV-1a hash folded to 31 bits, as `loli pack` and the model card print it"><Integer/></ScalarVariable>
     <!-- 44 --><ScalarVariable name="P_road" valueReference="117" causality="local" variability="continuous" initial="calculated" description="Power of the road on the tyre, der(W_road)"><Real derivative="32" declaredType="Power"/></ScalarVariable>
     <!-- 45 --><ScalarVariable name="P_damper" valueReference="118" causality="local" variability="continuous" initial="calculated" description="Damper power F_d * l_dot, der(E_damper)"><Real derivative="33" declaredType="Power"/></ScalarVariable>
+    <!-- 46 --><ScalarVariable name="metrics_start" valueReference="23" causality="parameter" variability="fixed" initial="exact" description="The ride figures (comfort_wk_rms ... damper_power_mean) count from this time on, leaving out the start's transient"><Real declaredType="Time" start="0" min="0"/></ScalarVariable>
+    <!-- 47 --><ScalarVariable name="comfort_wk_rms" valueReference="119" causality="output" variability="continuous" initial="calculated" description="Comfort: ISO 2631-1 W_k frequency-weighted RMS of the body's vertical acceleration z2_ddot since metrics_start (the standard's analogue filter, integrated with the state)"><Real declaredType="Acceleration"/></ScalarVariable>
+    <!-- 48 --><ScalarVariable name="tyre_load_dyn_rms" valueReference="120" causality="output" variability="continuous" initial="calculated" description="Road holding: RMS of the dynamic tyre load over the static load (m1 + m2) g since metrics_start"><Real unit="1"/></ScalarVariable>
+    <!-- 49 --><ScalarVariable name="tyre_liftoff_fraction" valueReference="121" causality="output" variability="continuous" initial="calculated" description="Fraction of the time since metrics_start with the (linear) tyre's total load below zero"><Real unit="1" min="0" max="1"/></ScalarVariable>
+    <!-- 50 --><ScalarVariable name="travel_rms" valueReference="122" causality="output" variability="continuous" initial="calculated" description="Rattle space: RMS of the suspension travel z2 - z1 since metrics_start"><Real declaredType="Length"/></ScalarVariable>
+    <!-- 51 --><ScalarVariable name="travel_max" valueReference="123" causality="output" variability="continuous" initial="calculated" description="Rattle space: largest |z2 - z1| since metrics_start"><Real declaredType="Length"/></ScalarVariable>
+    <!-- 52 --><ScalarVariable name="damper_power_mean" valueReference="124" causality="output" variability="continuous" initial="calculated" description="Mean power the damper dissipated since metrics_start"><Real declaredType="Power"/></ScalarVariable>
   </ModelVariables>
   <ModelStructure>
     <Outputs>
@@ -160,6 +167,12 @@
       <Unknown index="36" dependencies=""/>
       <Unknown index="41" dependencies=""/>
       <Unknown index="43" dependencies=""/>
+      <Unknown index="47" dependencies=""/>
+      <Unknown index="48" dependencies=""/>
+      <Unknown index="49" dependencies=""/>
+      <Unknown index="50" dependencies=""/>
+      <Unknown index="51" dependencies=""/>
+      <Unknown index="52" dependencies=""/>
     </Outputs>
     <Derivatives>
       <Unknown index="21" dependencies="21"/>
@@ -192,6 +205,12 @@
       <Unknown index="43" dependencies="18 42"/>
       <Unknown index="44" dependencies="1 6 8 9 10 11 12 15 16 17"/>
       <Unknown index="45" dependencies=""/>
+      <Unknown index="47" dependencies=""/>
+      <Unknown index="48" dependencies=""/>
+      <Unknown index="49" dependencies=""/>
+      <Unknown index="50" dependencies=""/>
+      <Unknown index="51" dependencies=""/>
+      <Unknown index="52" dependencies=""/>
     </InitialUnknowns>
   </ModelStructure>
 </fmiModelDescription>

@@ -24,9 +24,14 @@ fi
 if command -v cargo-zigbuild >/dev/null && .venv/bin/python -c "import ziglang" 2>/dev/null; then
   # bindgen (fmi-sys) runs clang for the target: it needs clang's own and the C library's headers.
   if BINDGEN_EXTRA_CLANG_ARGS="-I$clang_inc -I/usr/include/x86_64-linux-gnu -I/usr/include" \
-    cargo zigbuild --release --quiet -p loli-fmu --target x86_64-unknown-linux-gnu.2.17; then
-    # cargo leaves an up-to-date output as it was: the touch tells `loli pack` it matches the
-    # host build's sources (a cross build older than the host build is taken as stale).
+    cargo zigbuild --release --quiet -p loli-fmu --target x86_64-unknown-linux-gnu.2.17 --target-dir target/zig; then
+    # cargo-zigbuild compiles the build scripts otherwise than plain cargo does: in a target
+    # folder of their own they are not rebuilt, and with them every target's fmi-sys, each time
+    # the other kind of build runs. The binary goes where `loli pack` looks; the touch tells it
+    # the build matches the host build's sources (a cross build older than the host build is
+    # taken as stale).
+    mkdir -p target/x86_64-unknown-linux-gnu/release
+    cp target/zig/x86_64-unknown-linux-gnu/release/libloli_fmu.so target/x86_64-unknown-linux-gnu/release/
     touch target/x86_64-unknown-linux-gnu/release/libloli_fmu.so
     echo "build-platforms: linux64 (glibc 2.17) target/x86_64-unknown-linux-gnu/release/libloli_fmu.so"
   else
@@ -61,7 +66,9 @@ add_target() {
 # aarch64-linux, glibc 2.17
 if command -v cargo-zigbuild >/dev/null && [ -n "$zig_inc" ] && add_target aarch64-unknown-linux-gnu; then
   if BINDGEN_EXTRA_CLANG_ARGS="-I$clang_inc -I$zig_inc/include/aarch64-linux-gnu -I$zig_inc/include/generic-glibc -I$zig_inc/include/any-linux-any" \
-    cargo zigbuild --release --quiet -p loli-fmu --target aarch64-unknown-linux-gnu.2.17; then
+    cargo zigbuild --release --quiet -p loli-fmu --target aarch64-unknown-linux-gnu.2.17 --target-dir target/zig; then
+    mkdir -p target/aarch64-unknown-linux-gnu/release
+    cp target/zig/aarch64-unknown-linux-gnu/release/libloli_fmu.so target/aarch64-unknown-linux-gnu/release/
     touch target/aarch64-unknown-linux-gnu/release/libloli_fmu.so
     echo "build-platforms: aarch64-linux (glibc 2.17) target/aarch64-unknown-linux-gnu/release/libloli_fmu.so"
   else

@@ -115,6 +115,7 @@ impl QuarterCarFmu {
             real::DAMPER_LENGTH_OFFSET => &mut self.p.damper_length_offset,
             real::RTOL => &mut self.p.rtol,
             real::ATOL => &mut self.p.atol,
+            real::METRICS_START => &mut self.p.metrics_start,
             _ => return None,
         })
     }
@@ -213,6 +214,12 @@ impl FmuModel for QuarterCarFmu {
                     s.total_iterations as f64 / s.total_solves as f64
                 }
             }
+            real::COMFORT_WK_RMS => qc.ride().comfort_wk_rms,
+            real::TYRE_LOAD_DYN_RMS => qc.ride().tyre_load_dyn_rms,
+            real::TYRE_LIFTOFF_FRACTION => qc.ride().tyre_liftoff_fraction,
+            real::TRAVEL_RMS => qc.ride().travel_rms,
+            real::TRAVEL_MAX => qc.ride().travel_max,
+            real::DAMPER_POWER_MEAN => qc.ride().damper_power_mean,
             _ => return Err(FmuError::NoVariable { kind: "Real", vr }),
         })
     }

@@ -7,6 +7,7 @@
 //!   the one implementation shared by training and the FMUs;
 //! - [`newton`]: a safeguarded scalar Newton solver that knows only a residual;
 //! - [`quarter_car`]: the seed's quarter car with the implicit relative acceleration;
+//! - [`ride`]: comfort (ISO 2631-1 W_k), road-holding and travel figures accumulated over a run;
 //! - [`wellposed`]: a certified bound of its well-posedness margin over the whole model box.
 
 pub mod features;
@@ -15,4 +16,5 @@ pub mod model;
 pub mod newton;
 pub mod params;
 pub mod quarter_car;
+pub mod ride;
 pub mod wellposed;

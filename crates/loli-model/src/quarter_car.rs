@@ -14,6 +14,7 @@ use crate::line::Line;
 use crate::model::MAX_INPUTS;
 use crate::newton::{self, Convergence, NewtonError};
 use crate::params::Damper;
+use crate::ride::{self, Modal, RideFigures, RidePoint, RideState};
 use crate::wellposed::{self, Budget, Certificate, SolveCertifier};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
@@ -93,6 +94,8 @@ pub struct QcParams {
     pub atol: f64,
     /// stage evaluations one `advance` may spend
     pub max_stages: u64,
+    /// the ride figures count from this time on (the transient before it is left out) [s]
+    pub metrics_start: f64,
 }
 
 impl Default for QcParams {
@@ -116,6 +119,7 @@ impl Default for QcParams {
             rtol: 1e-6,
             atol: 1e-9,
             max_stages: 10_000_000,
+            metrics_start: 0.0,
         }
     }
 }
@@ -244,6 +248,9 @@ pub struct QcState {
     /// last") while nothing but the integrator changes the state
     #[serde(default)]
     pub fsal: Option<Fsal>,
+    /// the W_k filter's states and the ride figures accumulated so far
+    #[serde(default)]
+    pub ride: RideState,
 }
 
 /// A stage kept for the next step: its derivatives and its acceleration solution.
@@ -264,6 +271,8 @@ struct Trial {
     n: usize,
     /// the last stage's derivatives (at t + h, the new state, for DOPRI5)
     k_last: [f64; 6],
+    /// the body acceleration at the step's start (the first stage's)
+    u_first: f64,
     /// the first stage came from the previous step
     reused: bool,
 }
@@ -337,6 +346,8 @@ pub struct QuarterCar {
     /// the guarantee at every solve, when the box proof does not hold (see [`Guarantee`]);
     /// its cache of proven cells is shared by clones (it depends on the model and masses only)
     per_solve: Option<SharedCertifier>,
+    /// the ISO 2631-1 W_k weighting in modal form (the comfort figure's filter)
+    modal: Modal,
     pub conv: Convergence,
     pub state: QcState,
 }
@@ -501,6 +512,7 @@ impl QuarterCar {
             f_d0: 0.0,
             certificate: None,
             per_solve: None,
+            modal: Modal::wk(),
             conv: Convergence::default(),
             state: QcState {
                 t: 0.0,
@@ -519,6 +531,7 @@ impl QuarterCar {
                 max_df_dv: 0.0,
                 x_rate: 0.0,
                 fsal: None,
+                ride: RideState::default(),
             },
         };
         (qc.certificate, qc.per_solve) = qc.check_well_posed()?;
@@ -755,11 +768,44 @@ impl QuarterCar {
             return Err(QcError::NonFinite { t: t + h });
         }
         let reused = st.fsal.is_some() && !e.is_empty();
-        Ok(Trial { h, yn, err, stages, n: c.len(), k_last: k[c.len() - 1], reused })
+        Ok(Trial { h, yn, err, stages, n: c.len(), k_last: k[c.len() - 1], u_first: k[0][V2], reused })
+    }
+
+    /// The ride figures' inputs at (t, y) with body acceleration `body_acc`.
+    fn ride_point(&self, t: f64, y: &[f64; 6], body_acc: f64) -> RidePoint {
+        let z0 = match self.p.road {
+            RoadKind::External => self.state.z0_ext,
+            _ => self.road.eval(t).0,
+        };
+        let static_load = (self.p.m1 + self.p.m2) * ride::G;
+        RidePoint { t, body_acc, tyre: self.p.k1 * (z0 - y[Z1]) / static_load, travel: y[Z2] - y[Z1], energy: y[EDAMP] }
+    }
+
+    /// The ride figures over the window so far.
+    pub fn ride(&self) -> RideFigures {
+        self.state.ride.figures()
+    }
+
+    /// Moves the ride figures to the end of an accepted step, from its start if they have none.
+    fn ride_step(&mut self, start: Option<RidePoint>, end: RidePoint) {
+        let (modal, from) = (self.modal, self.p.metrics_start);
+        let r = &mut self.state.ride;
+        if r.last.is_none() {
+            if let Some(p) = start {
+                r.update(&modal, p, from);
+            }
+        }
+        r.update(&modal, end, from);
     }
 
     /// Takes an accepted trial: the state moves to t + h.
     fn accept(&mut self, tr: Trial) {
+        // the body acceleration at the step's ends: the first stage's, and the last one's (exact
+        // at the new state for DOPRI5, whose last stage is there; RK4's last stage is at
+        // y + h·k3, an O(h⁴) neighbour)
+        let start = self.ride_point(self.state.t, &self.state.y, tr.u_first);
+        let end = self.ride_point(self.state.t + tr.h, &tr.yn, tr.k_last[V2]);
+        self.ride_step(Some(start), end);
         let p_off = self.p.damper_length_offset;
         let s = &mut self.state;
         let y = s.y;
@@ -1031,6 +1077,21 @@ impl QuarterCar {
         s.total_solves += 2;
         s.total_steps += 1;
         s.fsal = None;
+        // the ride figures over the master's step, the body acceleration at both ends solved
+        let m = self.p.m1 + self.p.m2;
+        let body = |qc: &Self, t: f64, y: &[f64; 6], x: f64| {
+            let (z0, _) = match qc.p.road {
+                RoadKind::External => (qc.state.z0_ext, 0.0),
+                _ => qc.road.eval(t),
+            };
+            qc.p.k1 * (z0 - y[Z1]) / m + qc.p.m1 / m * x
+        };
+        let a0 = body(self, anchor.t, &anchor.y, start.l_ddot);
+        let p0 = self.ride_point(anchor.t, &anchor.y, a0);
+        let (t, y) = (self.state.t, self.state.y);
+        let a1 = body(self, t, &y, now.l_ddot);
+        let p1 = self.ride_point(t, &y, a1);
+        self.ride_step(Some(p0), p1);
         Ok(())
     }
 
