@@ -77,22 +77,47 @@ def test_the_figures_match_scipy_on_a_finely_sampled_trajectory(fmus, fmus3):
         assert rme[f][-1] == pytest.approx(got[f], rel=2e-2, abs=5e-4), f
 
 
-def lyapunov_rms(c, m1, m2, k1, k2, q):
-    """Stationary RMS of the linear quarter car driven by white road velocity of two-sided
-    intensity q: body acceleration W_k-weighted, dynamic tyre load over static, travel."""
-    # states: tyre deflection z1 − z0, travel z2 − z1, v1, v2; then W_k's states (input z̈2)
+def linear_car(c, m1, m2, k1, k2):
+    """The linear quarter car driven by road velocity, with W_k on the body acceleration:
+    (A, B, outputs C), the states tyre deflection z1 − z0, travel z2 − z1, v1, v2, then W_k's."""
     A = np.array([[0, 0, 1, 0], [0, 0, -1, 1], [-k1 / m1, k2 / m1, -c / m1, c / m1], [0, -k2 / m2, c / m2, -c / m2]])
     B = np.array([-1.0, 0, 0, 0])
     acc = A[3]  # z̈2 = row 4 of the state derivative (no direct road term)
-    wk = signal.TransferFunction(*[np.atleast_1d(x) for x in (wk_filter().num, wk_filter().den)]).to_ss()
+    wk = wk_filter().to_ss()
     nf = wk.A.shape[0]
     Aa = np.block([[A, np.zeros((4, nf))], [wk.B @ acc[None, :], wk.A]])
     Ba = np.concatenate([B, np.zeros(nf)])
-    P = linalg.solve_continuous_lyapunov(Aa, -q * np.outer(Ba, Ba))
-    Cw = np.concatenate([wk.D.ravel()[0] * acc, wk.C.ravel()])
-    lv = np.array([0, 0, -1.0, 1.0] + [0] * nf)  # l̇ = v2 − v1: the linear damper dissipates c·E[l̇²]
-    return {"comfort_wk_rms": np.sqrt(Cw @ P @ Cw), "tyre_load_dyn_rms": k1 * np.sqrt(P[0, 0]) / ((m1 + m2) * G),
-            "travel_rms": np.sqrt(P[1, 1]), "damper_power_mean": c * (lv @ P @ lv)}
+    z = np.zeros(nf)
+    C = {"comfort_wk_rms": np.concatenate([wk.D.ravel()[0] * acc, wk.C.ravel()]),
+         "tyre_load_dyn_rms": np.concatenate([[k1 / ((m1 + m2) * G), 0, 0, 0], z]),
+         "travel_rms": np.concatenate([[0, 1.0, 0, 0], z]),
+         "travel_velocity": np.concatenate([[0, 0, -1.0, 1.0], z])}
+    return Aa, Ba, C
+
+
+def lyapunov_rms(c, m1, m2, k1, k2, q):
+    """Stationary RMS under white road velocity of two-sided intensity q: the Lyapunov equation
+    A P + P Aᵀ + q B Bᵀ = 0, each output's variance Cᵀ P C."""
+    A, B, C = linear_car(c, m1, m2, k1, k2)
+    P = linalg.solve_continuous_lyapunov(A, -q * np.outer(B, B))
+    out = {k: np.sqrt(v @ P @ v) for k, v in C.items()}
+    out["damper_power_mean"] = c * out.pop("travel_velocity") ** 2
+    return out
+
+
+def band_fraction(c, m1, m2, k1, k2, f_lo, f_hi):
+    """Each output's share of its white-noise variance that lies in [f_lo, f_hi]: ∫|H|² over the
+    band against over all frequencies (H = C (jω − A)⁻¹ B, a log grid)."""
+    A, B, C = linear_car(c, m1, m2, k1, k2)
+    f = np.logspace(-4, 5, 40001)
+    H = np.array([np.linalg.solve(2j * np.pi * fk * np.eye(len(B)) - A, B) for fk in f])
+    out = {}
+    for k, v in C.items():
+        g = np.abs(H @ v) ** 2
+        band = (f >= f_lo) & (f <= f_hi)
+        out[k] = np.trapezoid(g[band], f[band]) / np.trapezoid(g, f)
+    out["damper_power_mean"] = out.pop("travel_velocity")
+    return out
 
 
 def test_a_linear_car_on_white_road_velocity_has_the_closed_form_rms(fmus, tmp_path):
@@ -101,10 +126,15 @@ def test_a_linear_car_on_white_road_velocity_has_the_closed_form_rms(fmus, tmp_p
     v, road_class = 20.0, 3
     # the FMU's ISO 8608 road: G_d(n) = G_d(n0)·(n/n0)^-2, so the road velocity is white with
     # one-sided PSD G_d(n0)·(2π n0)²·v per Hz, two-sided intensity half of it (over its band,
-    # 0.011–2.83 cycle/m = 0.22–57 Hz here, which holds the car's modes)
+    # 0.011–2.83 cycle/m = 0.22–57 Hz here)
     gd0 = 16e-6 * 4 ** (road_class - 1)
     q = 0.5 * gd0 * (2 * np.pi * 0.1) ** 2 * v
     exact = lyapunov_rms(c, 40.0, 300.0, 200e3, 20e3, q)
+    # the road is white over 0.011–2.83 cycle/m only: each variance keeps its share in that band
+    # (the tyre deflection loses 6 % above 57 Hz, where the wheel no longer follows)
+    share = band_fraction(c, 40.0, 300.0, 200e3, 20e3, 0.011 * v, 2.83 * v)
+    for f in exact:
+        exact[f] *= share[f] if f == "damper_power_mean" else np.sqrt(share[f])
     rows = []
     for seed in [1, 2, 3]:
         res = simulate_fmu(fmus["quarter_car"], stop_time=64.0, output_interval=0.5,
@@ -113,8 +143,38 @@ def test_a_linear_car_on_white_road_velocity_has_the_closed_form_rms(fmus, tmp_p
         rows.append({f: res[f][-1] for f in FIGURES})
     for f in ["comfort_wk_rms", "tyre_load_dyn_rms", "travel_rms", "damper_power_mean"]:
         got = np.mean([r[f] for r in rows])
-        # one realization of 200 random-phase sines over 60 s scatters by a few per cent; three
-        # seeds' mean lands within 4 % (the band edges and the line spectrum add < 1 %); the
-        # power is a mean square, so twice the relative scatter
-        tol = 0.08 if f == "damper_power_mean" else 0.04
+        # one realization of 200 random-phase sines over 60 s scatters by about 1 % (the seeds
+        # below); three seeds' mean lands within 2 %, the mean-square power within 4 %
+        tol = 0.04 if f == "damper_power_mean" else 0.02
         assert got == pytest.approx(exact[f], rel=tol), (f, got, exact[f], [r[f] for r in rows])
+
+
+def test_the_figures_travel_with_a_saved_state(fmus):
+    """The W_k filter's states and the sums are part of the FMU state: restored, the figures
+    continue bit-identically."""
+    from conftest import slave
+    fmu, vr = slave(fmus["quarter_car"])
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.setInteger([vr["road"]], [2])
+    fmu.setReal([vr["metrics_start"]], [0.5])
+    fmu.exitInitializationMode()
+    out = [vr[f] for f in FIGURES]
+    t, h = 0.0, 1e-3
+    for _ in range(1000):
+        fmu.doStep(t, h)
+        t += h
+    blob = fmu.serializeFMUstate(fmu.getFMUstate())
+    first = []
+    for k in range(500):
+        fmu.doStep(t + k * h, h)
+        first.append(fmu.getReal(out))
+    fmu.setFMUstate(fmu.deSerializeFMUstate(blob))
+    again = []
+    for k in range(500):
+        fmu.doStep(t + k * h, h)
+        again.append(fmu.getReal(out))
+    assert np.array_equal(np.array(first), np.array(again))
+    assert first[-1][0] > 0 and first[-1][0] != first[0][0], "the comfort figure moves on"
+    fmu.terminate()
+    fmu.freeInstance()
