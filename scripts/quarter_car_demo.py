@@ -44,6 +44,13 @@ def main():
             "wellposedness_margin": float(res["wellposedness_margin"][-1]),
             "energy_balance_relative": float(abs(bal) / abs(W)),
         })
+    # The ride figures the FMU accumulates itself, over ISO 8608 roads A-D at 20 m/s.
+    figures = ["comfort_wk_rms", "tyre_load_dyn_rms", "tyre_liftoff_fraction", "travel_rms", "travel_max", "damper_power_mean"]
+    summary["ride"] = []
+    for cls, name in enumerate("ABCD", start=1):
+        r = simulate_fmu(a.fmu, stop_time=22.0, output_interval=0.1, output=figures,
+                         start_values={"road": 2, "road_class": cls, "vehicle_speed": 20.0, "metrics_start": 2.0})
+        summary["ride"].append({"road_class": name, "speed": 20.0, **{f: float(r[f][-1]) for f in figures}})
     # The FMI 3.0 FMU that `loli pack` wrote beside it: the same case through the FMI 3.0 API.
     fmu3 = Path(a.fmu).with_name(Path(a.fmu).stem + "-fmi3.fmu")
     if fmu3.exists():

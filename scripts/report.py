@@ -44,6 +44,15 @@ def main():
             L.append(f"| {c['road_frequency']:g} Hz, 5 mm | {c['l_dot_amplitude']:.4f} | {c['F_d_range'][0]:.0f} … {c['F_d_range'][1]:.0f} | "
                      f"{c['body_acc_rms']:.3f} | {c['newton_iterations_mean']:.2f} | {c['wellposedness_margin']:.3f} | {c['energy_balance_relative']:.1e} |")
         L += ["", "![F_d against dl/dt](quarter_car_fd_ldot.png)", ""]
+        if qc.get("ride"):
+            L += ["Ride and road-holding figures that `quarter_car.fmu` accumulates itself (outputs at the run's end; "
+                  "ISO 8608 road, 20 m/s, 20 s after a 2 s transient):", "",
+                  "| road class | comfort W_k RMS [m/s²] | dyn. tyre load RMS / static | lift-off fraction | travel RMS [mm] | travel max [mm] | damper power [W] |",
+                  "|---|---|---|---|---|---|---|"]
+            for r in qc["ride"]:
+                L.append(f"| {r['road_class']} | {r['comfort_wk_rms']:.3f} | {r['tyre_load_dyn_rms']:.3f} | {r['tyre_liftoff_fraction']:.4f} | "
+                         f"{1e3 * r['travel_rms']:.2f} | {1e3 * r['travel_max']:.1f} | {r['damper_power_mean']:.1f} |")
+            L.append("")
         if qc.get("fmi3"):
             d = qc["fmi3"]["max_abs_difference"]
             L += [f"The FMI 3.0 FMU (`quarter_car-fmi3.fmu`, `validate_fmu`: "
