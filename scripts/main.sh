@@ -46,6 +46,9 @@ models=(--model "semiactive=$OUT/loop_rig/damper_final.json=step+sine")
 [ -f "$OUT/loop_mr/damper_final.json" ] && models+=(--model "mr=$OUT/loop_mr/damper_final.json=step")
 .venv/bin/python scripts/loop_models_in_car.py --fmu "$OUT/fmu/quarter_car.fmu" "${models[@]}" --out "$OUT"
 
+echo "== damper study on Dask: examples/sweep.toml (3 dampers x ISO roads A-D x 4 speeds x 2 loads)"
+$L sweep examples/sweep.toml --out "$OUT/sweep" --fmu "$OUT/fmu/quarter_car.fmu"
+
 echo "== benchmarks"
 $L bench --quick --loop --json "$OUT/bench.json"
 .venv/bin/python scripts/lolimot_numpy.py --n 50000 --json "$OUT/bench_numpy.json"

@@ -100,6 +100,12 @@ def main():
                       f"**{c['guarantee']}**; lowest ∂F/∂a over the training data {c['dfda_data_min']:.1f} N·s²/m "
                       f"(every training sample well-posed for m1 ≥ {c['min_wheel_mass_data'] or 0:.1f} kg); lowest found over the "
                       f"product box of its inputs {c['dfda_box_worst']:.1f} with {c['samples_near_worst']} training samples near that point.", ""]
+    sweep_md = out / "sweep" / "summary.md"
+    if sweep_md.exists():
+        # `loli sweep examples/sweep.toml`: its summary, one heading down, and its conflict diagram
+        body = sweep_md.read_text().replace("# Damper sweep", "## Damper study on Dask (`loli sweep examples/sweep.toml`)", 1)
+        L += [body.replace("(conflict.png)", "(sweep/conflict.png)"), "",
+              "The table of every run: `sweep/results.parquet` (and `results.csv`).", ""]
     if be:
         L += ["## Benchmarks", "", f"LOLIMOT training, 2 inputs, 21 local models, {be['threads']} threads:", "",
               "| N | median s | fastest s | runs | µs per sample |", "|---|---|---|---|---|"]

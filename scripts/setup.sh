@@ -55,9 +55,9 @@ if [ "$mode" = fmu ]; then
 fi
 
 # The venv: the main job's packages, and the test tools on top for `test`.
-req=requirements.txt probe="import fmpy, numpy, matplotlib, ziglang"
+req=requirements.txt probe="import fmpy, numpy, matplotlib, ziglang, dask.distributed, pyarrow, scipy"
 if [ "$mode" = test ]; then
-  req=requirements-test.txt probe="$probe, pytest, xdist, libcosimpy, fmu_manipulation_toolbox, scipy"
+  req=requirements-test.txt probe="$probe, pytest, xdist, libcosimpy, fmu_manipulation_toolbox"
 fi
 [ -x .venv/bin/python ] || python3 -m venv .venv
 if ! .venv/bin/python -c "$probe" 2>/dev/null || [ ! -x .venv/bin/cargo-zigbuild ]; then

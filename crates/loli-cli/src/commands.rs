@@ -378,6 +378,24 @@ pub struct PackArgs {
 }
 
 #[derive(Args)]
+pub struct SweepArgs {
+    /// the study file (TOML or JSON): dampers, roads with seeds, speeds, vehicles, duration, design
+    pub study: PathBuf,
+    /// folder for results.parquet, results.csv, conflict.png, summary.md and the batches' parts
+    #[arg(long)]
+    pub out: PathBuf,
+    /// quarter_car.fmu (default: the study's `fmu`)
+    #[arg(long)]
+    pub fmu: Option<PathBuf>,
+    /// an existing Dask cluster (tcp://HOST:8786); default: a local cluster on this machine's cores
+    #[arg(long)]
+    pub scheduler: Option<String>,
+    /// workers of the local cluster (default: the cores)
+    #[arg(long)]
+    pub workers: Option<usize>,
+}
+
+#[derive(Args)]
 pub struct BenchArgs {
     /// JSON file for the figures
     #[arg(long)]
@@ -791,6 +809,38 @@ pub fn train(a: TrainArgs) -> Result<()> {
             let plot = j.with_extension("window_scan.png");
             report::plot_window_scan(s, &plot)?;
         }
+    }
+    Ok(())
+}
+
+/// The repository folder that holds this executable's build (target/release/loli → the root).
+fn repo_root() -> Option<PathBuf> {
+    let exe = std::env::current_exe().ok()?;
+    exe.ancestors().skip(1).find(|d| d.join("scripts/sweep.py").is_file()).map(Path::to_path_buf)
+}
+
+/// `loli sweep`: the study runs on Dask, which is Python's; this hands it to the engine
+/// (`scripts/sweep.py`) in the project's venv, with the exit code passed on.
+pub fn sweep(a: SweepArgs) -> Result<()> {
+    let root = repo_root().context("cannot find scripts/sweep.py above this executable (run the loli built in this repository)")?;
+    let python = std::env::var_os("LOLI_PYTHON").map(PathBuf::from).unwrap_or_else(|| root.join(".venv/bin/python"));
+    if !python.is_file() {
+        anyhow::bail!("{}: no Python venv; `bash scripts/setup.sh` makes it (or set LOLI_PYTHON)", python.display());
+    }
+    let mut cmd = std::process::Command::new(&python);
+    cmd.arg(root.join("scripts/sweep.py")).arg(&a.study).arg("--out").arg(&a.out);
+    if let Some(f) = &a.fmu {
+        cmd.arg("--fmu").arg(f);
+    }
+    if let Some(s) = &a.scheduler {
+        cmd.arg("--scheduler").arg(s);
+    }
+    if let Some(w) = a.workers {
+        cmd.arg("--workers").arg(w.to_string());
+    }
+    let status = cmd.status().with_context(|| format!("cannot run {}", python.display()))?;
+    if !status.success() {
+        anyhow::bail!("the sweep ended with {status}");
     }
     Ok(())
 }

@@ -2,10 +2,10 @@
 //! runs one subcommand of the library and maps its error to the exit code.
 
 use clap::{Parser, Subcommand};
-use loli_cli::commands::{self, BenchArgs, EvalArgs, LoopArgs, PackArgs, RigArgs, StudyArgs, TrainArgs};
+use loli_cli::commands::{self, BenchArgs, EvalArgs, LoopArgs, PackArgs, RigArgs, StudyArgs, SweepArgs, TrainArgs};
 
 #[derive(Parser)]
-#[command(name = "loli", version, about = "LOLIMOT damper identification from rig data, packed as FMI 2.0 co-simulation FMUs")]
+#[command(name = "loli", version, about = "LOLIMOT damper identification from rig data, packed as FMI 2.0 and 3.0 FMUs")]
 struct Cli {
     #[command(subcommand)]
     cmd: Cmd,
@@ -27,6 +27,8 @@ enum Cmd {
     Bench(BenchArgs),
     /// Apply a parameter file to a record: NRMSE, predicted force, plots
     Eval(EvalArgs),
+    /// Damper files × roads × speeds × vehicles through quarter_car.fmu on Dask: ride metrics, conflict diagram
+    Sweep(SweepArgs),
 }
 
 fn main() {
@@ -38,6 +40,7 @@ fn main() {
         Cmd::Pack(a) => commands::pack(a),
         Cmd::Bench(a) => commands::bench(a),
         Cmd::Eval(a) => commands::eval(a),
+        Cmd::Sweep(a) => commands::sweep(a),
     };
     if let Err(e) = result {
         eprintln!("loli: error: {e:#}");
