@@ -159,3 +159,46 @@ def test_a_bad_study_file_is_named_with_what_is_expected(fmus, tmp_path):
     path.write_text('dampers = [\n')
     r = sweep(path, tmp_path / "o", fmus["quarter_car"])
     assert r.returncode != 0 and "not a valid TOML study file" in r.stderr, r.stderr
+
+
+def test_ctrl_c_stops_with_what_is_done_kept_and_the_next_run_finishes(fmus, tmp_path):
+    import os
+    import signal
+    import time
+    study = example(tmp_path, duration=2.0)
+    out = tmp_path / "out"
+    p = subprocess.Popen([str(LOLI), "sweep", str(study), "--out", str(out), "--fmu", fmus["quarter_car"]],
+                         stderr=subprocess.PIPE, text=True, start_new_session=True)
+    deadline = time.time() + 300
+    while not list((out / "parts").glob("batch-*.parquet")) and time.time() < deadline and p.poll() is None:
+        time.sleep(0.2)
+    os.killpg(p.pid, signal.SIGINT)  # Ctrl-C: the whole foreground group
+    err = p.communicate(timeout=300)[1]
+    assert p.returncode != 0 and "stopped;" in err and "run the same command again" in err, err[-2000:]
+    kept = sum(pa.read_table(q).num_rows for q in (out / "parts").glob("batch-*.parquet"))
+    assert 0 < kept < 96 and not (out / "results.parquet").exists()
+    r = sweep(study, out, fmus["quarter_car"])
+    assert r.returncode == 0 and f"{kept} of 96 runs already done" in r.stderr, r.stderr[-2000:]
+    assert pa.read_table(out / "results.parquet").num_rows == 96
+
+
+def test_the_designs_expand_as_stated(tmp_path):
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("sweep_engine", ROOT / "scripts/sweep.py")
+    eng = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(eng)
+    d = str(ROOT / "resources/damper.json")
+    base = {"dampers": [d, d], "roads": [{"class": "A", "seeds": [1, 2]}, "C"], "speeds_kmh": [30, 60, 90],
+            "vehicles": [{"name": "a", "m2": 300.0}, {"name": "b", "m2": 250.0}], "duration": 3.0, "metrics_start": 1.0}
+    full = eng.expand(base, tmp_path)
+    assert len(full) == 2 * 3 * 3 * 2 and len({r["run_id"] for r in full}) == 18, "one id per distinct point (the damper twice)"
+    sob = eng.expand({**base, "design": {"kind": "sobol", "n": 8, "seed": 1, "ranges": {"speed_kmh": [30, 130], "k2": [1e4, 3e4]}}},
+                     tmp_path)
+    pts = {(r["speed_kmh"], r["k2"]) for r in sob}
+    assert len(pts) == 8 and all(30 <= s <= 130 and 1e4 <= k <= 3e4 for s, k in pts)
+    # a scrambled Sobol sequence of 8 puts one point in each eighth of each range
+    assert sorted(int((s - 30) / 12.5) for s, _ in pts) == list(range(8))
+    with pytest.raises(eng.StudyError, match="design kind 'grid' is not full, lhs or sobol"):
+        eng.expand({**base, "design": {"kind": "grid"}}, tmp_path)
+    with pytest.raises(eng.StudyError, match="road class 'Z'"):
+        eng.expand({**base, "roads": ["Z"]}, tmp_path)

@@ -838,11 +838,22 @@ pub fn sweep(a: SweepArgs) -> Result<()> {
     if let Some(w) = a.workers {
         cmd.arg("--workers").arg(w.to_string());
     }
-    let status = cmd.status().with_context(|| format!("cannot run {}", python.display()))?;
-    if !status.success() {
-        anyhow::bail!("the sweep ended with {status}");
+    // On Unix the engine takes this process's place: Ctrl-C reaches it alone, it writes what it
+    // has and says how to resume, and its exit code is the command's.
+    #[cfg(unix)]
+    {
+        use std::os::unix::process::CommandExt;
+        let err = cmd.exec();
+        Err(err).with_context(|| format!("cannot run {}", python.display()))
     }
-    Ok(())
+    #[cfg(not(unix))]
+    {
+        let status = cmd.status().with_context(|| format!("cannot run {}", python.display()))?;
+        if !status.success() {
+            anyhow::bail!("the sweep ended with {status}");
+        }
+        Ok(())
+    }
 }
 
 /// `loli pack`
