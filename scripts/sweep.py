@@ -94,10 +94,22 @@ def expand(study: dict, base: Path) -> list:
 
 # --- the worker side: one unzipped FMU and one instance per worker process ---------------
 
-_WORKER = {}
+def _cache() -> dict:
+    """This worker process's FMUs. On the worker object, not in a module global: the task
+    functions travel by value (this file runs as a script), and a global would start empty
+    with every task."""
+    try:
+        from dask.distributed import get_worker
+        w = get_worker()
+    except (ImportError, ValueError):
+        w = sys.modules[__name__]
+    if not hasattr(w, "loli_fmus"):
+        w.loli_fmus = {"created": 0}
+    return w.loli_fmus
 
 
 def _instance(fmu_path: str):
+    _WORKER = _cache()
     if fmu_path not in _WORKER:
         from fmpy import extract, read_model_description
         from fmpy.fmi2 import FMU2Slave
@@ -124,12 +136,17 @@ def _instance(fmu_path: str):
             pass
         fmu.instantiate(callbacks=callbacks, loggingOn=True)
         vr = {v.name: v.valueReference for v in md.modelVariables}
-        _WORKER[fmu_path] = (fmu, vr, messages, md.guid, (callbacks, cb_logger))
+        _WORKER[fmu_path] = (fmu, vr, messages, md.guid, (callbacks, cb_logger), None)
+        _WORKER["created"] += 1
     return _WORKER[fmu_path]
 
 
+def _warm(fmu_path: str) -> None:
+    _instance(fmu_path)
+
+
 def run_batch(fmu_path: str, batch: list) -> list:
-    fmu, vr, messages, guid, _ = _instance(fmu_path)
+    fmu, vr, messages, guid, _, _ = _instance(fmu_path)
     rows = []
     for run in batch:
         t0 = time.perf_counter()
@@ -156,6 +173,8 @@ def run_batch(fmu_path: str, batch: list) -> list:
                 row.setdefault(f, math.nan)
             row.setdefault("damper_fingerprint", -1)
         row["seconds"] = time.perf_counter() - t0
+        row["worker_pid"] = os.getpid()
+        row["fmu_instances"] = _cache()["created"]  # FMU instances this worker process made so far
         rows.append(row)
     return rows
 
@@ -163,7 +182,8 @@ def run_batch(fmu_path: str, batch: list) -> list:
 # --- the client side ----------------------------------------------------------------------
 
 COLUMNS = ["run_id", "damper_name", "damper", "road_class", "road_seed", "speed_kmh", "vehicle", "m1", "m2", "k1", "k2",
-           "duration", "metrics_start", *FIGURES, "status", "message", "seconds", "damper_fingerprint", "fmu_guid"]
+           "duration", "metrics_start", *FIGURES, "status", "message", "seconds", "damper_fingerprint", "fmu_guid", "worker_pid",
+    "fmu_instances"]
 
 
 def write_parquet_atomic(rows: list, path: Path):
@@ -278,6 +298,43 @@ def summary(rows: list, path: Path, seconds: float, workers: int):
     os.replace(tmp, path)
 
 
+def bench(study: dict, base: Path, fmu: str, n_runs: int, duration: float, out: Path) -> dict:
+    """The sweep's cost against the bare FMU computation of the same runs, and its scaling from 1
+    to 2 workers: the study's points with more seeds until there are `n_runs`, `duration` s each."""
+    from dask.distributed import Client, LocalCluster
+    s = dict(study, duration=duration, metrics_start=min(float(study.get("metrics_start", 2.0)), 0.5 * duration))
+    runs = []
+    seed = 1
+    while len(runs) < n_runs:
+        s["roads"] = [{"class": (r["class"] if isinstance(r, dict) else r), "seeds": [seed]} for r in study["roads"]]
+        runs += expand(s, base)
+        seed += 1
+    runs = runs[:n_runs]
+    per_run = 0.05 + 0.05 * duration
+    size = max(1, int(1.0 / per_run))
+    batches = [runs[i:i + size] for i in range(0, len(runs), size)]
+    # bare: the same runs in this process, one FMU instance, no scheduler and no files
+    _instance(fmu)
+    t0 = time.perf_counter()
+    for b in batches:
+        run_batch(fmu, b)
+    bare = time.perf_counter() - t0
+    result = {"runs": len(runs), "duration": duration, "batch": size, "bare_seconds": bare, "workers": {}}
+    for n in [1, 2]:
+        with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, Client(cluster) as client:
+            client.run(_warm, fmu)  # the one-off unzip and instantiation, before the clock
+            t0 = time.perf_counter()
+            rows = [r for f in [client.submit(run_batch, fmu, b, pure=False) for b in batches] for r in f.result()]
+            parts = out / f"bench-{n}"
+            parts.mkdir(parents=True, exist_ok=True)
+            write_parquet_atomic(rows, parts / "batch-00000.parquet")
+            wall = time.perf_counter() - t0
+        result["workers"][n] = {"seconds": wall, "runs_per_second": len(runs) / wall}
+    result["overhead_1_worker"] = result["workers"][1]["seconds"] / bare - 1.0
+    result["speedup_2_workers"] = result["workers"][2]["runs_per_second"] / result["workers"][1]["runs_per_second"]
+    return result
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="loli sweep", description=__doc__.splitlines()[0])
     ap.add_argument("study", type=Path)
@@ -286,6 +343,9 @@ def main(argv=None):
     ap.add_argument("--scheduler", help="an existing Dask cluster, tcp://HOST:8786 (default: a local cluster on this machine's cores)")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--batch-seconds", type=float, default=1.0, help="aim of a task's length [s]")
+    ap.add_argument("--bench", type=int, metavar="RUNS",
+                    help="benchmark instead: RUNS runs of the study's points (more seeds as needed), bare against 1 and 2 workers")
+    ap.add_argument("--bench-duration", type=float, default=1.0, help="simulated seconds of a benchmark run")
     a = ap.parse_args(argv)
     try:
         study = load_study(a.study)
@@ -299,6 +359,15 @@ def main(argv=None):
         return 2
     fmu = str(Path(fmu).resolve())
     out = a.out
+    if a.bench:
+        out.mkdir(parents=True, exist_ok=True)
+        b = bench(study, a.study.parent, fmu, a.bench, a.bench_duration, out)
+        (out / "bench.json").write_text(json.dumps(b, indent=2))
+        print(f"sweep bench: {b['runs']} runs of {b['duration']:g} s in tasks of {b['batch']}: bare {b['bare_seconds']:.2f} s, "
+              f"1 worker {b['workers'][1]['seconds']:.2f} s ({b['workers'][1]['runs_per_second']:.1f} runs/s, overhead "
+              f"{100 * b['overhead_1_worker']:.1f} %), 2 workers {b['workers'][2]['seconds']:.2f} s "
+              f"({b['workers'][2]['runs_per_second']:.1f} runs/s, {b['speedup_2_workers']:.2f}x)")
+        return 0
     parts = out / "parts"
     parts.mkdir(parents=True, exist_ok=True)
     done_ids = {r["run_id"] for r in read_parts(parts)}

@@ -202,3 +202,97 @@ def test_the_designs_expand_as_stated(tmp_path):
         eng.expand({**base, "design": {"kind": "grid"}}, tmp_path)
     with pytest.raises(eng.StudyError, match="road class 'Z'"):
         eng.expand({**base, "roads": ["Z"]}, tmp_path)
+
+
+def test_a_real_dask_cluster_survives_a_lost_worker(fmus, tmp_path):
+    """`dask scheduler` and two `dask worker` processes, as on a cluster: the table equals the
+    local default's; a worker killed in the middle of a sweep loses nothing and duplicates
+    nothing; each worker process made one FMU instance for all its runs."""
+    import os
+    import signal
+    import socket
+    import sys
+    import time
+    dask_cli = Path(sys.executable).parent / "dask"
+    with socket.socket() as s_:
+        s_.bind(("127.0.0.1", 0))
+        port = s_.getsockname()[1]
+    address = f"tcp://127.0.0.1:{port}"
+    env = {**os.environ, "DASK_DISTRIBUTED__WORKER__DAEMON": "False"}
+    procs = [subprocess.Popen([str(dask_cli), "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env, start_new_session=True)]
+    try:
+        time.sleep(2.0)
+        workers = [subprocess.Popen([str(dask_cli), "worker", address, "--nworkers", "1", "--nthreads", "1", "--no-dashboard"],
+                                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env, start_new_session=True)
+                   for _ in range(2)]
+        procs += workers
+        study = example(tmp_path, duration=2.0)
+        from dask.distributed import Client
+        with Client(address, timeout=60) as c:
+            c.wait_for_workers(2, timeout=60)
+        # the whole study on the cluster, with one worker killed once the first batches are in
+        out = tmp_path / "cluster"
+        p = subprocess.Popen([str(LOLI), "sweep", str(study), "--out", str(out), "--fmu", fmus["quarter_car"],
+                              "--scheduler", address], stderr=subprocess.PIPE, text=True)
+        deadline = time.time() + 300
+        while len(list((out / "parts").glob("batch-*.parquet"))) < 2 and time.time() < deadline and p.poll() is None:
+            time.sleep(0.2)
+        os.killpg(workers[0].pid, signal.SIGKILL)
+        err = p.communicate(timeout=600)[1]
+        assert p.returncode == 0, err[-3000:]
+        rows = pa.read_table(out / "results.parquet").to_pylist()
+        parts = [x for q in (out / "parts").glob("batch-*.parquet") for x in pa.read_table(q).to_pylist()]
+        assert len(rows) == 96 and len({x["run_id"] for x in rows}) == 96
+        assert len(parts) == 96, "every run once in the parts too: a lost worker's batch is computed again, not twice"
+        assert all(x["status"] == "ok" for x in rows)
+        assert len({x["worker_pid"] for x in rows}) >= 2
+        by_pid = {}
+        for x in rows:
+            by_pid.setdefault(x["worker_pid"], set()).add(x["fmu_instances"])
+        assert all(v == {1} for v in by_pid.values()), by_pid
+    finally:
+        for q in procs:
+            try:
+                os.killpg(q.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+    local = tmp_path / "local"
+    r = sweep(study, local, fmus["quarter_car"])
+    assert r.returncode == 0, r.stderr[-2000:]
+    key = lambda x: x["run_id"]  # noqa: E731
+    a = [(x["run_id"], x["comfort_wk_rms"], x["tyre_load_dyn_rms"]) for x in sorted(rows, key=key)]
+    b = [(x["run_id"], x["comfort_wk_rms"], x["tyre_load_dyn_rms"])
+         for x in sorted(pa.read_table(local / "results.parquet").to_pylist(), key=key)]
+    assert a == b, "the same table as the local default"
+
+
+def test_scaled_dampers_order_the_figures_and_an_ill_posed_one_is_error_rows(fmus, tmp_path):
+    import json
+    from test_robustness import narrow_damper
+    d = json.loads((ROOT / "resources/damper.json").read_text())
+    files = []
+    for name, k in [("x1", 1.0), ("x2", 2.0)]:
+        e = json.loads(json.dumps(d))
+        for lm in e["local_models"]:
+            lm["weights"] = [k * w for w in lm["weights"]]
+        (tmp_path / f"{name}.json").write_text(json.dumps(e))
+        files.append(str(tmp_path / f"{name}.json"))
+    files.append(str(narrow_damper(tmp_path / "narrow.json")))
+    study = {"dampers": files, "roads": ["C"], "speeds_kmh": [50, 100], "vehicles": [{"name": "std"}], "duration": 2.0,
+             "metrics_start": 0.5}
+    path = tmp_path / "s.toml"
+    write_study(path, study)
+    r = sweep(path, tmp_path / "out", fmus["quarter_car"])
+    assert r.returncode == 0, r.stderr[-2000:]
+    rows = pa.read_table(tmp_path / "out/results.parquet").to_pylist()
+    fig = {(x["damper_name"], x["speed_kmh"]): x for x in rows}
+    for v in [50.0, 100.0]:
+        a, b = fig["x1", v], fig["x2", v]
+        # twice the damping force passes more of the road to the body: a harsher ride at every speed
+        # (the travel need not fall: this damper's force depends on the acceleration too, and
+        # doubling that changes the effective masses)
+        assert b["comfort_wk_rms"] > 1.2 * a["comfort_wk_rms"], (v, a["comfort_wk_rms"], b["comfort_wk_rms"])
+        bad = fig["narrow", v]
+        assert bad["status"] == "error" and "ill-posed for m1 = 40 kg, m2 = 300 kg" in bad["message"], bad["message"]
+        assert np.isnan(bad["comfort_wk_rms"])

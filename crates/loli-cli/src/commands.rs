@@ -393,6 +393,13 @@ pub struct SweepArgs {
     /// workers of the local cluster (default: the cores)
     #[arg(long)]
     pub workers: Option<usize>,
+    /// benchmark instead: this many runs of the study's points (more road seeds as needed), the
+    /// bare FMU loop against 1 and 2 Dask workers (bench.json in --out)
+    #[arg(long, value_name = "RUNS")]
+    pub bench: Option<usize>,
+    /// simulated seconds of a benchmark run
+    #[arg(long, default_value_t = 1.0)]
+    pub bench_duration: f64,
 }
 
 #[derive(Args)]
@@ -837,6 +844,9 @@ pub fn sweep(a: SweepArgs) -> Result<()> {
     }
     if let Some(w) = a.workers {
         cmd.arg("--workers").arg(w.to_string());
+    }
+    if let Some(n) = a.bench {
+        cmd.arg("--bench").arg(n.to_string()).arg("--bench-duration").arg(a.bench_duration.to_string());
     }
     // On Unix the engine takes this process's place: Ctrl-C reaches it alone, it writes what it
     // has and says how to resume, and its exit code is the command's.
