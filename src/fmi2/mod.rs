@@ -37,7 +37,7 @@ impl Logger {
     }
 }
 
-fn panic_message(p: Box<dyn std::any::Any + Send>) -> String {
+pub(crate) fn panic_message(p: Box<dyn std::any::Any + Send>) -> String {
     if let Some(s) = p.downcast_ref::<&str>() {
         s.to_string()
     } else if let Some(s) = p.downcast_ref::<String>() {
@@ -52,7 +52,7 @@ unsafe fn cstr<'a>(p: fmi2String) -> Option<&'a str> {
 }
 
 /// A C string as UTF-8, or what is wrong with it (for the message).
-unsafe fn text<'a>(p: fmi2String) -> Result<&'a str, &'static str> {
+pub(crate) unsafe fn text<'a>(p: fmi2String) -> Result<&'a str, &'static str> {
     if p.is_null() {
         Err("is NULL")
     } else {
@@ -90,7 +90,7 @@ fn entry(c: fmi2Component, function: &str, allowed: u32, body: impl FnOnce(&mut 
 }
 
 /// Slices from (pointer, length); a null pointer with a non-zero length is an error.
-unsafe fn slice<'a, T>(p: *const T, n: usize) -> Option<&'a [T]> {
+pub(crate) unsafe fn slice<'a, T>(p: *const T, n: usize) -> Option<&'a [T]> {
     if n == 0 {
         Some(&[])
     } else if p.is_null() {
@@ -100,7 +100,7 @@ unsafe fn slice<'a, T>(p: *const T, n: usize) -> Option<&'a [T]> {
     }
 }
 
-unsafe fn slice_mut<'a, T>(p: *mut T, n: usize) -> Option<&'a mut [T]> {
+pub(crate) unsafe fn slice_mut<'a, T>(p: *mut T, n: usize) -> Option<&'a mut [T]> {
     if n == 0 {
         Some(&mut [])
     } else if p.is_null() {

@@ -10,10 +10,12 @@
 //! `catch_unwind`: a panic becomes `fmi3Fatal` with a logged message.
 #![allow(non_snake_case, clippy::missing_safety_doc, clippy::too_many_arguments)]
 
+// the pointer and string helpers are the FMI 2.0 layer's (FMI 3.0's types are the same C types)
 use crate::fmi2::instance::{mask, Instance, LogFn, Snapshot, State, Status};
+use crate::fmi2::{panic_message, slice, slice_mut, text};
 use crate::registry::{self, Kind, ModelInfo, Role, Variable};
 use fmi_sys::fmi3::*;
-use std::ffi::{c_char, CStr, CString};
+use std::ffi::{c_char, CString};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::PathBuf;
 
@@ -44,25 +46,6 @@ impl Logger {
     }
 }
 
-fn panic_message(p: Box<dyn std::any::Any + Send>) -> String {
-    if let Some(s) = p.downcast_ref::<&str>() {
-        s.to_string()
-    } else if let Some(s) = p.downcast_ref::<String>() {
-        s.clone()
-    } else {
-        "unknown panic".into()
-    }
-}
-
-/// A C string as UTF-8, or what is wrong with it (for the message).
-unsafe fn text<'a>(p: fmi3String) -> Result<&'a str, &'static str> {
-    if p.is_null() {
-        Err("is NULL")
-    } else {
-        unsafe { CStr::from_ptr(p) }.to_str().map_err(|_| "is not valid UTF-8")
-    }
-}
-
 /// Runs `body` on the instance behind `c` if the call is allowed in its state.
 fn entry(c: fmi3Instance, function: &str, allowed: u32, body: impl FnOnce(&mut Fmu3) -> Status) -> fmi3Status {
     if c.is_null() {
@@ -88,26 +71,6 @@ fn entry(c: fmi3Instance, function: &str, allowed: u32, body: impl FnOnce(&mut F
             fmu.inst.state = State::Fatal;
             fmi3Status_fmi3Fatal
         }
-    }
-}
-
-unsafe fn slice<'a, T>(p: *const T, n: usize) -> Option<&'a [T]> {
-    if n == 0 {
-        Some(&[])
-    } else if p.is_null() {
-        None
-    } else {
-        Some(unsafe { std::slice::from_raw_parts(p, n) })
-    }
-}
-
-unsafe fn slice_mut<'a, T>(p: *mut T, n: usize) -> Option<&'a mut [T]> {
-    if n == 0 {
-        Some(&mut [])
-    } else if p.is_null() {
-        None
-    } else {
-        Some(unsafe { std::slice::from_raw_parts_mut(p, n) })
     }
 }
 

@@ -802,10 +802,20 @@ impl QuarterCar {
     fn accept(&mut self, tr: Trial) {
         // the body acceleration at the step's ends: the first stage's, and the last one's (exact
         // at the new state for DOPRI5, whose last stage is there; RK4's last stage is at
-        // y + h·k3, an O(h⁴) neighbour)
-        let start = self.ride_point(self.state.t, &self.state.y, tr.u_first);
-        let end = self.ride_point(self.state.t + tr.h, &tr.yn, tr.k_last[V2]);
-        self.ride_step(Some(start), end);
+        // y + h·k3, an O(h⁴) neighbour). The tyre force there comes from the same stage
+        // (m·z̈1 + m2·l̈), so a step evaluates the road no more often than before; the start
+        // point is needed once, when the figures have none.
+        let start = self.state.ride.last.is_none().then(|| self.ride_point(self.state.t, &self.state.y, tr.u_first));
+        let m = self.p.m1 + self.p.m2;
+        let tyre_force = m * tr.k_last[V1] + self.p.m2 * tr.stages[tr.n - 1].l_ddot;
+        let end = RidePoint {
+            t: self.state.t + tr.h,
+            body_acc: tr.k_last[V2],
+            tyre: tyre_force / (m * ride::G),
+            travel: tr.yn[Z2] - tr.yn[Z1],
+            energy: tr.yn[EDAMP],
+        };
+        self.ride_step(start, end);
         let p_off = self.p.damper_length_offset;
         let s = &mut self.state;
         let y = s.y;
