@@ -521,6 +521,46 @@ mod tests {
         compute_columns(features, &Signals { t, v: x, a: &z, l: x, f: &z, ext_names: &names, ext: &ext })
     }
 
+    /// The loop computes each feature's column once and assembles feature sets from them: that
+    /// is only right while no feature's column depends on the others computed beside it.
+    #[test]
+    fn columns_computed_one_by_one_are_those_computed_together() {
+        let n = 3000;
+        let t: Vec<f64> = (0..n).map(|k| k as f64 * 1e-3 + if k % 7 == 0 { 2e-4 } else { 0.0 }).collect();
+        let v: Vec<f64> = t.iter().map(|t| 0.3 * (9.0 * t).sin() + 0.05 * (53.0 * t).cos()).collect();
+        let a: Vec<f64> = t.iter().map(|t| 2.7 * (9.0 * t).cos()).collect();
+        let l: Vec<f64> = t.iter().map(|t| 0.01 * (9.0 * t).cos()).collect();
+        let f: Vec<f64> = v.iter().map(|v| 1500.0 * v + 80.0 * v.signum()).collect();
+        let names = vec!["u".to_string()];
+        let ext = vec![t.iter().map(|t| (3.0 * t).sin()).collect::<Vec<f64>>()];
+        let sig = Signals { t: &t, v: &v, a: &a, l: &l, f: &f, ext_names: &names, ext: &ext };
+        let all: Vec<Feature> = [
+            "v",
+            "a",
+            "l",
+            "time",
+            "energy",
+            "vsign",
+            "travel",
+            "jerk",
+            "u",
+            "v:delay(3.3ms)",
+            "a:lowpass(7ms)",
+            "vsign:dahl(0.2mm)",
+            "energy:leak(2s)",
+            "u:lowpass(4ms)",
+            "vsign:lowpass(3.38ms)",
+        ]
+        .iter()
+        .map(|s| Feature::parse(s).unwrap())
+        .collect();
+        let together = compute_columns(&all, &sig);
+        for (j, feat) in all.iter().enumerate() {
+            let alone = compute_columns(std::slice::from_ref(feat), &sig);
+            assert_eq!(alone[0], together[j], "{feat}");
+        }
+    }
+
     #[test]
     fn lowpass_step_response_is_exponential() {
         let dt = 1e-3;

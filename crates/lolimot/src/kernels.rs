@@ -95,11 +95,11 @@ pub(super) struct Gauss<const D: usize> {
     pub h: [f64; D],
 }
 
-/// exp(x) for x ≤ 0 by range reduction and a degree-13 Taylor polynomial (relative error
-/// < 2e-16 on |r| ≤ ln2/2), branch-free; clamped at −700 (e^−700 ≈ 1e−304, still normal).
+/// exp(x) by range reduction and a degree-13 Taylor polynomial (relative error < 2e-16 on
+/// |r| ≤ ln2/2), branch-free; clamped to [−700, 700] (e^−700 ≈ 1e−304, still normal).
 #[inline(always)]
-fn exp_neg_v<S: Simd>(sd: S, x: S::f64s) -> S::f64s {
-    let x = sd.max_f64s(x, sd.splat_f64s(-700.0));
+fn exp_v<S: Simd>(sd: S, x: S::f64s) -> S::f64s {
+    let x = sd.min_f64s(sd.max_f64s(x, sd.splat_f64s(-700.0)), sd.splat_f64s(700.0));
     // Round to nearest by the 1.5·2^52 trick: an add and a subtract, no libm call.
     const MAGIC: f64 = 6_755_399_441_055_744.0;
     let shifted = sd.mul_add_e_f64s(x, sd.splat_f64s(std::f64::consts::LOG2_E), sd.splat_f64s(MAGIC));
@@ -140,7 +140,7 @@ fn gauss_v<S: Simd, const D: usize>(sd: S, g: &Gauss<D>, z: &[S::f64s; D]) -> S:
         let d = sd.sub_f64s(z[j], sd.splat_f64s(g.c[j]));
         e = sd.mul_add_e_f64s(sd.mul_f64s(d, d), sd.splat_f64s(-g.h[j]), e);
     }
-    exp_neg_v(sd, e)
+    exp_v(sd, e)
 }
 
 /// w₀ + Σ w_j z_j.
@@ -168,82 +168,227 @@ fn split_mut<S: Simd>(v: &mut [f64], head: usize) -> (&mut [S::f64s], &mut [f64]
     (S::as_mut_simd_f64s(a).0, b)
 }
 
-struct ChildrenOp<'a, const D: usize, const P: usize> {
-    z: [&'a [f64]; D],
-    cols: [&'a [f64]; 3],
-    g: &'a [Gauss<D>; 2],
-    mu_a: &'a mut [f64],
-    mu_b: &'a mut [f64],
+/// A trial halving along one input, in that input alone: the parent's centre and 1/(2σ²), and
+/// each child's. The children share the parent's Gaussian in every other input, so a child's
+/// validity is the parent's times exp(h_p (z − c_p)² − h (z − c)²).
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Halving {
+    pub cp: f64,
+    pub hp: f64,
+    pub c: [f64; 2],
+    pub h: [f64; 2],
 }
 
-impl<const D: usize, const P: usize> WithSimd for ChildrenOp<'_, D, P> {
-    type Output = [Sums<P>; 2];
+/// Normal-equation terms of one point, padded to a multiple of 8 (any lane count): the upper
+/// triangle of x·xᵀ row by row, then x·y.
+const fn terms(p: usize) -> usize {
+    (p * (p + 1) / 2 + p).div_ceil(8) * 8
+}
+const MAX_TERMS: usize = terms(loli_model::model::MAX_INPUTS + 1);
+/// Points per block: a block's terms, weights and accumulators stay in L1.
+const BLOCK: usize = 32;
+/// Accumulator rows: two children per input, padded for the widest row block.
+const ROWS: usize = 2 * loli_model::model::MAX_INPUTS + 8;
+
+struct ChildrenOp<'a, 'b, const D: usize, const P: usize> {
+    z: [&'a [f64]; D],
+    cols: [&'a [f64]; 3],
+    halves: &'a [(usize, Halving)],
+    mu: &'a mut [(&'b mut [f64], &'b mut [f64])],
+}
+
+impl<const D: usize, const P: usize> WithSimd for ChildrenOp<'_, '_, D, P> {
+    type Output = Vec<[Sums<P>; 2]>;
     #[inline(always)]
     fn with_simd<S: Simd>(self, sd: S) -> Self::Output {
-        let head = self.cols[0].len() / lanes::<S>() * lanes::<S>();
-        let (zv, zt) = split::<S, D>(self.z, head);
-        let (cv, ct) = split::<S, 3>(self.cols, head);
-        let (av, at) = split_mut::<S>(self.mu_a, head);
-        let (bv, bt) = split_mut::<S>(self.mu_b, head);
-        let mut out = children_body::<S, D, P>(sd, zv, cv, self.g, av, bv);
-        let tail = children_body::<Scalar, D, P>(Scalar::new(), zt, ct, self.g, at, bt);
-        out[0].add(&tail[0]);
-        out[1].add(&tail[1]);
-        out
+        children_body::<S, D, P>(sd, self.z, self.cols, self.halves, self.mu)
     }
 }
 
-/// Both children of a trial split: writes their Gaussians and returns their normal equations,
-/// rows weighted by the renormalized validity Φ = μ / (S − μ_parent + μ_a + μ_b).
-/// `cols` = y, μ_parent, S.
-pub(super) fn children<const D: usize, const P: usize>(
-    z: [&[f64]; D],
-    cols: [&[f64]; 3],
-    g: &[Gauss<D>; 2],
-    mu_a: &mut [f64],
-    mu_b: &mut [f64],
-) -> [Sums<P>; 2] {
-    Arch::new().dispatch(ChildrenOp::<D, P> { z, cols, g, mu_a, mu_b })
+/// Both children of every trial halving of one parent (`halves`: the input and its halving):
+/// writes their
+/// validities into `mu` and returns their normal equations, rows weighted by the renormalized
+/// validity Φ = μ / (S − μ_parent + μ_a + μ_b). `cols` = y, μ_parent, S.
+pub(super) fn children<'a, 'b, const D: usize, const P: usize>(
+    z: [&'a [f64]; D],
+    cols: [&'a [f64]; 3],
+    halves: &'a [(usize, Halving)],
+    mu: &'a mut [(&'b mut [f64], &'b mut [f64])],
+) -> Vec<[Sums<P>; 2]> {
+    Arch::new().dispatch(ChildrenOp::<D, P> { z, cols, halves, mu })
 }
 
+/// The 2·D children's normal equations are one product W·X of their weights (2D × points)
+/// with the points' terms (points × terms). It runs along the terms, one weight broadcast to a
+/// row of term vectors, so a block of accumulator rows stays in registers across the points
+/// (the per-point layout needs 2D × terms accumulators, which spill).
 #[inline(always)]
 fn children_body<S: Simd, const D: usize, const P: usize>(
     sd: S,
-    z: [&[S::f64s]; D],
-    [y, mu_p, s]: [&[S::f64s]; 3],
-    g: &[Gauss<D>; 2],
-    mu_a: &mut [S::f64s],
-    mu_b: &mut [S::f64s],
-) -> [Sums<P>; 2] {
-    let zero = sd.splat_f64s(0.0);
-    let one = sd.splat_f64s(1.0);
-    let mut acc: [LaneSums<S, P>; 2] = [LaneSums::new(sd), LaneSums::new(sd)];
-    // Two loops per block of SUB vectors, each light enough to keep its constants and
-    // accumulators in registers: the Gaussians and weights, then the normal equations.
-    const SUB: usize = 32;
-    let mut wbuf = [[zero; SUB]; 2];
+    z: [&[f64]; D],
+    [y, mp, s]: [&[f64]; 3],
+    hv: &[(usize, Halving)],
+    mu: &mut [(&mut [f64], &mut [f64])],
+) -> Vec<[Sums<P>; 2]> {
+    let q = terms(P);
+    let rows = 2 * hv.len();
     let n = y.len();
+    let mut acc = [[0.0f64; MAX_TERMS]; ROWS];
+    let mut w = [[0.0f64; BLOCK]; ROWS];
+    let mut x = [[0.0f64; MAX_TERMS]; BLOCK];
     let mut start = 0;
     while start < n {
-        let end = (start + SUB).min(n);
-        for i in start..end {
-            let zi = row::<S, D>(&z, i);
-            let (ma, mb) = (gauss_v(sd, &g[0], &zi), gauss_v(sd, &g[1], &zi));
-            mu_a[i] = ma;
-            mu_b[i] = mb;
-            let q = sd.div_f64s(one, sd.add_f64s(sd.sub_f64s(s[i], mu_p[i]), sd.add_f64s(ma, mb)));
-            wbuf[0][i - start] = sd.mul_f64s(ma, q);
-            wbuf[1][i - start] = sd.mul_f64s(mb, q);
-        }
-        for i in start..end {
-            let x = regressors::<S, D, P>(one, &z, i);
-            for c in 0..2 {
-                acc[c].add(sd, wbuf[c][i - start], &x, y[i]);
+        let len = BLOCK.min(n - start);
+        let r = start..start + len;
+        let zb: [&[f64]; D] = std::array::from_fn(|j| &z[j][r.clone()]);
+        let head = len / lanes::<S>() * lanes::<S>();
+        weights_into::<S, D>(sd, &zb, &mp[r.clone()], &s[r.clone()], hv, mu, start, 0..head, &mut w);
+        weights_into::<Scalar, D>(Scalar::new(), &zb, &mp[r.clone()], &s[r.clone()], hv, mu, start, head..len, &mut w);
+        for (i, xi) in x.iter_mut().enumerate().take(len) {
+            let mut v = [1.0; P];
+            for k in 1..P {
+                v[k] = zb[k - 1][i];
+            }
+            let mut t = 0;
+            for a in 0..P {
+                for b in a..P {
+                    xi[t] = v[a] * v[b];
+                    t += 1;
+                }
+            }
+            for a in 0..P {
+                xi[t] = v[a] * y[start + i];
+                t += 1;
             }
         }
-        start = end;
+        // Column blocks of at most 7 vectors, row blocks as wide as the registers allow.
+        let qv = q / lanes::<S>();
+        let mut v0 = 0;
+        while v0 < qv {
+            match qv - v0 {
+                1 => product::<S, 1, 8>(sd, &x, len, v0, &w, &mut acc, rows),
+                2 => product::<S, 2, 8>(sd, &x, len, v0, &w, &mut acc, rows),
+                3 => product::<S, 3, 6>(sd, &x, len, v0, &w, &mut acc, rows),
+                4 => product::<S, 4, 6>(sd, &x, len, v0, &w, &mut acc, rows),
+                5 => product::<S, 5, 4>(sd, &x, len, v0, &w, &mut acc, rows),
+                6 => product::<S, 6, 3>(sd, &x, len, v0, &w, &mut acc, rows),
+                _ => product::<S, 7, 3>(sd, &x, len, v0, &w, &mut acc, rows),
+            }
+            v0 += (qv - v0).min(7);
+        }
+        start += len;
     }
-    [acc[0].reduce(sd), acc[1].reduce(sd)]
+    (0..hv.len())
+        .map(|j| {
+            std::array::from_fn(|c| {
+                let a = &acc[2 * j + c];
+                let mut o = Sums::<P>::zero();
+                let mut t = 0;
+                for i in 0..P {
+                    for k in i..P {
+                        o.g[i][k] = a[t];
+                        t += 1;
+                    }
+                }
+                for i in 0..P {
+                    o.r[i] = a[t];
+                    t += 1;
+                }
+                o
+            })
+        })
+        .collect()
+}
+
+/// The children's validities (written to `mu` at `offset + i`) and weights (rows 2j, 2j + 1 of
+/// `w` for the j-th halving) at the block's points `pts`, vectors of `S`.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn weights_into<S: Simd, const D: usize>(
+    sd: S,
+    z: &[&[f64]; D],
+    mp: &[f64],
+    s: &[f64],
+    hv: &[(usize, Halving)],
+    mu: &mut [(&mut [f64], &mut [f64])],
+    offset: usize,
+    pts: std::ops::Range<usize>,
+    w: &mut [[f64; BLOCK]; ROWS],
+) {
+    let l = lanes::<S>();
+    let one = sd.splat_f64s(1.0);
+    let mut i = pts.start;
+    while i + l <= pts.end {
+        let at = |c: &[f64]| S::as_simd_f64s(&c[i..i + l]).0[0];
+        let (mpi, si) = (at(mp), at(s));
+        let base = sd.sub_f64s(si, mpi);
+        for (j, (dim, h)) in hv.iter().enumerate() {
+            let zj = at(z[*dim]);
+            let dp = sd.sub_f64s(zj, sd.splat_f64s(h.cp));
+            let ep = sd.mul_f64s(sd.mul_f64s(dp, dp), sd.splat_f64s(h.hp));
+            let mut m = [one; 2];
+            for c in 0..2 {
+                let d = sd.sub_f64s(zj, sd.splat_f64s(h.c[c]));
+                m[c] = sd.mul_f64s(mpi, exp_v(sd, sd.negate_mul_add_e_f64s(sd.mul_f64s(d, d), sd.splat_f64s(h.h[c]), ep)));
+            }
+            let qi = sd.div_f64s(one, sd.add_f64s(base, sd.add_f64s(m[0], m[1])));
+            let (ma, mb) = &mut mu[j];
+            S::as_mut_simd_f64s(&mut ma[offset + i..offset + i + l]).0[0] = m[0];
+            S::as_mut_simd_f64s(&mut mb[offset + i..offset + i + l]).0[0] = m[1];
+            S::as_mut_simd_f64s(&mut w[2 * j][i..i + l]).0[0] = sd.mul_f64s(m[0], qi);
+            S::as_mut_simd_f64s(&mut w[2 * j + 1][i..i + l]).0[0] = sd.mul_f64s(m[1], qi);
+        }
+        i += l;
+    }
+}
+
+// Element loops, not `copy_from_slice`: a generic call is compiled without the SIMD target
+// features (see `row`).
+/// acc[rows, v0..v0 + QV vectors] += w[rows, points] · x[points, same columns], `CB` rows at a
+/// time (the padding rows of `w` are zero).
+#[allow(clippy::manual_memcpy)]
+#[inline(always)]
+fn product<S: Simd, const QV: usize, const CB: usize>(
+    sd: S,
+    x: &[[f64; MAX_TERMS]; BLOCK],
+    len: usize,
+    v0: usize,
+    w: &[[f64; BLOCK]; ROWS],
+    acc: &mut [[f64; MAX_TERMS]; ROWS],
+    rows: usize,
+) {
+    let l = lanes::<S>();
+    let cols = v0 * l..(v0 + QV) * l;
+    let mut r0 = 0;
+    while r0 < rows {
+        let mut a = [[sd.splat_f64s(0.0); QV]; CB];
+        for (c, ac) in a.iter_mut().enumerate() {
+            let src = S::as_simd_f64s(&acc[r0 + c][cols.clone()]).0;
+            for v in 0..QV {
+                ac[v] = src[v];
+            }
+        }
+        for i in 0..len {
+            let src = S::as_simd_f64s(&x[i][cols.clone()]).0;
+            let mut xv = [sd.splat_f64s(0.0); QV];
+            for v in 0..QV {
+                xv[v] = src[v];
+            }
+            for (c, ac) in a.iter_mut().enumerate() {
+                let wb = sd.splat_f64s(w[r0 + c][i]);
+                for v in 0..QV {
+                    ac[v] = sd.mul_add_e_f64s(wb, xv[v], ac[v]);
+                }
+            }
+        }
+        for (c, ac) in a.iter().enumerate() {
+            let dst = S::as_mut_simd_f64s(&mut acc[r0 + c][cols.clone()]).0;
+            for v in 0..QV {
+                dst[v] = ac[v];
+            }
+        }
+        r0 += CB;
+    }
 }
 
 struct LossOp<'a, const D: usize, const P: usize> {
@@ -447,7 +592,7 @@ pub(super) fn gaussian<const D: usize>(z: [&[f64]; D], g: &Gauss<D>, out: &mut [
 /// exp(x) for x ≤ 0, one value, by the point loops' own routine.
 #[cfg(test)]
 fn exp_neg(x: f64) -> f64 {
-    exp_neg_v(Scalar::new(), x)
+    exp_v(Scalar::new(), x)
 }
 
 #[cfg(test)]
@@ -507,64 +652,86 @@ mod tests {
         y: Vec<f64>,
         mu_p: Vec<f64>,
         s: Vec<f64>,
+        /// the halving along input 0 (the loss and update tests' children)
         kids: [Gauss<2>; 2],
+        /// the halvings along inputs 0 and 1, and their children as whole Gaussians
+        halves: [(usize, Halving); 2],
+        all_kids: [[Gauss<2>; 2]; 2],
     }
 
     fn data() -> Data {
-        let n = 1003; // not a multiple of any lane count: the scalar tail runs too
+        let n = 1003; // not a multiple of any lane count or block: every tail runs too
         let z0: Vec<f64> = (0..n).map(|k| (k as f64 * 0.37).sin() * 0.5 + 0.5).collect();
         let z1: Vec<f64> = (0..n).map(|k| (k as f64 * 0.11).cos() * 0.5 + 0.5).collect();
         let y: Vec<f64> = (0..n).map(|k| (k as f64 * 0.05).sin()).collect();
-        let parent = Gauss { c: [0.5, 0.5], h: [4.5, 4.5] };
-        let kids = [Gauss { c: [0.25, 0.5], h: [18.0, 4.5] }, Gauss { c: [0.75, 0.5], h: [18.0, 4.5] }];
+        // parent: box [0, 1] × [0.2, 0.8] at k_σ = 1/3
+        let parent = Gauss { c: [0.5, 0.5], h: [4.5, 12.5] };
+        let kids = [Gauss { c: [0.25, 0.5], h: [18.0, 12.5] }, Gauss { c: [0.75, 0.5], h: [18.0, 12.5] }];
+        let kids1 = [Gauss { c: [0.5, 0.35], h: [4.5, 50.0] }, Gauss { c: [0.5, 0.65], h: [4.5, 50.0] }];
+        let halves = [
+            (0, Halving { cp: 0.5, hp: 4.5, c: [0.25, 0.75], h: [18.0, 18.0] }),
+            (1, Halving { cp: 0.5, hp: 12.5, c: [0.35, 0.65], h: [50.0, 50.0] }),
+        ];
         let mu_p: Vec<f64> = (0..n).map(|k| gaussian_at(&parent, z0[k], z1[k])).collect();
         let s: Vec<f64> = mu_p.iter().map(|m| m + 0.3).collect();
-        Data { z0, z1, y, mu_p, s, kids }
+        Data { z0, z1, y, mu_p, s, kids, halves, all_kids: [kids, kids1] }
     }
 
-    /// Every backend and the scalar tail give a plain loop's normal equations (to rounding).
+    /// Every backend and every tail give a plain loop's validities and normal equations (to
+    /// rounding), for the halvings along every input at once.
     #[test]
     fn children_agree_with_a_plain_loop_on_every_backend() {
         let d = data();
         let n = d.y.len();
-        let mut want = [Sums::<3>::zero(); 2];
-        let mut want_mu = [vec![0.0; n], vec![0.0; n]];
-        for k in 0..n {
-            let m = [gaussian_at(&d.kids[0], d.z0[k], d.z1[k]), gaussian_at(&d.kids[1], d.z0[k], d.z1[k])];
-            let x = [1.0, d.z0[k], d.z1[k]];
-            for c in 0..2 {
-                want_mu[c][k] = m[c];
-                let w = m[c] / (d.s[k] - d.mu_p[k] + m[0] + m[1]);
-                for i in 0..3 {
-                    want[c].r[i] += w * x[i] * d.y[k];
-                    for j in i..3 {
-                        want[c].g[i][j] += w * x[i] * x[j];
+        let mut want = [[Sums::<3>::zero(); 2]; 2];
+        let mut want_mu = [[vec![0.0; n], vec![0.0; n]], [vec![0.0; n], vec![0.0; n]]];
+        for (j, kids) in d.all_kids.iter().enumerate() {
+            for k in 0..n {
+                let m = [gaussian_at(&kids[0], d.z0[k], d.z1[k]), gaussian_at(&kids[1], d.z0[k], d.z1[k])];
+                let x = [1.0, d.z0[k], d.z1[k]];
+                for c in 0..2 {
+                    want_mu[j][c][k] = m[c];
+                    let w = m[c] / (d.s[k] - d.mu_p[k] + m[0] + m[1]);
+                    for i in 0..3 {
+                        want[j][c].r[i] += w * x[i] * d.y[k];
+                        for l in i..3 {
+                            want[j][c].g[i][l] += w * x[i] * x[l];
+                        }
                     }
                 }
             }
         }
-        for name in BACKENDS {
-            let (mut ma, mut mb) = (vec![0.0; n], vec![0.0; n]);
-            let op = ChildrenOp::<2, 3> { z: [&d.z0, &d.z1], cols: [&d.y, &d.mu_p, &d.s], g: &d.kids, mu_a: &mut ma, mu_b: &mut mb };
-            let got = run(name, op);
-            assert_eq!(got.is_some(), cpu_reports(name), "{name}: the backend ran where the CPU lacks it, or not where it has it");
+        for name in BACKENDS.iter().chain(&["dispatch"]) {
+            let mut bufs = vec![vec![0.0; n]; 4];
+            let got = {
+                let [b0, b1, b2, b3] = &mut bufs[..] else { unreachable!() };
+                let mut mu: Vec<(&mut [f64], &mut [f64])> = vec![(b0, b1), (b2, b3)];
+                let (z, cols) = ([d.z0.as_slice(), &d.z1], [d.y.as_slice(), &d.mu_p, &d.s]);
+                if *name == "dispatch" {
+                    Some(children::<2, 3>(z, cols, &d.halves, &mut mu))
+                } else {
+                    let got = run(name, ChildrenOp::<2, 3> { z, cols, halves: &d.halves, mu: &mut mu });
+                    assert_eq!(got.is_some(), cpu_reports(name), "{name}: the backend ran where the CPU lacks it, or not where it has it");
+                    got
+                }
+            };
             let Some(got) = got else { continue };
-            for c in 0..2 {
-                for i in 0..3 {
-                    assert!(close(got[c].r[i], want[c].r[i], want[c].g[0][0]), "{name}");
-                    for j in i..3 {
-                        assert!(close(got[c].g[i][j], want[c].g[i][j], want[c].g[0][0]), "{name}");
+            for j in 0..2 {
+                for c in 0..2 {
+                    let scale = want[j][c].g[0][0];
+                    for i in 0..3 {
+                        assert!(close(got[j][c].r[i], want[j][c].r[i], scale), "{name} input {j} child {c}");
+                        for l in i..3 {
+                            assert!(close(got[j][c].g[i][l], want[j][c].g[i][l], scale), "{name} input {j} child {c}");
+                        }
+                    }
+                    for k in 0..n {
+                        // the parent's validity times a factor in one input: a few ulp of the exponent
+                        let (g, w) = (bufs[2 * j + c][k], want_mu[j][c][k]);
+                        assert!((g - w).abs() <= 1e-13 * w, "{name} input {j} child {c} at {k}: {g} vs {w}");
                     }
                 }
             }
-        }
-        // The written Gaussians, through the dispatching entry point.
-        let (mut ma, mut mb) = (vec![0.0; n], vec![0.0; n]);
-        children::<2, 3>([&d.z0, &d.z1], [&d.y, &d.mu_p, &d.s], &d.kids, &mut ma, &mut mb);
-        for k in 0..n {
-            // Fused and unfused rounding of the exponent differ by a few ulp of its size.
-            assert!((ma[k] - want_mu[0][k]).abs() <= 1e-13 * want_mu[0][k]);
-            assert!((mb[k] - want_mu[1][k]).abs() <= 1e-13 * want_mu[1][k]);
         }
     }
 

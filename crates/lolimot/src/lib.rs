@@ -18,10 +18,13 @@
 //!
 //! Speed: the validity sum S and the weighted output Σ μ ŷ of all models are cached per point, so
 //! a trial split only computes the two new Gaussians; the chosen split's validities are kept,
-//! not recomputed. The points are cut into fixed chunks that the threads share; per chunk, one
-//! pass builds the children's Gaussians and normal equations for every input, a second the trial
-//! losses, and after the split one pass updates the sums together with every local loss. The
-//! point loops are in `kernels`, in SIMD vectors of the width the CPU has.
+//! not recomputed. A child's validity is its parent's times a factor in the halved input alone.
+//! Halvings whose halves would hold fewer than P samples are not tried. The points are cut into
+//! fixed chunks that the threads share; per chunk, one pass builds the children's validities
+//! and the normal equations of every trial at once (one matrix product of the 2·D children's
+//! weights with the points' terms), a second the trial losses, and after the split one pass
+//! updates the sums together with every local loss. The point loops are in `kernels`, in SIMD
+//! vectors of the width the CPU has.
 
 mod dataset;
 mod error;

@@ -1,6 +1,6 @@
 //! The tree construction: split the worst local model, keep the best split, refit locally.
 
-use crate::kernels::{self, Gauss, Sums};
+use crate::kernels::{self, Gauss, Halving, Sums};
 use crate::{nrmse, Dataset, LolimotError, Termination, ValidLolimotParams};
 use loli_model::model::{LocalModel, LoliModel, MAX_INPUTS, MIN_SIGMA};
 use nalgebra::{DMatrix, DVector};
@@ -312,31 +312,10 @@ fn gaussian_n<const D: usize, const P: usize>(tr: &Trainer, leaf: &Leaf, out: &m
 }
 
 /// Tries halving `leaf` along every input and returns the split with the lowest global loss.
-/// Two passes per chunk of points: the children's Gaussians and normal equations for every
+/// First the halves' sample counts, so that only halvings that may be kept are tried; then two
+/// passes per chunk of points: the children's validities and normal equations for every such
 /// input at once, then, with their weights solved, each trial's loss.
 fn best_split_n<const D: usize, const P: usize>(tr: &Trainer, leaf: &Leaf, mu_p: &[f64], st: &State, pool: &mut Pool) -> Option<Split> {
-    let mut kids: Vec<[Leaf; 2]> = (0..D).map(|dim| leaf.halves(dim)).collect();
-    let gs: Vec<[Gauss<D>; 2]> = kids.iter().map(|[a, b]| [a.gauss::<D>(tr.k), b.gauss::<D>(tr.k)]).collect();
-    let mut bufs: Vec<[Vec<f64>; 2]> = (0..D).map(|_| [pool.take(), pool.take()]).collect();
-    let sums: Vec<Vec<[Sums<P>; 2]>> = {
-        let mut outs: Vec<Vec<(&mut [f64], &mut [f64])>> = tr.ranges.iter().map(|_| Vec::with_capacity(D)).collect();
-        for [a, b] in bufs.iter_mut() {
-            for (o, pair) in outs.iter_mut().zip(a.chunks_mut(CHUNK).zip(b.chunks_mut(CHUNK))) {
-                o.push(pair);
-            }
-        }
-        outs.into_par_iter()
-            .zip(tr.ranges.par_iter())
-            .map(|(o, r)| {
-                let z = tr.cols::<D>(r);
-                o.into_iter()
-                    .zip(&gs)
-                    .map(|((ma, mb), g)| kernels::children::<D, P>(z, [&tr.y[r.clone()], &mu_p[r.clone()], &st.s[r.clone()]], g, ma, mb))
-                    .collect()
-            })
-            .collect()
-    };
-    let need = P as f64;
     // Each half must hold at least P samples inside its own box, not just validity spilled over
     // from its neighbours: otherwise samples piled on one value (a held control input, a
     // saturated sign) let the same leaf be halved again and again, down to a width whose
@@ -356,16 +335,46 @@ fn best_split_n<const D: usize, const P: usize>(tr: &Trainer, leaf: &Leaf, mu_p:
             c
         })
         .reduce(|| vec![[0usize; 2]; D], |a, b| a.iter().zip(&b).map(|(x, y)| [x[0] + y[0], x[1] + y[1]]).collect());
-    let solved: Vec<Option<[[f64; P]; 2]>> = (0..D)
-        .map(|dim| {
+    let active: Vec<usize> = (0..D)
+        .filter(|&dim| tr.k * 0.5 * (leaf.hi[dim] - leaf.lo[dim]) >= MIN_SIGMA && inside[dim][0] >= P && inside[dim][1] >= P)
+        .collect();
+    if active.is_empty() {
+        return None;
+    }
+    let mut kids: Vec<[Leaf; 2]> = active.iter().map(|&dim| leaf.halves(dim)).collect();
+    let gp = leaf.gauss::<D>(tr.k);
+    let halves: Vec<(usize, Halving)> = active
+        .iter()
+        .zip(&kids)
+        .map(|(&j, [a, b])| {
+            let (a, b) = (a.gauss::<D>(tr.k), b.gauss::<D>(tr.k));
+            (j, Halving { cp: gp.c[j], hp: gp.h[j], c: [a.c[j], b.c[j]], h: [a.h[j], b.h[j]] })
+        })
+        .collect();
+    let mut bufs: Vec<[Vec<f64>; 2]> = active.iter().map(|_| [pool.take(), pool.take()]).collect();
+    let sums: Vec<Vec<[Sums<P>; 2]>> = {
+        let mut outs: Vec<Vec<(&mut [f64], &mut [f64])>> = tr.ranges.iter().map(|_| Vec::with_capacity(active.len())).collect();
+        for [a, b] in bufs.iter_mut() {
+            for (o, pair) in outs.iter_mut().zip(a.chunks_mut(CHUNK).zip(b.chunks_mut(CHUNK))) {
+                o.push(pair);
+            }
+        }
+        outs.into_par_iter()
+            .zip(tr.ranges.par_iter())
+            .map(|(mut o, r)| {
+                kernels::children::<D, P>(tr.cols::<D>(r), [&tr.y[r.clone()], &mu_p[r.clone()], &st.s[r.clone()]], &halves, &mut o)
+            })
+            .collect()
+    };
+    let need = P as f64;
+    let solved: Vec<Option<[[f64; P]; 2]>> = (0..active.len())
+        .map(|i| {
             let mut tot = [Sums::<P>::zero(); 2];
             for c in &sums {
-                tot[0].add(&c[dim][0]);
-                tot[1].add(&c[dim][1]);
+                tot[0].add(&c[i][0]);
+                tot[1].add(&c[i][1]);
             }
-            let wide = tr.k * 0.5 * (leaf.hi[dim] - leaf.lo[dim]) >= MIN_SIGMA;
-            let populated = inside[dim][0] >= P && inside[dim][1] >= P;
-            (wide && populated && tot[0].g[0][0] >= need && tot[1].g[0][0] >= need).then(|| {
+            (tot[0].g[0][0] >= need && tot[1].g[0][0] >= need).then(|| {
                 let solve = |s: &Sums<P>| weights::<P>(&Gram::from_sums(s).solve(tr.ridge));
                 [solve(&tot[0]), solve(&tot[1])]
             })
@@ -378,37 +387,37 @@ fn best_split_n<const D: usize, const P: usize>(tr: &Trainer, leaf: &Leaf, mu_p:
         .map(|r| {
             let z = tr.cols::<D>(r);
             let (y, mp, s, num) = (&tr.y[r.clone()], &mu_p[r.clone()], &st.s[r.clone()], &st.num[r.clone()]);
-            (0..D)
-                .map(|dim| match &solved[dim] {
-                    Some([va, vb]) => {
-                        kernels::trial_loss::<D, P>(z, [y, mp, s, num, &bufs[dim][0][r.clone()], &bufs[dim][1][r.clone()]], &[*va, *vb, vp])
-                    }
+            solved
+                .iter()
+                .zip(&bufs)
+                .map(|(sv, [ma, mb])| match sv {
+                    Some([va, vb]) => kernels::trial_loss::<D, P>(z, [y, mp, s, num, &ma[r.clone()], &mb[r.clone()]], &[*va, *vb, vp]),
                     None => 0.0,
                 })
                 .collect()
         })
         .collect();
     let mut best: Option<(usize, f64)> = None;
-    for dim in 0..D {
-        if solved[dim].is_some() {
-            let loss: f64 = losses.iter().map(|c| c[dim]).sum();
+    for (i, sv) in solved.iter().enumerate() {
+        if sv.is_some() {
+            let loss: f64 = losses.iter().map(|c| c[i]).sum();
             if best.is_none_or(|(_, b)| loss < b) {
-                best = Some((dim, loss));
+                best = Some((i, loss));
             }
         }
     }
     let mut won = None;
-    for (dim, [a, b]) in bufs.into_iter().enumerate() {
-        if best.is_some_and(|(bd, _)| bd == dim) {
+    for (i, [a, b]) in bufs.into_iter().enumerate() {
+        if best.is_some_and(|(bi, _)| bi == i) {
             won = Some([a, b]);
         } else {
             pool.give(a);
             pool.give(b);
         }
     }
-    let (dim, _) = best?;
-    let [va, vb] = solved[dim].expect("the best split was solved");
-    let [mut a, mut b] = kids.swap_remove(dim);
+    let (i, _) = best?;
+    let [va, vb] = solved[i].expect("the best split was solved");
+    let [mut a, mut b] = kids.swap_remove(i);
     a.w = va.to_vec();
     b.w = vb.to_vec();
     Some(Split { leaves: [a, b], mus: won.expect("buffers of the best split") })

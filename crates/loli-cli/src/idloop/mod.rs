@@ -98,6 +98,9 @@ impl Default for LoopOptions {
     }
 }
 
+/// One feature's training and validation columns.
+type Columns = (Vec<f64>, Vec<f64>);
+
 /// Training/validation data, with a fixed screening subsample of the training part.
 pub struct LoopData<'a> {
     pub train: &'a Prepared,
@@ -108,6 +111,11 @@ pub struct LoopData<'a> {
     screen: Vec<usize>,
     /// kept training rows from `cut` on: the ranking's held-out block
     cut: usize,
+    /// each feature's (training, validation) column, computed once: the rounds, the screen,
+    /// the cross-validations and the final stage ask for the same columns again and again, and
+    /// the streaming features cost more than a small fit
+    columns: std::sync::Mutex<std::collections::HashMap<String, std::sync::Arc<Columns>>>,
+    force: std::sync::OnceLock<(Vec<f64>, Vec<f64>)>,
 }
 
 impl LoopData<'_> {
@@ -118,10 +126,36 @@ impl LoopData<'_> {
     }
     /// Feature columns split into training and validation.
     pub fn split(&self, features: &[Feature]) -> Split {
+        let cols: Vec<_> = features.iter().map(|f| self.column(f)).collect();
+        let (train_y, val_y) = self.force.get_or_init(|| {
+            let sp = self.compute(&[]);
+            (sp.train_y, sp.val_y)
+        });
+        Split {
+            train_x: cols.iter().map(|c| c.0.clone()).collect(),
+            train_y: train_y.clone(),
+            val_x: cols.iter().map(|c| c.1.clone()).collect(),
+            val_y: val_y.clone(),
+        }
+    }
+    fn compute(&self, features: &[Feature]) -> Split {
         match self.val {
             Some(v) => Split::two(self.train, v, features),
             None => Split::at(self.train, features, self.split_at),
         }
+    }
+    /// One feature's columns; each feature's column depends on the signals alone, so columns
+    /// computed one by one are those of the features computed together.
+    fn column(&self, f: &Feature) -> std::sync::Arc<Columns> {
+        // the exact constants, not the display name (which rounds them)
+        let key = format!("{f:?}");
+        if let Some(c) = self.columns.lock().expect("column cache").get(&key) {
+            return c.clone();
+        }
+        let mut sp = self.compute(std::slice::from_ref(f));
+        let c = std::sync::Arc::new((sp.train_x.swap_remove(0), sp.val_x.swap_remove(0)));
+        self.columns.lock().expect("column cache").insert(key, c.clone());
+        c
     }
 }
 
@@ -133,7 +167,15 @@ pub fn loop_data<'a>(data: &'a Prepared, validate: Option<&'a Prepared>, opts: &
     let kept = (0..split_at).filter(|&k| data.kept(k)).count();
     let cut = kept * 4 / 5;
     let step = cut.div_ceil(opts.screen_samples).max(1);
-    LoopData { train: data, val: validate, split_at, screen: (0..cut).step_by(step).collect(), cut }
+    LoopData {
+        train: data,
+        val: validate,
+        split_at,
+        screen: (0..cut).step_by(step).collect(),
+        cut,
+        columns: Default::default(),
+        force: Default::default(),
+    }
 }
 
 /// Blocked K-fold CV of the model with `features` over the kept training rows.
