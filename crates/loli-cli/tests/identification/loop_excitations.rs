@@ -1,10 +1,13 @@
 //! The loop when the training and test excitations differ: trained on the seed's sweep
 //! (harmonic blocks) and tested on a separate random record, and the reverse. For gas spring,
 //! end stop, thermal fade and control, the final stage never makes the untouched test worse
-//! than the model after the last accepted effect, and the effect switched on cuts the test
-//! error of the model before it: at least by half (thermal fade: by 40 %, its measured cut on
-//! the sweep-trained record is 46 %). The random record does not reach the end stop's
-//! travel, so a random-trained loop cannot see it: there only the final stage is checked.
+//! than the model after the last accepted effect, and the effect switched on at least halves
+//! the test error it targets. That error is the part the effect adds: the test NRMSE in excess
+//! (root-sum-square) of the floor the same records without the effect leave to the baseline
+//! F(v, a) — the rig's mount compliance, friction and noise, which no thermal input can
+//! remove (on the sweep-trained thermal record the total error falls by 46 %, from 0.089 to
+//! 0.048, against a floor near 0.04). The random record does not reach the end stop's travel,
+//! so a random-trained loop cannot see it: there only the final stage is checked.
 
 use loli_cli::idloop::{run, Kind, LoopOptions, LoopOutcome};
 use loli_cli::pipeline::Prepared;
@@ -32,9 +35,17 @@ fn check(name: &str, fx: Effects, kind: Kind, sweep_trained: bool, cut: Option<f
     let last = o.effects.last().map_or(o.baseline.nrmse_test, |e| e.nrmse_test_after);
     if let Some(cut) = cut {
         let e = o.effects.iter().find(|e| e.kind == kind).unwrap_or_else(|| panic!("{name}, {dir}: no {kind} effect in {found:?}"));
+        // the same records without the effect, the baseline alone
+        let (plain_tr, plain_te) = (record(&Effects::default(), tr, 11), record(&Effects::default(), te, 12));
+        let only_baseline = LoopOptions { max_effects: 0, final_models_max: None, ..Default::default() };
+        let floor = run(&plain_tr, Some(&plain_te), &only_baseline).unwrap().baseline.nrmse_test;
+        let targeted = |e: f64| (e * e - floor * floor).max(0.0).sqrt();
+        let (before, after) = (targeted(e.nrmse_test_before), targeted(e.nrmse_test_after));
+        eprintln!("{name}, {dir}: floor {floor:.4}; the error {} targets {before:.4} -> {after:.4}", e.signal);
+        assert!(floor < e.nrmse_test_before, "{name}, {dir}: the records without the effect are no better ({floor})");
         assert!(
-            e.nrmse_test_after <= cut * e.nrmse_test_before,
-            "{name}, {dir}: {} {} -> {}",
+            after <= cut * before,
+            "{name}, {dir}: {} {} -> {} over the floor {floor}: targeted {before} -> {after}",
             e.signal,
             e.nrmse_test_before,
             e.nrmse_test_after
@@ -80,8 +91,8 @@ family!(
     "thermal",
     Effects { thermal: Some(Default::default()), ..Default::default() },
     Kind::Thermal,
-    Some(0.6),
-    Some(0.6)
+    Some(0.5),
+    Some(0.5)
 );
 family!(
     control_sweep_and_random,
