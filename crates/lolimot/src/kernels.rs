@@ -342,10 +342,9 @@ fn weights_into<S: Simd, const D: usize>(
     }
 }
 
-// Element loops, not `copy_from_slice`: a generic call is compiled without the SIMD target
-// features (see `row`).
 /// acc[rows, v0..v0 + QV vectors] += w[rows, points] · x[points, same columns], `CB` rows at a
-/// time (the padding rows of `w` are zero).
+/// time (the padding rows of `w` are zero). Element loops, not `copy_from_slice`: a generic
+/// call is compiled without the SIMD target features (see `row`).
 #[allow(clippy::manual_memcpy)]
 #[inline(always)]
 fn product<S: Simd, const QV: usize, const CB: usize>(
