@@ -101,6 +101,11 @@ impl Default for LoopOptions {
 /// One feature's training and validation columns.
 type Columns = (Vec<f64>, Vec<f64>);
 
+/// Memory the loop's feature columns may keep (the MR record's whole candidate set takes about
+/// 120 MB: peak resident 271 → 391 MB; a 500 k-sample record's would take 600 MB). Sets speed
+/// only, never a result.
+const COLUMN_CACHE_BYTES: usize = 256 << 20;
+
 /// Training/validation data, with a fixed screening subsample of the training part.
 pub struct LoopData<'a> {
     pub train: &'a Prepared,
@@ -154,7 +159,12 @@ impl LoopData<'_> {
         }
         let mut sp = self.compute(std::slice::from_ref(f));
         let c = std::sync::Arc::new((sp.train_x.swap_remove(0), sp.val_x.swap_remove(0)));
-        self.columns.lock().expect("column cache").insert(key, c.clone());
+        let mut cache = self.columns.lock().expect("column cache");
+        // kept while the cache stays within its memory budget; beyond it (records of millions
+        // of samples) a column is computed where it is asked for, as without a cache
+        if (cache.len() + 1) * 8 * (c.0.len() + c.1.len()) <= COLUMN_CACHE_BYTES {
+            cache.insert(key, c.clone());
+        }
         c
     }
 }
