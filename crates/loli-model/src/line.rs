@@ -11,7 +11,8 @@
 //! pair has its exact range on an interval, and a short branch and bound over the acceleration
 //! proves m > threshold on the whole line, or finds a point where it is not.
 
-use crate::model::{LoliModel, MAX_INPUTS};
+use crate::model::{LoliModel, LANES, MAX_INPUTS};
+use std::cell::RefCell;
 
 /// Exponent gap below which a model is left out of the line (e^−50 ≈ 2·10⁻²²).
 pub const DROP: f64 = 50.0;
@@ -37,11 +38,13 @@ pub struct Line {
     pub dropped: usize,
     /// over every group: max |g|, max |y| and min(0, w_a), for a floor of the pair terms
     floor_parts: (f64, f64, f64),
-    /// scratch: each model's exponent, each group's largest and its sums
+    /// scratch: each model's exponent and output without the a term (in group order), each
+    /// group's largest exponent on the line
     ex: Vec<f64>,
-    gmax: Vec<f64>,
-    sums: Vec<[f64; 3]>,
+    ym: Vec<f64>,
     top: Vec<f64>,
+    /// the proof's buffers, reused from solve to solve
+    scratch: RefCell<Scratch>,
 }
 
 /// Scaled inputs, as they are and clamped to the box (the validities see the clamped ones).
@@ -76,46 +79,38 @@ impl Line {
         self.span = m.hi()[a] - m.lo()[a];
         let g = m.grouping(a);
         let ng = g.c.len();
-        // the sums run over every input with a's own taken out (zc_a = 0, z_a = 0), which
-        // the compiler vectorizes where a filter would not
+        // the sums run over every input with a's own taken out (zc_a = 0, z_a = 0), along the
+        // models in the grouping's columns, which the compiler vectorizes
         z[a] = 0.0;
         zc[a] = 0.0;
+        let st = g.stride;
         self.ex.clear();
-        self.gmax.clear();
-        self.gmax.resize(ng, f64::NEG_INFINITY);
-        for i in 0..m.n_models() {
-            let (c, is2, _) = m.flat(i);
-            let mut e = 0.0;
+        self.ex.resize(st, 0.0);
+        self.ym.clear();
+        self.ym.resize(st, 0.0);
+        // LANES models at a time over every input, their sums in registers
+        for r0 in (0..st).step_by(LANES) {
+            let mut e = [0.0f64; LANES];
+            let mut y: [f64; LANES] = g.cols_w[r0..r0 + LANES].try_into().expect("a whole block");
             for j in 0..d {
-                let dz = zc[j] - c[j];
-                e += dz * dz * is2[j];
+                let c = &g.cols_c[j * st + r0..j * st + r0 + LANES];
+                let s = &g.cols_is2[j * st + r0..j * st + r0 + LANES];
+                let w = &g.cols_w[(j + 1) * st + r0..(j + 1) * st + r0 + LANES];
+                for l in 0..LANES {
+                    let dz = zc[j] - c[l];
+                    e[l] += dz * dz * s[l];
+                    y[l] += w[l] * z[j];
+                }
             }
-            let e = -0.5 * (e - c[a] * c[a] * is2[a]);
-            self.ex.push(e);
-            let k = g.id[i] as usize;
-            self.gmax[k] = self.gmax[k].max(e);
+            let c = &g.cols_c[a * st + r0..a * st + r0 + LANES];
+            let s = &g.cols_is2[a * st + r0..a * st + r0 + LANES];
+            for l in 0..LANES {
+                e[l] = -0.5 * (e[l] - c[l] * c[l] * s[l]);
+            }
+            self.ex[r0..r0 + LANES].copy_from_slice(&e);
+            self.ym[r0..r0 + LANES].copy_from_slice(&y);
         }
-        // each group's blend: validity-weighted output and a-weight (members below e^−DROP
-        // of the group's largest change neither)
-        self.sums.clear();
-        self.sums.resize(ng, [0.0; 3]);
-        for i in 0..m.n_models() {
-            let k = g.id[i] as usize;
-            let rel = self.ex[i] - self.gmax[k];
-            if rel < -DROP {
-                continue;
-            }
-            let w = if rel == 0.0 { 1.0 } else { rel.exp() };
-            let (_, _, wi) = m.flat(i);
-            let mut y0 = wi[0];
-            for j in 0..d {
-                y0 += wi[j + 1] * z[j];
-            }
-            let s = &mut self.sums[k];
-            s[0] += w;
-            s[1] += w * y0;
-            s[2] += w * wi[a + 1];
-        }
+        let wa_col = &g.cols_w[(a + 1) * st..(a + 2) * st];
         for v in [&mut self.e, &mut self.c, &mut self.is2, &mut self.y0, &mut self.wa, &mut self.top] {
             v.clear();
         }
@@ -123,8 +118,22 @@ impl Line {
         let mut floor = f64::NEG_INFINITY;
         let (mut gm, mut ym, mut wmin) = (0.0f64, 0.0f64, 0.0f64);
         for k in 0..ng {
-            let [sw, sy, swa] = self.sums[k];
-            let (e, y0, wa) = (self.gmax[k] + sw.ln(), sy / sw, swa / sw);
+            // the group's blend: validity-weighted output and a-weight (members below e^−DROP
+            // of the group's largest change neither)
+            let members = g.start[k]..g.start[k + 1];
+            let gmax = self.ex[members.clone()].iter().fold(f64::NEG_INFINITY, |m, &e| m.max(e));
+            let [mut sw, mut sy, mut swa] = [0.0; 3];
+            for r in members {
+                let rel = self.ex[r] - gmax;
+                if rel < -DROP {
+                    continue;
+                }
+                let w = if rel == 0.0 { 1.0 } else { rel.exp() };
+                sw += w;
+                sy += w * self.ym[r];
+                swa += w * wa_col[r];
+            }
+            let (e, y0, wa) = (gmax + sw.ln(), sy / sw, swa / sw);
             let (far, near) = reach(g.c[k], 0.0, 1.0);
             floor = floor.max(e - 0.5 * far * far * g.is2[k]);
             self.top.push(e - 0.5 * near * near * g.is2[k]);
@@ -218,6 +227,20 @@ impl Line {
     /// margin constant) by the edge's convex combination. `work` caps the pairs weighed.
     pub fn certify(&self, mu: f64, threshold: f64, work: f64) -> LineCertificate {
         let kappa = mu / self.span;
+        let floor = {
+            let (gmax, ymax, wmin) = self.floor_parts;
+            1.0 + kappa * wmin - 2.0 * kappa * gmax * ymax
+        };
+        let scratch = &mut *self.scratch.borrow_mut();
+        let (b, mut spent) = self.bound(0.0, 1.0, kappa, threshold, floor, scratch);
+        // most lines are proven by one bound over the whole range: then no point is evaluated
+        if b > threshold {
+            let outside = self.outside_bound(kappa);
+            if outside > threshold {
+                let work = spent + 2.0 * self.len() as f64;
+                return LineCertificate { outcome: Proof::Proven, bound: b.min(outside), worst: f64::INFINITY, worst_at: f64::NAN, work };
+            }
+        }
         let mut worst = (f64::INFINITY, 0.0);
         for z in [-1.0, 2.0, 0.0, 1.0, 0.5] {
             let v = self.margin(kappa, z);
@@ -225,17 +248,8 @@ impl Line {
                 worst = (v, z);
             }
         }
-        let floor = {
-            let (gmax, ymax, wmin) = self.floor_parts;
-            1.0 + kappa * wmin - 2.0 * kappa * gmax * ymax
-        };
-        let mut scratch = Scratch::default();
-        let mut spent = 0.0;
         // intervals still open: (bound, p, q)
-        let mut open: Vec<(f64, f64, f64)> = Vec::new();
-        let (b, w) = self.bound(0.0, 1.0, kappa, threshold, floor, &mut scratch);
-        spent += w;
-        open.push((b, 0.0, 1.0));
+        let mut open: Vec<(f64, f64, f64)> = vec![(b, 0.0, 1.0)];
         let outcome = loop {
             if !(worst.0 >= threshold) {
                 break Proof::Refuted;
@@ -251,7 +265,7 @@ impl Line {
             open.swap_remove(k);
             let mid = 0.5 * (p + q);
             for (l, h) in [(p, mid), (mid, q)] {
-                let (bl, w) = self.bound(l, h, kappa, threshold, floor, &mut scratch);
+                let (bl, w) = self.bound(l, h, kappa, threshold, floor, scratch);
                 spent += w;
                 let v = self.margin(kappa, 0.5 * (l + h));
                 if v < worst.0 {
@@ -437,7 +451,7 @@ fn sums_without_each(x: &[f64]) -> Vec<f64> {
 }
 
 /// Buffers one proof reuses from bound to bound.
-#[derive(Default)]
+#[derive(Debug, Clone, Default)]
 struct Scratch {
     act: Vec<(usize, f64, f64)>,
     ts: Vec<f64>,
@@ -460,7 +474,8 @@ pub struct LineCertificate {
     pub outcome: Proof,
     /// a lower bound of the margin on the line (when proven)
     pub bound: f64,
-    /// the smallest margin evaluated, and where (x_a, physical units)
+    /// the smallest margin evaluated, and where (x_a, physical units); a line proven by its
+    /// first bound evaluates none (∞, NaN)
     pub worst: f64,
     pub worst_at: f64,
     /// pairs weighed
@@ -507,9 +522,13 @@ mod tests {
     fn the_line_is_the_model_along_its_input() {
         let m = grid_model(0.11);
         let mut g = [0.0; 4];
+        // one line rebuilt from point to point (the quarter car's buffers), the other new
+        let mut reused = Line::new(&grid_model(0.004), &points()[0], 2);
         for x in points() {
             let line = Line::new(&m, &x, 1);
+            reused.rebuild(&m, &x, 1);
             for a in [-500.0, -150.0, -37.5, 0.0, 12.0, 149.0, 150.0, 900.0] {
+                assert_eq!(reused.eval_grad(a), line.eval_grad(a));
                 let mut xa = x;
                 xa[1] = a;
                 let f = m.eval_grad(&xa, &mut g);

@@ -67,29 +67,52 @@ pub struct LoliModel {
 /// constant, so on a line along it they blend into one affine model exactly.
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) struct Grouping {
-    /// group of each local model
-    pub id: Vec<u32>,
-    /// per group: centre and 1/σ² along the input (scaled)
+    /// per group: centre and 1/σ² along the input (scaled), and where its members start in the
+    /// columns below (one past the last group: the number of models)
     pub c: Vec<f64>,
     pub is2: Vec<f64>,
+    pub start: Vec<usize>,
+    /// the models' centres, 1/σ² and weights, input-major (a column of [`Grouping::stride`]
+    /// per input or weight, the models in group order and members in model order, so every sum
+    /// adds in the order it always did, padded with zeros to whole [`LANES`]): a line's
+    /// per-solve sums then run along the models in registers, which the compiler vectorizes
+    pub stride: usize,
+    pub cols_c: Vec<f64>,
+    pub cols_is2: Vec<f64>,
+    pub cols_w: Vec<f64>,
 }
 
+/// Models summed together in a line's per-solve sums (four SSE2 or two AVX vectors).
+pub(crate) const LANES: usize = 8;
+
 impl Grouping {
-    fn along(c: &[f64], inv_s2: &[f64], d: usize, a: usize) -> Grouping {
+    fn along(c: &[f64], inv_s2: &[f64], w: &[f64], d: usize, a: usize) -> Grouping {
         let n = c.len() / d;
-        let mut order: Vec<usize> = (0..n).collect();
         let key = |i: usize| (c[i * d + a].to_bits(), inv_s2[i * d + a].to_bits());
-        order.sort_unstable_by_key(|&i| key(i));
-        let mut g = Grouping { id: vec![0; n], c: Vec::new(), is2: Vec::new() };
+        // stable: members keep their model order within a group
+        let mut order: Vec<usize> = (0..n).collect();
+        order.sort_by_key(|&i| key(i));
+        let stride = n.div_ceil(LANES) * LANES;
+        let (cols, wcols) = (vec![0.0; stride * d], vec![0.0; stride * (d + 1)]);
+        let mut g =
+            Grouping { c: Vec::new(), is2: Vec::new(), start: Vec::new(), stride, cols_c: cols.clone(), cols_is2: cols, cols_w: wcols };
         let mut last = None;
-        for &i in &order {
+        for (r, &i) in order.iter().enumerate() {
             if last != Some(key(i)) {
                 last = Some(key(i));
                 g.c.push(c[i * d + a]);
                 g.is2.push(inv_s2[i * d + a]);
+                g.start.push(r);
             }
-            g.id[i] = (g.c.len() - 1) as u32;
+            for j in 0..d {
+                g.cols_c[j * stride + r] = c[i * d + j];
+                g.cols_is2[j * stride + r] = inv_s2[i * d + j];
+            }
+            for j in 0..=d {
+                g.cols_w[j * stride + r] = w[i * (d + 1) + j];
+            }
         }
+        g.start.push(n);
         g
     }
 }
@@ -138,7 +161,7 @@ impl LoliModel {
             inv_s2.extend(m.sigma.iter().map(|s| 1.0 / (s * s)));
             w.extend_from_slice(&m.weights);
         }
-        let groups = (0..d).map(|a| Grouping::along(&c, &inv_s2, d, a)).collect();
+        let groups = (0..d).map(|a| Grouping::along(&c, &inv_s2, &w, d, a)).collect();
         Ok(Self { lo, hi, locals, c, inv_s2, w, groups })
     }
 
@@ -161,12 +184,6 @@ impl LoliModel {
     pub(crate) fn grouping(&self, a: usize) -> &Grouping {
         &self.groups[a]
     }
-    /// Model i's centres, 1/σ² and weights (scaled coordinates), from the flat hot-path copies.
-    pub(crate) fn flat(&self, i: usize) -> (&[f64], &[f64], &[f64]) {
-        let d = self.n_inputs();
-        (&self.c[i * d..(i + 1) * d], &self.inv_s2[i * d..(i + 1) * d], &self.w[i * (d + 1)..(i + 1) * (d + 1)])
-    }
-
     /// Index of the first input outside the training box, if any.
     pub fn first_outside(&self, x: &[f64]) -> Option<usize> {
         (0..self.n_inputs()).find(|&j| !(x[j] >= self.lo[j] && x[j] <= self.hi[j]))
