@@ -89,6 +89,13 @@ def inject_spike(header, rows, fs=1000.0):
     rows[i][k] = repr(float(rows[i][k]) + 3000.0)
 
 
+def inject_jump(header, rows, fs=1000.0):
+    # the length sensor's zero jumps by 3 mm at 11 s and back at 11.8 s
+    k = header.index("length_m")
+    for x in rows[int(11.0 * fs):int(11.8 * fs)]:
+        x[k] = repr(float(x[k]) + 0.003)
+
+
 def inject_nan(header, rows, fs=1000.0):
     rows[int(7.0 * fs)][header.index("force_N")] = "NaN"
     rows[int(7.0 * fs) + 1][header.index("length_m")] = ""
@@ -102,6 +109,7 @@ def inject_nan(header, rows, fs=1000.0):
     ("non_monotonic_time", "time_s", inject_backward, 12.0),
     ("outlier", "force_N", inject_spike, 15.0),
     ("gap", "force_N", inject_nan, 7.0),
+    ("jump", "length_m", inject_jump, 11.0),
 ])
 @pytest.mark.parametrize("family", FAMILIES, ids=[f[0] for f in FAMILIES])
 def test_each_fault_is_flagged_and_left_out(tmp_path, kind, column, inject, t_near, family):

@@ -39,6 +39,15 @@
 //!   residual between two windows of two motion cycles each, by the same sign and within a
 //!   factor three in the four groups of the motion (each stroke; slower and faster than the
 //!   median speed), and stays so until it steps back. The flag carries its evidence.
+//! - `jump`: the length steps within one or two samples, where no motion can (its step less
+//!   the local slope — the median step of the 2·`w` samples around, `w` the ±5 ms on either
+//!   side, at least 5 — exceeds 8 robust spreads of that quantity and 4 times its 99.9th
+//!   percentile over the record: a jump is rarer than one sample in a thousand), the two
+//!   sides of the step stay apart (not a spike: that is an `outlier`), and the reading stays
+//!   shifted until a step back of at least half the size, or to the end of the record (a
+//!   step within `w` samples of a stretch flagged by the rules before is that stretch's edge:
+//!   a frozen reading let go). The flag is the shifted stretch, with the step's size against
+//!   the record's own steps.
 
 use crate::record::Record;
 use serde::Serialize;
@@ -655,6 +664,79 @@ fn offset_jumps(r: &Record, taken: &[bool]) -> Vec<(usize, usize, String)> {
     out
 }
 
+/// `jump` (see the module's doc): stretches over which the length reads shifted by a step no
+/// motion makes, from the step to the step back (or the end).
+fn jumps(x: &[f64], fs: f64, taken: &[bool]) -> Vec<(usize, usize, String)> {
+    let n = x.len();
+    let w = ((0.005 * fs).round() as usize).max(5);
+    if n < 20 * w {
+        return Vec::new();
+    }
+    let d: Vec<f64> = x.windows(2).map(|p| p[1] - p[0]).collect();
+    // each step less the local slope (the median step around it, the step itself left out)
+    let excess: Vec<f64> = (0..d.len())
+        .map(|k| {
+            let (lo, hi) = (k.saturating_sub(w), (k + w + 1).min(d.len()));
+            let around: Vec<f64> = (lo..hi).filter(|&j| j != k).map(|j| d[j]).collect();
+            d[k] - median(around)
+        })
+        .collect();
+    let mut mags: Vec<f64> = excess.iter().map(|e| e.abs()).collect();
+    mags.sort_by(|a, b| a.total_cmp(b));
+    let spread = 1.4826 * percentile(&mags, 0.5);
+    let q999 = percentile(&mags, 0.999);
+    let need = (8.0 * spread).max(4.0 * q999);
+    if !(need > 0.0) {
+        return Vec::new();
+    }
+    // a step of one or two samples (its neighbouring excess added: a sensor that settles over
+    // two samples), whose two sides stay apart for w samples (a spike comes back)
+    let mut steps: Vec<(usize, f64, usize)> = Vec::new();
+    let mut k = 0;
+    while k < excess.len() {
+        if excess[k].abs() <= need {
+            k += 1;
+            continue;
+        }
+        let two = k + 1 < excess.len() && excess[k + 1].signum() == excess[k].signum() && excess[k + 1].abs() > 0.25 * excess[k].abs();
+        let size = excess[k] + if two { excess[k + 1] } else { 0.0 };
+        let end = k + if two { 2 } else { 1 };
+        let (b0, a0) = (k.saturating_sub(w), (end + w + 1).min(n));
+        let before = median(x[b0..=k].to_vec());
+        let after = median(x[end..a0].to_vec());
+        // a step at the edge of a stretch flagged already (a frozen reading let go) is that one's
+        let flagged_near = taken[b0..a0].contains(&true);
+        if !flagged_near && (after - before).abs() >= 0.5 * size.abs() && (after - before).signum() == size.signum() {
+            steps.push((end, size, end - k));
+        }
+        k = end;
+    }
+    let mut out = Vec::new();
+    let mut i = 0;
+    while i < steps.len() {
+        let (s, size, width) = steps[i];
+        // shifted until a step back of at least half the size, or to the end
+        let back =
+            steps[i + 1..].iter().position(|&(_, z, _)| z.signum() != size.signum() && z.abs() >= 0.5 * size.abs()).map(|j| i + 1 + j);
+        let e = back.map_or(n, |j| steps[j].0);
+        let already = taken[s..e].iter().filter(|t| **t).count();
+        if already * 2 < e - s {
+            let until = if back.is_some() { "until it stepped back" } else { "to the end of the record" };
+            out.push((
+                s,
+                e,
+                format!(
+                    "the length stepped by {size:+.3e} within {width} sample(s), {:.0}× the largest step (less the local slope) of 999 in 1000 samples ({q999:.3e}) and {:.0} robust spreads; it read shifted {until}",
+                    size.abs() / q999.max(f64::MIN_POSITIVE),
+                    size.abs() / spread.max(f64::MIN_POSITIVE)
+                ),
+            ));
+        }
+        i = back.map_or(steps.len(), |j| j + 1);
+    }
+    out
+}
+
 /// `keep` with every left-out sample's `grow` neighbours on each side left out too.
 fn dilate_exclusions(keep: &[bool], grow: usize) -> Vec<bool> {
     let n = keep.len();
@@ -735,6 +817,9 @@ pub fn screen(r: &Record, margin: usize, memory: usize) -> Quality {
     }
     for (a, b, evidence) in offset_jumps(r, &s.bad.clone()) {
         s.flag_run("inconsistent", &r.force_column, a, b, Some(evidence), true);
+    }
+    for (a, b, evidence) in jumps(&r.l, r.fs, &s.bad.clone()) {
+        s.flag_run("jump", &r.length_column, a, b, Some(evidence), false);
     }
     let taken = s.bad.clone();
     let spikes = |x: &[f64]| -> Vec<bool> { outliers(x).iter().zip(&taken).map(|(o, t)| *o && !t).collect() };

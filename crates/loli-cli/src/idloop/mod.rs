@@ -172,7 +172,17 @@ impl LoopData<'_> {
 /// The loop's data split for `data` (and the optional separate validation record).
 pub fn loop_data<'a>(data: &'a Prepared, validate: Option<&'a Prepared>, opts: &LoopOptions) -> LoopData<'a> {
     let n = data.len();
-    let split_at = if validate.is_some() { n } else { ((1.0 - opts.validation_fraction) * n as f64).round() as usize };
+    // the validation part is the record's last fraction in time; a stretch the screen left
+    // out at either end (a sensor broken to the end of the record) shortens the record first,
+    // as cutting it off by hand would
+    let split_at = match validate {
+        Some(_) => n,
+        None => {
+            let first = (0..n).find(|&k| data.kept(k)).unwrap_or(0);
+            let end = (0..n).rev().find(|&k| data.kept(k)).map_or(n, |k| k + 1);
+            first + ((1.0 - opts.validation_fraction) * (end - first) as f64).round() as usize
+        }
+    };
     // the subsample indexes the training rows the data-quality screen kept
     let kept = (0..split_at).filter(|&k| data.kept(k)).count();
     let cut = kept * 4 / 5;
@@ -241,7 +251,9 @@ pub fn run_with_window<E: From<LoopError>>(
     let validation = match validate {
         Some(v) => format!("separate record {}", v.source),
         None => {
-            format!("last {:.0} % of the record in time (t ≥ {:.3} s)", opts.validation_fraction * 100.0, data.t[d.split_at.min(n - 1)])
+            let ends_kept = data.kept(0) && data.kept(n - 1);
+            let of = if ends_kept { "the record" } else { "the record without the stretches left out at its ends" };
+            format!("last {:.0} % of {of} in time (t ≥ {:.3} s)", opts.validation_fraction * 100.0, data.t[d.split_at.min(n - 1)])
         }
     };
     let params = LolimotParams::new().max_models(opts.models).check().map_err(LoopError::from)?;

@@ -192,3 +192,38 @@ fn a_column_that_echoes_the_velocity_cannot_win() {
     let v = cands.iter().find(|c| c["signal"] == "V").unwrap();
     assert!(v["excluded"].as_str().unwrap().contains("echoes"));
 }
+
+/// A length sensor whose zero jumps by 4 mm at 40 % of a gas-spring record and stays there:
+/// the screen flags the shifted stretch to the end as a `jump`, and the loop then finds what it
+/// finds on the record cut off at the jump by hand, within 10 % of its test error.
+#[test]
+fn a_length_jump_to_the_end_costs_what_cutting_it_off_by_hand_costs() {
+    let out = rig::simulate(
+        &RigConfig { effects: Effects { gas: Some(Default::default()), ..Default::default() }, seed: 3, ..Default::default() },
+        Excitation::Random { duration: 40.0, v_rms: 0.15 },
+    );
+    let at = 16_000;
+    let mut jumped = out.l.clone();
+    jumped[at..].iter_mut().for_each(|x| *x += 0.004);
+    let prepared = |t: &[f64], l: &[f64], f: &[f64]| {
+        Prepared::new(&Record::uniform("rig", t.to_vec(), l.to_vec(), f.to_vec(), 1000.0, vec![], vec![]), &Differentiator::default())
+            .unwrap()
+    };
+    let faulty = prepared(&out.t, &jumped, &out.f);
+    let flags: Vec<_> = faulty.quality.flags.iter().filter(|f| f.kind == "jump").collect();
+    assert!(
+        flags.len() == 1 && (flags[0].t_start - out.t[at]).abs() < 2e-3 && flags[0].t_end == out.t[out.t.len() - 1],
+        "{:?}",
+        faulty.quality.flags
+    );
+    let cut = prepared(&out.t[..at], &out.l[..at], &out.f[..at]);
+    assert!(cut.quality.flags.is_empty(), "{:?}", cut.quality.flags);
+    let dir = tempfile::tempdir().unwrap();
+    let (a, _) = run_loop(&faulty, dir.path());
+    let (b, _) = run_loop(&cut, dir.path());
+    let kinds = |o: &LoopOutcome| o.effects.iter().map(|e| e.kind).collect::<Vec<Kind>>();
+    assert_eq!(kinds(&a).first(), Some(&Kind::Position), "{:?}", kinds(&a));
+    assert_eq!(kinds(&a), kinds(&b));
+    let (ea, eb) = (a.final_stage.nrmse_test_after, b.final_stage.nrmse_test_after);
+    assert!(ea.is_finite() && ea <= 1.1 * eb, "jumped {ea} against cut by hand {eb}");
+}

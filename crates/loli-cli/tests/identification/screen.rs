@@ -74,6 +74,13 @@ fn faults() -> Vec<(&'static str, &'static str, &'static str, Inject)> {
                 r.f[k] += 0.1 * (hi - lo);
             }
         }),
+        ("length offset jump", "jump", "length_m", |r, s| {
+            // the length sensor's zero jumps by a twentieth of the stroke and back
+            let (lo, hi) = range(&r.l);
+            for k in s {
+                r.l[k] += 0.05 * (hi - lo);
+            }
+        }),
         ("length dropout to zero", "", "length_m", |r, s| {
             for k in s {
                 r.l[k] = 0.0;
@@ -112,7 +119,7 @@ fn broken_sensors_are_flagged_where_they_were_put_on_three_rig_families() {
                 assert!(!q.keep[stretch.end + memory / 2], "{family}, {name}");
             }
             for f in &hit {
-                if matches!(f.kind, "saturated" | "inconsistent") {
+                if matches!(f.kind, "saturated" | "inconsistent" | "jump") {
                     assert!(f.evidence.is_some(), "{family}, {name}: {f:?}");
                 }
             }
@@ -130,8 +137,27 @@ fn real_effects_are_not_screened_out_as_broken_sensors() {
             ("gas spring", Effects { gas: Some(Default::default()), ..Default::default() }),
         ] {
             let q = screen(&record(&cfg, fx, 5), 10, (MEMORY_S * cfg.fs).ceil() as usize);
-            let bad: Vec<_> = q.flags.iter().filter(|f| matches!(f.kind, "saturated" | "inconsistent" | "stuck" | "clipped")).collect();
+            let bad: Vec<_> =
+                q.flags.iter().filter(|f| matches!(f.kind, "saturated" | "inconsistent" | "stuck" | "clipped" | "jump")).collect();
             assert!(bad.is_empty(), "{family}, {name}: {bad:?}");
         }
+    }
+}
+
+#[test]
+fn a_length_that_jumps_and_stays_is_flagged_to_the_end() {
+    for (family, cfg) in families() {
+        let mut r = record(&cfg, Effects::default(), 4);
+        let (lo, hi) = range(&r.l);
+        let at = (8.0 * cfg.fs) as usize;
+        r.l[at..].iter_mut().for_each(|x| *x -= 0.03 * (hi - lo));
+        let q = screen(&r, 10, (MEMORY_S * cfg.fs).ceil() as usize);
+        let jumps: Vec<_> = q.flags.iter().filter(|f| f.kind == "jump").collect();
+        assert_eq!(jumps.len(), 1, "{family}: {:?}", q.flags);
+        let f = jumps[0];
+        assert!((f.t_start - r.t[at]).abs() < 2.0 / cfg.fs && f.t_end == r.t[r.len() - 1], "{family}: {f:?}");
+        assert!(f.evidence.as_ref().is_some_and(|e| e.contains("to the end of the record")), "{family}: {f:?}");
+        // nothing before the jump is left out but its margin
+        assert!(q.keep[..at - 10 - 1].iter().all(|k| *k), "{family}");
     }
 }
