@@ -32,13 +32,18 @@
 //!   kinematics disagree physically: the force sweeps more than a quarter of its robust range
 //!   while the length stays within its noise band (six times its noise, at least two
 //!   resolution steps and 0.2 % of its robust range: a length sensor frozen with noise on it), or the force reads zero within
-//!   its noise band while the length moves by more than ten noise bands (a force dropout).
+//!   its noise band while the length moves by more than ten noise bands and stays there (its
+//!   halves' means within four standard errors of the noise: a force that crosses zero slowly
+//!   moves through the band) (a force dropout).
 //!   Or an offset jump of the force sensor: the out-of-fold residual of a first F(v, a, l) fit
 //!   (12 local models, five contiguous folds)
 //!   steps by more than 5 % of the force's robust range and four robust spreads of that
 //!   residual between two windows of two motion cycles each, by the same sign and within a
 //!   factor three in the four groups of the motion (each stroke; slower and faster than the
-//!   median speed), and stays so until it steps back. The flag carries its evidence.
+//!   median speed), the force itself stepping from one sample to the next by at least half
+//!   that shift within half a window of it (a sensor's zero jumps; a control, a temperature or
+//!   an end stop changes the force no faster than the motion and the valve let it), and stays
+//!   so until it steps back. The flag carries its evidence.
 //! - `jump`: the length steps within one or two samples, where no motion can (its step less
 //!   the local slope — the median step of the 2·`w` samples around, `w` the ±5 ms on either
 //!   side, at least 5 — exceeds 8 robust spreads of that quantity and 4 times its 99.9th
@@ -499,6 +504,17 @@ fn inconsistent(l: &[f64], f: &[f64], fs: f64, taken: &[bool]) -> Vec<(usize, us
             if e - s < 2 * w || taken[s..e].iter().filter(|t| **t).count() * 2 >= e - s {
                 continue;
             }
+            // a dropout reads zero and stays there; a force that crosses zero slowly (a gas
+            // spring against the damping) moves through the band: its halves' means differ by
+            // more than four standard errors of the noise
+            if column == "force" {
+                let m = (s + e) / 2;
+                let mean = |x: &[f64]| x.iter().sum::<f64>() / x.len() as f64;
+                let se = 2.0 * noise(f) / ((e - s) as f64).sqrt();
+                if (mean(&f[s..m]) - mean(&f[m..e])).abs() > 4.0 * se {
+                    continue;
+                }
+            }
             let lr = l[s..e].iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
             let fr = f[s..e].iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
             // elsewhere: the force sweep that goes with so little motion, or the motion with so flat a force
@@ -588,6 +604,7 @@ fn offset_jumps(r: &Record, taken: &[bool]) -> Vec<(usize, usize, String)> {
         pred[start..end].copy_from_slice(&p);
     }
     let res: Vec<f64> = r.f.iter().zip(&pred).map(|(f, p)| f - p).collect();
+    let fexcess = step_excess(&r.f, ((0.005 * r.fs).round() as usize).max(5));
     let spread = 1.4826 * median(idx.iter().map(|&k| res[k].abs()).collect());
     let need = (0.05 * robust_range(&r.f)).max(4.0 * spread);
     let med_of = |lo: usize, hi: usize, pick: &dyn Fn(usize) -> bool| -> Option<f64> {
@@ -628,6 +645,14 @@ fn offset_jumps(r: &Record, taken: &[bool]) -> Vec<(usize, usize, String)> {
         ];
         let shifts: Option<Vec<f64>> = groups.iter().map(|(_, g)| Some(med_of(k0, k0 + w, g)? - med_of(k0 - w, k0, g)?)).collect();
         let Some(shifts) = shifts else { continue };
+        // a sensor's zero jumps from one sample to the next: the force itself steps by at
+        // least half the shift near k0 (a control, a temperature or an end stop changes the
+        // force as fast as the motion and the valve let it, and no faster)
+        let near = k0.saturating_sub(w / 2)..(k0 + w / 2).min(fexcess.len());
+        let Some(j) = near.max_by(|&x, &y| (fexcess[x] * d.signum()).total_cmp(&(fexcess[y] * d.signum()))) else { continue };
+        if !(fexcess[j] * d.signum() >= 0.5 * d.abs()) {
+            continue;
+        }
         let (lo, hi) = shifts.iter().fold((f64::INFINITY, 0.0f64), |(l, h), s| (l.min(s.abs()), h.max(s.abs())));
         if !(shifts.iter().all(|s| s.signum() == d.signum()) && 3.0 * lo >= hi) {
             continue;
@@ -664,6 +689,19 @@ fn offset_jumps(r: &Record, taken: &[bool]) -> Vec<(usize, usize, String)> {
     out
 }
 
+/// Each step x[k+1] − x[k] less the local slope (the median step over the `w` steps on either
+/// side, the step itself left out): what no smooth motion makes.
+fn step_excess(x: &[f64], w: usize) -> Vec<f64> {
+    let d: Vec<f64> = x.windows(2).map(|p| p[1] - p[0]).collect();
+    (0..d.len())
+        .map(|k| {
+            let (lo, hi) = (k.saturating_sub(w), (k + w + 1).min(d.len()));
+            let around: Vec<f64> = (lo..hi).filter(|&j| j != k).map(|j| d[j]).collect();
+            d[k] - median(around)
+        })
+        .collect()
+}
+
 /// `jump` (see the module's doc): stretches over which the length reads shifted by a step no
 /// motion makes, from the step to the step back (or the end).
 fn jumps(x: &[f64], fs: f64, taken: &[bool]) -> Vec<(usize, usize, String)> {
@@ -672,15 +710,7 @@ fn jumps(x: &[f64], fs: f64, taken: &[bool]) -> Vec<(usize, usize, String)> {
     if n < 20 * w {
         return Vec::new();
     }
-    let d: Vec<f64> = x.windows(2).map(|p| p[1] - p[0]).collect();
-    // each step less the local slope (the median step around it, the step itself left out)
-    let excess: Vec<f64> = (0..d.len())
-        .map(|k| {
-            let (lo, hi) = (k.saturating_sub(w), (k + w + 1).min(d.len()));
-            let around: Vec<f64> = (lo..hi).filter(|&j| j != k).map(|j| d[j]).collect();
-            d[k] - median(around)
-        })
-        .collect();
+    let excess = step_excess(x, w);
     let mut mags: Vec<f64> = excess.iter().map(|e| e.abs()).collect();
     mags.sort_by(|a, b| a.total_cmp(b));
     let spread = 1.4826 * percentile(&mags, 0.5);

@@ -19,8 +19,12 @@ fn families() -> Vec<(&'static str, RigConfig)> {
 }
 
 fn record(cfg: &RigConfig, effects: Effects, seed: u64) -> Record {
+    record_with(cfg, effects, seed, Excitation::Random { duration: 20.0, v_rms: 0.15 })
+}
+
+fn record_with(cfg: &RigConfig, effects: Effects, seed: u64, excitation: Excitation) -> Record {
     let cfg = RigConfig { effects, seed, ..cfg.clone() };
-    let out = rig::simulate(&cfg, Excitation::Random { duration: 20.0, v_rms: 0.15 });
+    let out = rig::simulate(&cfg, excitation);
     let names = out.columns.iter().map(|c| c.0.clone()).collect();
     Record::uniform("rig", out.t, out.l, out.f, cfg.fs, names, out.columns.into_iter().map(|c| c.1).collect())
 }
@@ -127,8 +131,16 @@ fn broken_sensors_are_flagged_where_they_were_put_on_three_rig_families() {
     }
 }
 
+/// Real effects under every excitation the rig makes: the seed's sweep (an end stop met in its
+/// first, widest block; a gas spring whose force crosses zero slowly against the damping),
+/// random and the duty cycle (levels that change every 10 s), two seeds each.
 #[test]
 fn real_effects_are_not_screened_out_as_broken_sensors() {
+    let excitations = [
+        ("sweep", Excitation::Training),
+        ("random", Excitation::Random { duration: 20.0, v_rms: 0.15 }),
+        ("duty", Excitation::Duty { duration: 30.0 }),
+    ];
     for (family, cfg) in families() {
         for (name, fx) in [
             ("end stop", Effects { end_stop: Some(Default::default()), ..Default::default() }),
@@ -136,10 +148,16 @@ fn real_effects_are_not_screened_out_as_broken_sensors() {
             ("control", Effects { semi_active: Some(Default::default()), ..Default::default() }),
             ("gas spring", Effects { gas: Some(Default::default()), ..Default::default() }),
         ] {
-            let q = screen(&record(&cfg, fx, 5), 10, (MEMORY_S * cfg.fs).ceil() as usize);
-            let bad: Vec<_> =
-                q.flags.iter().filter(|f| matches!(f.kind, "saturated" | "inconsistent" | "stuck" | "clipped" | "jump")).collect();
-            assert!(bad.is_empty(), "{family}, {name}: {bad:?}");
+            for (ex, excitation) in excitations {
+                // the sweep's motion is the same for every seed (the noise is not)
+                let seeds: &[u64] = if ex == "sweep" { &[1] } else { &[1, 5] };
+                for &seed in seeds {
+                    let q = screen(&record_with(&cfg, fx, seed, excitation), 10, (MEMORY_S * cfg.fs).ceil() as usize);
+                    let bad: Vec<_> =
+                        q.flags.iter().filter(|f| matches!(f.kind, "saturated" | "inconsistent" | "stuck" | "clipped" | "jump")).collect();
+                    assert!(bad.is_empty(), "{family}, {name}, {ex}, seed {seed}: {bad:?}");
+                }
+            }
         }
     }
 }
