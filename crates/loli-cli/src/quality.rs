@@ -49,10 +49,13 @@
 //!   side, at least 5 — exceeds 8 robust spreads of that quantity and 4 times its 99.9th
 //!   percentile over the record: a jump is rarer than one sample in a thousand), the two
 //!   sides of the step stay apart (not a spike: that is an `outlier`), and the reading stays
-//!   shifted until a step back of at least half the size, or to the end of the record (a
+//!   shifted until a step back of at least a quarter of the size (a held reading returns to
+//!   where the signal has gone meanwhile), or to the end of the record (a
 //!   step within `w` samples of a stretch flagged by the rules before is that stretch's edge:
 //!   a frozen reading let go). The flag is the shifted stretch, with the step's size against
-//!   the record's own steps.
+//!   the record's own steps; a reading held within its noise band for two 50 ms windows before
+//!   the step is a frozen sensor let go (`inconsistent`, the held stretch), and a shifted
+//!   stretch held within the saturation band at an extreme of the range is `saturated`.
 
 use crate::record::Record;
 use serde::Serialize;
@@ -704,7 +707,7 @@ fn step_excess(x: &[f64], w: usize) -> Vec<f64> {
 
 /// `jump` (see the module's doc): stretches over which the length reads shifted by a step no
 /// motion makes, from the step to the step back (or the end).
-fn jumps(x: &[f64], fs: f64, taken: &[bool]) -> Vec<(usize, usize, String)> {
+fn jumps(x: &[f64], fs: f64, taken: &[bool]) -> Vec<(usize, usize, &'static str, String)> {
     let n = x.len();
     let w = ((0.005 * fs).round() as usize).max(5);
     if n < 20 * w {
@@ -741,24 +744,56 @@ fn jumps(x: &[f64], fs: f64, taken: &[bool]) -> Vec<(usize, usize, String)> {
         }
         k = end;
     }
+    // the noise band of a still reading (as for `inconsistent`), the extreme bands (as for
+    // `saturated`), and the 50 ms window
+    let mut sorted = x.to_vec();
+    sorted.sort_by(|a, b| a.total_cmp(b));
+    let range = percentile(&sorted, 0.99) - percentile(&sorted, 0.01);
+    let still_band = (6.0 * noise(x)).max(2.0 * resolution(x)).max(0.002 * range);
+    let sat_band = (8.0 * noise(x)).max(0.02 * range);
+    let (top, bottom) = (percentile(&sorted, 0.999), percentile(&sorted, 0.001));
+    let w50 = ((0.05 * fs).round() as usize).max(11);
     let mut out = Vec::new();
     let mut i = 0;
     while i < steps.len() {
         let (s, size, width) = steps[i];
-        // shifted until a step back of at least half the size, or to the end
+        // a reading held still for two windows or more before the step is a frozen sensor let
+        // go: the held stretch is the broken one, not what follows
+        let held = (0..s).rev().take_while(|&k| (x[k] - x[s - 1]).abs() <= still_band).count();
+        if held >= 2 * w50 && taken[s - held..s].iter().filter(|t| **t).count() * 2 < held {
+            out.push((
+                s - held,
+                s,
+                "inconsistent",
+                format!(
+                    "the length held within {still_band:.3e} (its noise band) for {held} samples, then stepped by {size:+.3e} within {width} sample(s) to where the motion had gone: a frozen reading let go"
+                ),
+            ));
+            i += 1;
+            continue;
+        }
+        // shifted until a step back of at least a quarter of the size (a held reading returns
+        // to where the signal has gone meanwhile), or to the end
         let back =
-            steps[i + 1..].iter().position(|&(_, z, _)| z.signum() != size.signum() && z.abs() >= 0.5 * size.abs()).map(|j| i + 1 + j);
+            steps[i + 1..].iter().position(|&(_, z, _)| z.signum() != size.signum() && z.abs() >= 0.25 * size.abs()).map(|j| i + 1 + j);
         let e = back.map_or(n, |j| steps[j].0);
         let already = taken[s..e].iter().filter(|t| **t).count();
         if already * 2 < e - s {
             let until = if back.is_some() { "until it stepped back" } else { "to the end of the record" };
+            // held at an extreme of its range meanwhile: a reading cut off by its range limit
+            let mut held: Vec<f64> = x[s..e].to_vec();
+            held.sort_by(|a, b| a.total_cmp(b));
+            let (h5, h95) = (percentile(&held, 0.05), percentile(&held, 0.95));
+            let at_extreme = h95 - h5 <= sat_band && (h5 >= top - sat_band || h95 <= bottom + sat_band);
             out.push((
                 s,
                 e,
+                if at_extreme { "saturated" } else { "jump" },
                 format!(
-                    "the length stepped by {size:+.3e} within {width} sample(s), {:.0}× the largest step (less the local slope) of 999 in 1000 samples ({q999:.3e}) and {:.0} robust spreads; it read shifted {until}",
+                    "the length stepped by {size:+.3e} within {width} sample(s), {:.0}× the largest step (less the local slope) of 999 in 1000 samples ({q999:.3e}) and {:.0} robust spreads; it read shifted {until}{}",
                     size.abs() / q999.max(f64::MIN_POSITIVE),
-                    size.abs() / spread.max(f64::MIN_POSITIVE)
+                    size.abs() / spread.max(f64::MIN_POSITIVE),
+                    if at_extreme { format!(", held within {sat_band:.3e} of the {} of its range", if h5 >= top - sat_band { "top" } else { "bottom" }) } else { String::new() }
                 ),
             ));
         }
@@ -848,8 +883,8 @@ pub fn screen(r: &Record, margin: usize, memory: usize) -> Quality {
     for (a, b, evidence) in offset_jumps(r, &s.bad.clone()) {
         s.flag_run("inconsistent", &r.force_column, a, b, Some(evidence), true);
     }
-    for (a, b, evidence) in jumps(&r.l, r.fs, &s.bad.clone()) {
-        s.flag_run("jump", &r.length_column, a, b, Some(evidence), false);
+    for (a, b, kind, evidence) in jumps(&r.l, r.fs, &s.bad.clone()) {
+        s.flag_run(kind, &r.length_column, a, b, Some(evidence), false);
     }
     let taken = s.bad.clone();
     let spikes = |x: &[f64]| -> Vec<bool> { outliers(x).iter().zip(&taken).map(|(o, t)| *o && !t).collect() };

@@ -179,3 +179,34 @@ fn a_length_that_jumps_and_stays_is_flagged_to_the_end() {
         assert!(q.keep[..at - 10 - 1].iter().all(|k| *k), "{family}");
     }
 }
+
+/// The length's faults under the seed's sweep (its pauses between blocks make the length and
+/// the force dwell long at one level, so dwell alone cannot tell a saturated reading) and the
+/// duty cycle (calm stretches between lively ones): each is still flagged where it was put, by
+/// its steps where its dwell says nothing, and little else is left out.
+#[test]
+fn length_faults_are_flagged_under_sweep_and_duty_excitation() {
+    for (family, cfg) in families() {
+        for (ex, excitation) in [("sweep", Excitation::Training), ("duty", Excitation::Duty { duration: 30.0 })] {
+            let clean = record_with(&cfg, Effects::default(), 4, excitation);
+            let memory = (MEMORY_S * cfg.fs).ceil() as usize;
+            for (name, kind, column, inject) in faults() {
+                if !matches!(name, "saturated length with noise" | "frozen length with noise" | "length offset jump") {
+                    continue;
+                }
+                let mut r = clean.clone();
+                let stretch = (12.0 * cfg.fs) as usize..(12.6 * cfg.fs) as usize;
+                inject(&mut r, stretch.clone());
+                let q = screen(&r, 10, memory);
+                let hit = q
+                    .flags
+                    .iter()
+                    .any(|f| f.kind == kind && f.column == column && f.t_end >= r.t[stretch.start] && f.t_start <= r.t[stretch.end - 1]);
+                assert!(hit, "{family}, {ex}, {name}: {:?}", q.flags);
+                let out_in = stretch.clone().filter(|&k| !q.keep[k]).count();
+                assert!(out_in * 10 >= stretch.len() * 8, "{family}, {ex}, {name}: {out_in} of {} left out", stretch.len());
+                assert!(q.excluded <= 3 * stretch.len(), "{family}, {ex}, {name}: {} excluded: {:?}", q.excluded, q.flags);
+            }
+        }
+    }
+}
