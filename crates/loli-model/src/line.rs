@@ -409,25 +409,42 @@ pub(crate) fn normalized_bounds(lo: &[f64], hi: &[f64], rest: f64) -> (Vec<f64>,
 
 /// The smallest mean Σ w·t over weights w ∈ [w_lo, w_hi] that sum to one, for items (t, w_lo,
 /// w_hi): the lower bounds at their t, the rest of the unit mass onto the lowest t first (a
-/// fractional knapsack). Sorts `items` by t.
+/// fractional knapsack). Reorders `items`: the lowest are selected a few at a time, since the
+/// lower bounds usually leave little mass and a few items take it all (a full sort of a
+/// proof's pairs was a fifth of a hard line's certificate).
 pub(crate) fn lowest_mean(items: &mut [(f64, f64, f64)]) -> f64 {
+    const FEW: usize = 8;
     let mut base = 0.0;
     let mut left = 1.0;
     for &(t, wl, _) in items.iter() {
         base += wl * t;
         left -= wl;
     }
-    items.sort_unstable_by(|x, y| x.0.total_cmp(&y.0));
-    for &(t, wl, wh) in items.iter() {
-        if left <= 0.0 {
-            break;
+    let by_t = |x: &(f64, f64, f64), y: &(f64, f64, f64)| x.0.total_cmp(&y.0);
+    let mut lowest = f64::NAN;
+    let mut rest = &mut items[..];
+    while left > 0.0 && !rest.is_empty() {
+        let k = FEW.min(rest.len());
+        if k < rest.len() {
+            rest.select_nth_unstable_by(k - 1, by_t);
         }
-        let take = (wh - wl).min(left);
-        base += take * t;
-        left -= take;
+        let (head, tail) = rest.split_at_mut(k);
+        head.sort_unstable_by(by_t);
+        if lowest.is_nan() {
+            lowest = head[0].0;
+        }
+        for &(t, wl, wh) in head.iter() {
+            if left <= 0.0 {
+                break;
+            }
+            let take = (wh - wl).min(left);
+            base += take * t;
+            left -= take;
+        }
+        rest = tail;
     }
     if left > 0.0 {
-        base += left * items[0].0;
+        base += left * lowest;
     }
     base
 }
@@ -516,6 +533,42 @@ mod tests {
     fn points() -> Vec<[f64; 4]> {
         // inside, on the edges, and outside the box in every input
         vec![[0.1, 5.0, 1.0, 0.0], [-0.93, -140.0, 0.1, 0.019], [1.0, 150.0, 2.5, -0.02], [1.7, -400.0, -0.5, 0.05], [0.0, 0.0, 3.0, -0.1]]
+    }
+
+    /// The selection a few at a time against the fractional knapsack over a full sort.
+    #[test]
+    fn the_lowest_mean_is_the_knapsack_over_all_items() {
+        let mut seed = 11u64;
+        let mut r = move || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for n in [1, 3, 8, 9, 40, 200] {
+            for spare in [0.0, 0.05, 0.6, 1.0] {
+                // lower bounds that leave `spare` of the mass, upper bounds above them
+                let wl: Vec<f64> = (0..n).map(|_| r()).collect();
+                let sum: f64 = wl.iter().sum();
+                let mut items: Vec<(f64, f64, f64)> =
+                    wl.iter().map(|w| (2.0 * r() - 0.5, w / sum * (1.0 - spare), w / sum * (1.0 - spare) + 0.3 * r())).collect();
+                let mut sorted = items.clone();
+                sorted.sort_by(|x, y| x.0.total_cmp(&y.0));
+                let (mut base, mut left) = (0.0, 1.0);
+                for &(t, lo, _) in &sorted {
+                    base += lo * t;
+                    left -= lo;
+                }
+                for &(t, lo, hi) in &sorted {
+                    let take = (hi - lo).min(left.max(0.0));
+                    base += take * t;
+                    left -= take;
+                }
+                if left > 0.0 {
+                    base += left * sorted[0].0;
+                }
+                let got = lowest_mean(&mut items);
+                assert!((got - base).abs() <= 1e-12, "n = {n}, spare = {spare}: {got} against {base}");
+            }
+        }
     }
 
     #[test]
