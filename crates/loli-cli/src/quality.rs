@@ -54,7 +54,7 @@
 //!   step within `w` samples of a stretch flagged by the rules before is that stretch's edge:
 //!   a frozen reading let go). The flag is the shifted stretch, with the step's size against
 //!   the record's own steps; a reading held within its noise band for two 50 ms windows before
-//!   the step is a frozen sensor let go (`inconsistent`, the held stretch), and a shifted
+//!   the step while the force moves by a tenth of its robust range is a frozen sensor let go (`inconsistent`, the held stretch), and a shifted
 //!   stretch held within the saturation band at an extreme of the range is `saturated`.
 
 use crate::record::Record;
@@ -707,7 +707,7 @@ fn step_excess(x: &[f64], w: usize) -> Vec<f64> {
 
 /// `jump` (see the module's doc): stretches over which the length reads shifted by a step no
 /// motion makes, from the step to the step back (or the end).
-fn jumps(x: &[f64], fs: f64, taken: &[bool]) -> Vec<(usize, usize, &'static str, String)> {
+fn jumps(x: &[f64], force: &[f64], fs: f64, taken: &[bool]) -> Vec<(usize, usize, &'static str, String)> {
     let n = x.len();
     let w = ((0.005 * fs).round() as usize).max(5);
     if n < 20 * w {
@@ -753,14 +753,20 @@ fn jumps(x: &[f64], fs: f64, taken: &[bool]) -> Vec<(usize, usize, &'static str,
     let sat_band = (8.0 * noise(x)).max(0.02 * range);
     let (top, bottom) = (percentile(&sorted, 0.999), percentile(&sorted, 0.001));
     let w50 = ((0.05 * fs).round() as usize).max(11);
+    let f_range = robust_range(force);
     let mut out = Vec::new();
     let mut i = 0;
     while i < steps.len() {
         let (s, size, width) = steps[i];
-        // a reading held still for two windows or more before the step is a frozen sensor let
-        // go: the held stretch is the broken one, not what follows
+        // a reading held still for two windows or more before the step while the damper
+        // works (the force moving by a tenth of its robust range: a rig at rest holds still
+        // too) is a frozen sensor let go: the held stretch is the broken one, not what follows
         let held = (0..s).rev().take_while(|&k| (x[k] - x[s - 1]).abs() <= still_band).count();
-        if held >= 2 * w50 && taken[s - held..s].iter().filter(|t| **t).count() * 2 < held {
+        let works = || {
+            let (lo, hi) = force[s - held..s].iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+            hi - lo > 0.1 * f_range
+        };
+        if held >= 2 * w50 && taken[s - held..s].iter().filter(|t| **t).count() * 2 < held && works() {
             out.push((
                 s - held,
                 s,
@@ -883,7 +889,7 @@ pub fn screen(r: &Record, margin: usize, memory: usize) -> Quality {
     for (a, b, evidence) in offset_jumps(r, &s.bad.clone()) {
         s.flag_run("inconsistent", &r.force_column, a, b, Some(evidence), true);
     }
-    for (a, b, kind, evidence) in jumps(&r.l, r.fs, &s.bad.clone()) {
+    for (a, b, kind, evidence) in jumps(&r.l, &r.f, r.fs, &s.bad.clone()) {
         s.flag_run(kind, &r.length_column, a, b, Some(evidence), false);
     }
     let taken = s.bad.clone();
