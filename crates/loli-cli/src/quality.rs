@@ -46,7 +46,7 @@
 //!   so until it steps back. The flag carries its evidence.
 //! - `jump`: the length steps within one or two samples, where no motion can (its step less
 //!   the local slope — the median step of the 2·`w` samples around, `w` the ±5 ms on either
-//!   side, at least 5 — exceeds 8 robust spreads of that quantity and 4 times its 99.9th
+//!   side, at least 5 and at most 50 — exceeds 8 robust spreads of that quantity and 4 times its 99.9th
 //!   percentile over the record: a jump is rarer than one sample in a thousand), the two
 //!   sides of the step stay apart (not a spike: that is an `outlier`), and the reading stays
 //!   shifted until a step back of at least a quarter of the size (a held reading returns to
@@ -607,7 +607,7 @@ fn offset_jumps(r: &Record, taken: &[bool]) -> Vec<(usize, usize, String)> {
         pred[start..end].copy_from_slice(&p);
     }
     let res: Vec<f64> = r.f.iter().zip(&pred).map(|(f, p)| f - p).collect();
-    let fexcess = step_excess(&r.f, ((0.005 * r.fs).round() as usize).max(5));
+    let fexcess = step_excess(&r.f, slope_window(r.fs));
     let spread = 1.4826 * median(idx.iter().map(|&k| res[k].abs()).collect());
     let need = (0.05 * robust_range(&r.f)).max(4.0 * spread);
     let med_of = |lo: usize, hi: usize, pick: &dyn Fn(usize) -> bool| -> Option<f64> {
@@ -692,6 +692,13 @@ fn offset_jumps(r: &Record, taken: &[bool]) -> Vec<(usize, usize, String)> {
     out
 }
 
+/// The steps on either side that make a step's local slope: ±5 ms, at least 5 and at most 50
+/// (a median over more than a hundred steps per sample would cost more than the screen is
+/// worth at tens of kHz, and 50 steps still make a local slope).
+fn slope_window(fs: f64) -> usize {
+    ((0.005 * fs).round() as usize).clamp(5, 50)
+}
+
 /// Each step x[k+1] − x[k] less the local slope (the median step over the `w` steps on either
 /// side, the step itself left out): what no smooth motion makes.
 fn step_excess(x: &[f64], w: usize) -> Vec<f64> {
@@ -709,7 +716,7 @@ fn step_excess(x: &[f64], w: usize) -> Vec<f64> {
 /// motion makes, from the step to the step back (or the end).
 fn jumps(x: &[f64], force: &[f64], fs: f64, taken: &[bool]) -> Vec<(usize, usize, &'static str, String)> {
     let n = x.len();
-    let w = ((0.005 * fs).round() as usize).max(5);
+    let w = slope_window(fs);
     if n < 20 * w {
         return Vec::new();
     }
