@@ -219,8 +219,9 @@ fn a_length_jump_to_the_end_costs_what_cutting_it_off_by_hand_costs() {
     let cut = prepared(&out.t[..at], &out.l[..at], &out.f[..at]);
     assert!(cut.quality.flags.is_empty(), "{:?}", cut.quality.flags);
     let dir = tempfile::tempdir().unwrap();
-    let (a, _) = run_loop(&faulty, dir.path());
-    let (b, _) = run_loop(&cut, dir.path());
+    // the effects alone (the final stage is tested elsewhere): both records alike
+    let (a, _) = run_effects(&faulty, dir.path());
+    let (b, _) = run_effects(&cut, dir.path());
     let kinds = |o: &LoopOutcome| o.effects.iter().map(|e| e.kind).collect::<Vec<Kind>>();
     assert_eq!(kinds(&a).first(), Some(&Kind::Position), "{:?}", kinds(&a));
     assert_eq!(kinds(&a), kinds(&b));

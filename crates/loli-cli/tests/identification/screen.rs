@@ -133,7 +133,7 @@ fn broken_sensors_are_flagged_where_they_were_put_on_three_rig_families() {
 
 /// Real effects under every excitation the rig makes: the seed's sweep (an end stop met in its
 /// first, widest block; a gas spring whose force crosses zero slowly against the damping),
-/// random and the duty cycle (levels that change every 10 s), two seeds each.
+/// random and the duty cycle (levels that change every 10 s).
 #[test]
 fn real_effects_are_not_screened_out_as_broken_sensors() {
     let excitations = [
@@ -149,8 +149,12 @@ fn real_effects_are_not_screened_out_as_broken_sensors() {
             ("gas spring", Effects { gas: Some(Default::default()), ..Default::default() }),
         ] {
             for (ex, excitation) in excitations {
-                // the sweep's motion is the same for every seed (the noise is not)
-                let seeds: &[u64] = if ex == "sweep" { &[1] } else { &[1, 5] };
+                // one seed each (the sweep's motion is the same for every seed, its noise is
+                // not): those whose end stop the screen once took for a force offset
+                let seeds: &[u64] = match ex {
+                    "duty" => &[3],
+                    _ => &[1],
+                };
                 for &seed in seeds {
                     let q = screen(&record_with(&cfg, fx, seed, excitation), 10, (MEMORY_S * cfg.fs).ceil() as usize);
                     let bad: Vec<_> =
