@@ -422,20 +422,41 @@ fn bridged(inside: &[bool]) -> Vec<(usize, usize)> {
     out
 }
 
+/// A column's own bands: `still` (a reading that does not move: six times its noise, at least
+/// two resolution steps and 0.2 % of its robust range), `saturation` (eight times its noise or
+/// 2 % of its robust range) and the levels of its top and bottom 0.1 %.
+struct Bands {
+    still: f64,
+    saturation: f64,
+    top: f64,
+    bottom: f64,
+}
+
+impl Bands {
+    fn of(x: &[f64]) -> Bands {
+        let mut sorted = x.to_vec();
+        sorted.sort_by(|a, b| a.total_cmp(b));
+        let range = percentile(&sorted, 0.99) - percentile(&sorted, 0.01);
+        let noise = noise(x);
+        Bands {
+            still: (6.0 * noise).max(2.0 * resolution(x)).max(0.002 * range),
+            saturation: (8.0 * noise).max(0.02 * range),
+            top: percentile(&sorted, 0.999),
+            bottom: percentile(&sorted, 0.001),
+        }
+    }
+}
+
 /// `saturated` (see the module's doc): stretches of `x` held at an extreme while `other` moves.
 fn saturated(x: &[f64], other: &[f64], taken: &[bool]) -> Vec<(usize, usize, String)> {
     let n = x.len();
     if n < 20 {
         return Vec::new();
     }
-    let mut sorted = x.to_vec();
-    sorted.sort_by(|a, b| a.total_cmp(b));
-    let range = percentile(&sorted, 0.99) - percentile(&sorted, 0.01);
-    let band = (8.0 * noise(x)).max(0.02 * range);
+    let Bands { saturation: band, top, bottom, .. } = Bands::of(x);
     if !(band > 0.0) {
         return Vec::new();
     }
-    let (top, bottom) = (percentile(&sorted, 0.999), percentile(&sorted, 0.001));
     let (hi_band, lo_band) = (top - band, bottom + band);
     let other_range = robust_range(other);
     let dwell = longest_dwell(x, other, 0.1 * other_range, band, lo_band, hi_band).max(1);
@@ -475,7 +496,7 @@ fn inconsistent(l: &[f64], f: &[f64], fs: f64, taken: &[bool]) -> Vec<(usize, us
     if n < 2 * w {
         return Vec::new();
     }
-    let (bl, bf) = ((6.0 * noise(l)).max(2.0 * resolution(l)).max(0.002 * robust_range(l)), (6.0 * noise(f)).max(2.0 * resolution(f)));
+    let (bl, bf) = (Bands::of(l).still, (6.0 * noise(f)).max(2.0 * resolution(f)));
     let (rl, rf) = (window_ranges(l, w), window_ranges(f, w));
     let f_range = robust_range(f);
     // the length within its noise band over a window; such a stretch is frozen when the force
@@ -607,7 +628,6 @@ fn offset_jumps(r: &Record, taken: &[bool]) -> Vec<(usize, usize, String)> {
         pred[start..end].copy_from_slice(&p);
     }
     let res: Vec<f64> = r.f.iter().zip(&pred).map(|(f, p)| f - p).collect();
-    let fexcess = step_excess(&r.f, slope_window(r.fs));
     let spread = 1.4826 * median(idx.iter().map(|&k| res[k].abs()).collect());
     let need = (0.05 * robust_range(&r.f)).max(4.0 * spread);
     let med_of = |lo: usize, hi: usize, pick: &dyn Fn(usize) -> bool| -> Option<f64> {
@@ -633,6 +653,10 @@ fn offset_jumps(r: &Record, taken: &[bool]) -> Vec<(usize, usize, String)> {
         jumps.push(best);
         i = j + 1;
     }
+    if jumps.is_empty() {
+        return Vec::new();
+    }
+    let fexcess = step_excess(&r.f, slope_window(r.fs));
     let mut out = Vec::new();
     let mut used_until = 0;
     for &(k0, d) in &jumps {
@@ -703,11 +727,18 @@ fn slope_window(fs: f64) -> usize {
 /// side, the step itself left out): what no smooth motion makes.
 fn step_excess(x: &[f64], w: usize) -> Vec<f64> {
     let d: Vec<f64> = x.windows(2).map(|p| p[1] - p[0]).collect();
+    let mut around = Vec::with_capacity(2 * w);
     (0..d.len())
         .map(|k| {
             let (lo, hi) = (k.saturating_sub(w), (k + w + 1).min(d.len()));
-            let around: Vec<f64> = (lo..hi).filter(|&j| j != k).map(|j| d[j]).collect();
-            d[k] - median(around)
+            around.clear();
+            around.extend((lo..hi).filter(|&j| j != k).map(|j| d[j]));
+            if around.is_empty() {
+                return d[k];
+            }
+            // the element `median` takes, by selection rather than a sort
+            let mid = ((around.len() - 1) as f64 * 0.5).round() as usize;
+            d[k] - *around.select_nth_unstable_by(mid, |a, b| a.total_cmp(b)).1
         })
         .collect()
 }
@@ -751,14 +782,9 @@ fn jumps(x: &[f64], force: &[f64], fs: f64, taken: &[bool]) -> Vec<(usize, usize
         }
         k = end;
     }
-    // the noise band of a still reading (as for `inconsistent`), the extreme bands (as for
-    // `saturated`), and the 50 ms window
-    let mut sorted = x.to_vec();
-    sorted.sort_by(|a, b| a.total_cmp(b));
-    let range = percentile(&sorted, 0.99) - percentile(&sorted, 0.01);
-    let still_band = (6.0 * noise(x)).max(2.0 * resolution(x)).max(0.002 * range);
-    let sat_band = (8.0 * noise(x)).max(0.02 * range);
-    let (top, bottom) = (percentile(&sorted, 0.999), percentile(&sorted, 0.001));
+    // the bands of a still and a saturated reading (as for `inconsistent` and `saturated`), and
+    // the 50 ms window
+    let Bands { still: still_band, saturation: sat_band, top, bottom } = Bands::of(x);
     let w50 = ((0.05 * fs).round() as usize).max(11);
     let f_range = robust_range(force);
     let mut out = Vec::new();
