@@ -43,6 +43,11 @@ pub struct Line {
     ex: Vec<f64>,
     ym: Vec<f64>,
     top: Vec<f64>,
+    /// the held inputs' share of every model's exponent and output (see
+    /// [`Line::rebuild_held`]), and what it is for: model, line input, mask, values
+    es: Vec<f64>,
+    ys: Vec<f64>,
+    held_key: Option<(u64, usize, u32, [u64; MAX_INPUTS])>,
     /// the proof's buffers, reused from solve to solve
     scratch: RefCell<Scratch>,
 }
@@ -73,26 +78,69 @@ impl Line {
 
     /// [`Line::new`] into the same buffers.
     pub fn rebuild(&mut self, m: &LoliModel, x: &[f64], a: usize) {
+        self.rebuild_held(m, x, a, 0);
+    }
+
+    /// [`Line::rebuild`] for a caller that holds the inputs in the bit mask `held` between
+    /// rebuilds (an integrator holds the lags and the external inputs over a step and moves the
+    /// velocity at every stage): their share of every model's sums is kept and reused while
+    /// their values stay the same. The sums add the held inputs first, then the others, whether
+    /// or not the held share was kept, so a line depends on its inputs alone.
+    pub fn rebuild_held(&mut self, m: &LoliModel, x: &[f64], a: usize, held: u32) {
         let d = m.n_inputs();
-        let (mut z, mut zc) = scaled(m, x);
+        let held = held & !(1u32 << a) & ((1u32 << d) - 1);
+        let (z, zc) = scaled(m, x);
         self.lo = m.lo()[a];
         self.span = m.hi()[a] - m.lo()[a];
         let g = m.grouping(a);
         let ng = g.c.len();
-        // the sums run over every input with a's own taken out (zc_a = 0, z_a = 0), along the
-        // models in the grouping's columns, which the compiler vectorizes
-        z[a] = 0.0;
-        zc[a] = 0.0;
         let st = g.stride;
-        self.ex.clear();
+        let (mut held_j, mut vary_j) = ([0usize; MAX_INPUTS], [0usize; MAX_INPUTS]);
+        let (mut nh, mut nv) = (0, 0);
+        for j in (0..d).filter(|&j| j != a) {
+            if held & (1 << j) != 0 {
+                held_j[nh] = j;
+                nh += 1;
+            } else {
+                vary_j[nv] = j;
+                nv += 1;
+            }
+        }
+        // the held inputs' share: every model's exponent sum, and its output from w_0 on
+        let mut key = [0u64; MAX_INPUTS];
+        for &j in &held_j[..nh] {
+            key[j] = x[j].to_bits();
+        }
+        let key = (m.id(), a, held, key);
+        if self.held_key != Some(key) {
+            self.es.resize(st, 0.0);
+            self.ys.resize(st, 0.0);
+            for r0 in (0..st).step_by(LANES) {
+                let mut e = [0.0f64; LANES];
+                let mut y: [f64; LANES] = g.cols_w[r0..r0 + LANES].try_into().expect("a whole block");
+                for &j in &held_j[..nh] {
+                    let c = &g.cols_c[j * st + r0..j * st + r0 + LANES];
+                    let s = &g.cols_is2[j * st + r0..j * st + r0 + LANES];
+                    let w = &g.cols_w[(j + 1) * st + r0..(j + 1) * st + r0 + LANES];
+                    for l in 0..LANES {
+                        let dz = zc[j] - c[l];
+                        e[l] += dz * dz * s[l];
+                        y[l] += w[l] * z[j];
+                    }
+                }
+                self.es[r0..r0 + LANES].copy_from_slice(&e);
+                self.ys[r0..r0 + LANES].copy_from_slice(&y);
+            }
+            self.held_key = Some(key);
+        }
         self.ex.resize(st, 0.0);
-        self.ym.clear();
         self.ym.resize(st, 0.0);
-        // LANES models at a time over every input, their sums in registers
+        // the other inputs' share (a's own left out), LANES models at a time in registers,
+        // which the compiler vectorizes
         for r0 in (0..st).step_by(LANES) {
-            let mut e = [0.0f64; LANES];
-            let mut y: [f64; LANES] = g.cols_w[r0..r0 + LANES].try_into().expect("a whole block");
-            for j in 0..d {
+            let mut e: [f64; LANES] = self.es[r0..r0 + LANES].try_into().expect("a whole block");
+            let mut y: [f64; LANES] = self.ys[r0..r0 + LANES].try_into().expect("a whole block");
+            for &j in &vary_j[..nv] {
                 let c = &g.cols_c[j * st + r0..j * st + r0 + LANES];
                 let s = &g.cols_is2[j * st + r0..j * st + r0 + LANES];
                 let w = &g.cols_w[(j + 1) * st + r0..(j + 1) * st + r0 + LANES];
@@ -102,10 +150,8 @@ impl Line {
                     y[l] += w[l] * z[j];
                 }
             }
-            let c = &g.cols_c[a * st + r0..a * st + r0 + LANES];
-            let s = &g.cols_is2[a * st + r0..a * st + r0 + LANES];
             for l in 0..LANES {
-                e[l] = -0.5 * (e[l] - c[l] * c[l] * s[l]);
+                e[l] *= -0.5;
             }
             self.ex[r0..r0 + LANES].copy_from_slice(&e);
             self.ym[r0..r0 + LANES].copy_from_slice(&y);
@@ -133,7 +179,8 @@ impl Line {
                 sy += w * self.ym[r];
                 swa += w * wa_col[r];
             }
-            let (e, y0, wa) = (gmax + sw.ln(), sy / sw, swa / sw);
+            // (a group of one, or whose members but one are negligible, needs no logarithm)
+            let (e, y0, wa) = (if sw == 1.0 { gmax } else { gmax + sw.ln() }, sy / sw, swa / sw);
             let (far, near) = reach(g.c[k], 0.0, 1.0);
             floor = floor.max(e - 0.5 * far * far * g.is2[k]);
             self.top.push(e - 0.5 * near * near * g.is2[k]);
@@ -588,6 +635,40 @@ mod tests {
                 let (lf, ldf) = line.eval_grad(a);
                 assert!((lf - f).abs() <= 1e-12 * (1.0 + f.abs()), "{x:?} a = {a}: {lf} against {f}");
                 assert!((ldf - g[1]).abs() <= 1e-12 * (1.0 + g[1].abs()), "{x:?} a = {a}: {ldf} against {}", g[1]);
+            }
+        }
+    }
+
+    /// The held inputs' share kept from rebuild to rebuild gives the line a fresh one gives,
+    /// bit for bit, and is not taken for another model or other held values.
+    #[test]
+    fn a_line_with_held_inputs_is_the_line_built_afresh() {
+        let (m, narrow) = (grid_model(0.11), grid_model(0.004));
+        let held = 0b1100;
+        let mut kept = Line::default();
+        let mut g = [0.0; 4];
+        for (k, x) in points().into_iter().enumerate() {
+            // the velocity moves at every stage while the held inputs stay; then the model changes
+            for (stage, dv) in [0.0, 0.01, -0.2].into_iter().enumerate() {
+                let model = if stage == 2 && k % 2 == 1 { &narrow } else { &m };
+                let mut y = x;
+                y[0] += dv;
+                kept.rebuild_held(model, &y, 1, held);
+                let mut fresh = Line::default();
+                fresh.rebuild_held(model, &y, 1, held);
+                for a in [-500.0, -37.5, 0.0, 149.0, 900.0] {
+                    assert_eq!(kept.eval_grad(a), fresh.eval_grad(a), "{y:?} a = {a}");
+                    if std::ptr::eq(model, &narrow) {
+                        // (its slopes of 1/σ² ≈ 6·10⁴ cancel in ∂F/∂a beyond a tolerance of 10⁻¹²)
+                        continue;
+                    }
+                    let mut xa = y;
+                    xa[1] = a;
+                    let f = model.eval_grad(&xa, &mut g);
+                    let (lf, ldf) = kept.eval_grad(a);
+                    assert!((lf - f).abs() <= 1e-12 * (1.0 + f.abs()), "{y:?} a = {a}: {lf} against {f}");
+                    assert!((ldf - g[1]).abs() <= 1e-12 * (1.0 + g[1].abs()), "{y:?} a = {a}: {ldf} against {}", g[1]);
+                }
             }
         }
     }

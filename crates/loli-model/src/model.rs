@@ -49,8 +49,11 @@ pub struct LocalModel {
     pub weights: Vec<f64>,
 }
 
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct LoliModel {
+    /// this model's identity (clones share it, a model built again gets another): what a
+    /// [`crate::line::Line`] keys the sums it keeps from solve to solve by
+    id: u64,
     lo: Vec<f64>,
     hi: Vec<f64>,
     locals: Vec<LocalModel>,
@@ -117,6 +120,13 @@ impl Grouping {
     }
 }
 
+/// Models are equal when they are the same model, whatever their identities.
+impl PartialEq for LoliModel {
+    fn eq(&self, other: &Self) -> bool {
+        self.lo == other.lo && self.hi == other.hi && self.locals == other.locals
+    }
+}
+
 impl LoliModel {
     /// Checks shapes and values once, so evaluation never has to.
     pub fn new(lo: Vec<f64>, hi: Vec<f64>, locals: Vec<LocalModel>) -> Result<Self, ModelError> {
@@ -162,7 +172,13 @@ impl LoliModel {
             w.extend_from_slice(&m.weights);
         }
         let groups = (0..d).map(|a| Grouping::along(&c, &inv_s2, &w, d, a)).collect();
-        Ok(Self { lo, hi, locals, c, inv_s2, w, groups })
+        static NEXT_ID: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+        let id = NEXT_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        Ok(Self { id, lo, hi, locals, c, inv_s2, w, groups })
+    }
+
+    pub(crate) fn id(&self) -> u64 {
+        self.id
     }
 
     pub fn n_inputs(&self) -> usize {

@@ -339,6 +339,9 @@ pub struct QuarterCar {
     /// the acceleration's input, when no other input depends on l̈: Newton then iterates on
     /// the model's line along it ([`Line`])
     line_input: Option<usize>,
+    /// the inputs a step holds at every stage (lags, external inputs): the line keeps their
+    /// share of its sums from stage to stage
+    held_inputs: u32,
     /// the feature states hold nothing a step changes besides (t, y): FSAL is exact
     fsal_ok: bool,
     f_d0: f64,
@@ -499,6 +502,16 @@ impl QuarterCar {
         let v_index = damper.features.iter().position(|f| f.base == Base::V && f.transform == Transform::Raw);
         let line_input = a_index.filter(|&ia| damper.features.iter().enumerate().all(|(k, f)| k == ia || f.base != Base::A));
         let fsal_ok = damper.features.iter().all(|f| f.transform == Transform::Raw && !matches!(f.base, Base::Travel | Base::Jerk));
+        let held_inputs = damper
+            .features
+            .iter()
+            .enumerate()
+            .filter(|(_, f)| match f.transform {
+                Transform::Lowpass(_) | Transform::Dahl(_) | Transform::Leak(_) => true,
+                Transform::Raw => matches!(f.base, Base::External(_) | Base::Jerk),
+                Transform::Delay(_) => false,
+            })
+            .fold(0u32, |m, (k, _)| m | 1 << k);
         let features = FeatureState::new(&damper.features, damper.fmu_ext.clone());
         let road = Road::new(&p);
         let mut qc = QuarterCar {
@@ -508,6 +521,7 @@ impl QuarterCar {
             a_index,
             v_index,
             line_input,
+            held_inputs,
             fsal_ok,
             f_d0: 0.0,
             certificate: None,
@@ -668,7 +682,7 @@ impl QuarterCar {
         // this thread's buffers, so a solve allocates nothing).
         let feat = self.features_at(t, l, l_dot, x0, energy, st);
         LINE.with_borrow_mut(|line| {
-            line.rebuild(&self.damper.model, &feat[..d], ia);
+            line.rebuild_held(&self.damper.model, &feat[..d], ia, self.held_inputs);
             // uniqueness first: Newton then runs on an equation proven to have one root (and
             // where it is not, the refusal names the point rather than a Newton failure)
             if self.per_solve.is_some() {
