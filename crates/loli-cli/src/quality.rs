@@ -24,7 +24,11 @@
 //!   at any other level while the damper works (the other column moving by more than a tenth
 //!   of its robust range: a damper at rest dwells anywhere), entered and left more than three
 //!   times faster than a smooth turnaround that dwells so long would (at most 4·band/D per
-//!   sample for a dwell of D samples), while the other column moves. The band is the column's own: eight times its sample-to-sample noise
+//!   sample for a dwell of D samples), while the other column moves; or, where smooth peaks
+//!   dwell nearly as long (the slow blocks of a sweep), longer than that dwell with the two
+//!   margins multiplying to at least six (as long and six times as fast) and the level flat:
+//!   its running median moves by at most half the band, as a held reading's does and a motion
+//!   turning around within the band does not. The band is the column's own: eight times its sample-to-sample noise
 //!   (the robust spread of the second difference over √6) or two per cent of its robust
 //!   range, whichever is wider, and the reading may leave it for up to a tenth of the time
 //!   held so far (a noisy saturated sensor dips out briefly);
@@ -447,6 +451,25 @@ impl Bands {
     }
 }
 
+/// How far the running median of `x` (over a tenth of it, 5 to 51 samples) moves: what is left
+/// of a held reading's level once its noise and brief dips are taken out.
+fn level_wander(x: &[f64]) -> f64 {
+    let w = (x.len() / 10).clamp(5, 51) | 1;
+    if x.len() < w {
+        return f64::INFINITY;
+    }
+    let mut buf = Vec::with_capacity(w);
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for win in x.windows(w) {
+        buf.clear();
+        buf.extend_from_slice(win);
+        let (_, m, _) = buf.select_nth_unstable_by(w / 2, |a, b| a.total_cmp(b));
+        lo = lo.min(*m);
+        hi = hi.max(*m);
+    }
+    hi - lo
+}
+
 /// `saturated` (see the module's doc): stretches of `x` held at an extreme while `other` moves.
 fn saturated(x: &[f64], other: &[f64], taken: &[bool]) -> Vec<(usize, usize, String)> {
     let n = x.len();
@@ -476,7 +499,14 @@ fn saturated(x: &[f64], other: &[f64], taken: &[bool]) -> Vec<(usize, usize, Str
             let sides: Vec<f64> =
                 [(s >= m).then(|| slope(s - m, s)), (e + m <= n).then(|| slope(e - 1, e + m - 1))].into_iter().flatten().collect();
             let abrupt = sides.iter().copied().fold(f64::INFINITY, f64::min) * len as f64 / (4.0 * band);
-            if len > 2 * dwell && len >= 11 && !sides.is_empty() && abrupt > 3.0 && already * 2 < len && omax - omin > 0.1 * other_range {
+            // Held twice as long as any dwell elsewhere and entered three times faster than a
+            // smooth turnaround; or, where smooth peaks dwell nearly as long (a slow sweep block),
+            // the two margins together at least six and the reading flat: its running median
+            // stays within half the band, as a held level does and a motion that turns around
+            // within the band (and comes back) does not.
+            let margins = (len > 2 * dwell && abrupt > 3.0)
+                || (len > dwell && abrupt > 3.0 && len as f64 * abrupt > 6.0 * dwell as f64 && level_wander(&x[s..e]) <= 0.5 * band);
+            if margins && len >= 11 && !sides.is_empty() && already * 2 < len && omax - omin > 0.1 * other_range {
                 let evidence = format!(
                     "held within {band:.3e} of its {} for {len} samples, entered and left {abrupt:.0}× faster than a smooth turnaround that dwells so long; elsewhere it stays within such a band for at most {dwell} samples; the other column moved {:.3e} meanwhile",
                     if at_top { "maximum" } else { "minimum" },

@@ -184,18 +184,22 @@ fn a_length_that_jumps_and_stays_is_flagged_to_the_end() {
     }
 }
 
-/// The length's faults under the seed's sweep (its pauses between blocks make the length and
-/// the force dwell long at one level, so dwell alone cannot tell a saturated reading) and the
-/// duty cycle (calm stretches between lively ones): each is still flagged where it was put, by
-/// its steps where its dwell says nothing, and little else is left out.
+/// The length's faults and a saturated force under the seed's sweep (its pauses between blocks
+/// make the length dwell long at one level, and its slow blocks the force at its peaks, so dwell
+/// alone cannot tell a saturated reading) and the duty cycle (calm stretches between lively
+/// ones): each is still flagged where it was put, by its steps or its flat level where its dwell
+/// says little, and little else is left out.
 #[test]
-fn length_faults_are_flagged_under_sweep_and_duty_excitation() {
+fn held_readings_are_flagged_under_sweep_and_duty_excitation() {
     for (family, cfg) in families() {
         for (ex, excitation) in [("sweep", Excitation::Training), ("duty", Excitation::Duty { duration: 30.0 })] {
             let clean = record_with(&cfg, Effects::default(), 4, excitation);
             let memory = (MEMORY_S * cfg.fs).ceil() as usize;
             for (name, kind, column, inject) in faults() {
-                if !matches!(name, "saturated length with noise" | "frozen length with noise" | "length offset jump") {
+                if !matches!(
+                    name,
+                    "saturated length with noise" | "saturated force with noise" | "frozen length with noise" | "length offset jump"
+                ) {
                     continue;
                 }
                 let mut r = clean.clone();
