@@ -54,6 +54,8 @@ def test_the_measured_dampers_loop_model_runs_in_the_quarter_car(mr_loop, tmp_pa
     params = json.loads(open(mr_loop["params"]).read())
     assert len(params["inputs"]) >= 6 and len(params["local_models"]) > 100, "the loop's own model, not a smaller one"
     assert any(i.get("fmu_input") == "u" for i in params["inputs"]), "the coil voltage is the FMU's control input"
+    # the loop drove the car itself before writing the model, and said so
+    assert mr_loop["coupling"]["drive"] == "runs", mr_loop["coupling"]
     fmus = pack(mr_loop["params"], tmp_path / "fmu")
     out = {}
     for fmi_type in ["CoSimulation", "ModelExchange"]:

@@ -35,6 +35,52 @@ pub struct Coupling {
     /// one of them well-posed
     pub dfda_data_min: Option<f64>,
     pub min_wheel_mass_data: Option<f64>,
+    /// the car at its default masses driven over its default road for [`DRIVE_S`]: "runs", or
+    /// where and why it stops (a proof is about one instant; a damper whose inputs remember the
+    /// solved acceleration — its delays, its jerk — closes a loop through time that the rig,
+    /// which imposes the motion, never closed, and that loop may grow)
+    #[serde(default)]
+    pub drive: String,
+    /// the inputs that remember the solved acceleration (named when the drive stops)
+    #[serde(default)]
+    pub feedback_inputs: Vec<String>,
+}
+
+/// How long the coupling check drives the car [s]: the loops it catches grow within tenths of
+/// a second (a delay of milliseconds, a gain above one), and a check costs at most about a
+/// second at the slowest per-solve proof met.
+pub const DRIVE_S: f64 = 2.0;
+
+/// Drives `qc` over its road for [`DRIVE_S`] at 1 ms communication steps: "runs", or the time
+/// and the error where it stops, or where the motion leaves the model's training box by more
+/// than the box's own width in some input (a car that grows without bound stays finite for
+/// seconds; a road rougher than the rig's leaves the box by less).
+fn drive(mut qc: QuarterCar) -> String {
+    let h = 1e-3;
+    let steps = (DRIVE_S / h).round() as usize;
+    for k in 0..steps {
+        if let Err(e) = qc.advance(h) {
+            return format!("stops at t = {:.3} s: {e}", qc.state.t);
+        }
+        if k % 10 == 9 || k + 1 == steps {
+            let Ok(o) = qc.outputs() else { continue };
+            let x = qc.model_inputs(o.l_ddot);
+            let m = &qc.damper.model;
+            for (j, f) in qc.damper.features.iter().enumerate() {
+                let (lo, hi) = (m.lo()[j], m.hi()[j]);
+                let w = hi - lo;
+                if !(x[j] >= lo - w && x[j] <= hi + w) {
+                    return format!(
+                        "diverges: at t = {:.3} s the input {f} = {:.4e} {} is more than the training range [{lo:.4e}, {hi:.4e}] away from it",
+                        qc.state.t,
+                        x[j],
+                        f.unit()
+                    );
+                }
+            }
+        }
+    }
+    "runs".into()
 }
 
 /// The lightest wheel at body mass m2 for which 1 + μ·D > MIN_MARGIN (None: no wheel mass).
@@ -57,17 +103,28 @@ pub fn check(damper: &Damper, samples: Option<&[Vec<f64>]>) -> Coupling {
     let ia = damper.features.iter().position(|f| f.base == Base::A && f.transform == Transform::Raw);
     let mu = 1.0 / m1 + 1.0 / m2;
     // the car's own box proof, or, where it refuses, the same proof run here for its figures
-    let (guarantee, certificate) = match QuarterCar::new(p, damper.clone()) {
+    let (guarantee, certificate, drive) = match QuarterCar::new(p, damper.clone()) {
         Ok(qc) => {
             let g = match qc.guarantee() {
                 Guarantee::Explicit => "explicit",
                 Guarantee::Box => "box",
                 Guarantee::PerSolve(_) => "per solve",
             };
-            (g.to_string(), qc.certificate().cloned())
+            let c = qc.certificate().cloned();
+            (g.to_string(), c, drive(qc))
         }
-        Err(e) => (format!("refused: {e}"), ia.map(|ia| wellposed::certify_within(m, ia, mu, MIN_MARGIN, box_budget(&damper.features)))),
+        Err(e) => (
+            format!("refused: {e}"),
+            ia.map(|ia| wellposed::certify_within(m, ia, mu, MIN_MARGIN, box_budget(&damper.features))),
+            "not run: refused at initialization".into(),
+        ),
     };
+    let feedback_inputs = damper
+        .features
+        .iter()
+        .filter(|f| (f.base == Base::A && f.transform != Transform::Raw) || f.base == Base::Jerk)
+        .map(|f| f.to_string())
+        .collect();
     let (mut bound, mut worst, mut point) = (f64::INFINITY, f64::INFINITY, Vec::new());
     if let Some(c) = &certificate {
         bound = (c.bound - 1.0) / mu;
@@ -112,6 +169,15 @@ pub fn check(damper: &Damper, samples: Option<&[Vec<f64>]>) -> Coupling {
         min_wheel_mass_box: min_wheel(bound, m2),
         dfda_data_min: data_min,
         min_wheel_mass_data: data_min.and_then(|d| min_wheel(d, m2)),
+        drive,
+        feedback_inputs,
+    }
+}
+
+impl Coupling {
+    /// Whether the car runs the damper over its default road.
+    pub fn runs(&self) -> bool {
+        self.drive == "runs"
     }
 }
 
@@ -121,6 +187,16 @@ impl fmt::Display for Coupling {
             m.map_or("no wheel mass".into(), |m| if m == 0.0 { "any wheel mass".into() } else { format!("m1 ≥ {m:.1} kg") })
         };
         write!(f, "quarter car at m1 = {} kg, m2 = {} kg: {}", self.m1, self.m2, self.guarantee)?;
+        if !self.drive.is_empty() && !self.drive.starts_with("not run") {
+            write!(f, "; over {DRIVE_S} s of its default road it {}", self.drive)?;
+            if !self.runs() && !self.feedback_inputs.is_empty() {
+                write!(
+                    f,
+                    " — the inputs [{}] feed the solved acceleration back into the force, a loop the rig that imposed the motion never closed; a model without them (`--inputs`, or the loop's effects before them) may run",
+                    self.feedback_inputs.join(", ")
+                )?;
+            }
+        }
         if self.worst_point.is_empty() {
             return Ok(());
         }
@@ -296,6 +372,36 @@ fn names_at(damper: &Damper, x: &[f64]) -> Vec<String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// F = c·v + c_d·l̈(t − 5 ms): the car's l̈ then follows l̈(t) ≈ −μ·c_d·l̈(t − 5 ms) + …, which
+    /// grows past μ·c_d = 1 whatever the step, and settles below it.
+    fn delayed_acceleration_damper(c_d: f64) -> Damper {
+        use loli_model::features::Feature;
+        use loli_model::model::{LocalModel, LoliModel};
+        use loli_model::params::Provenance;
+        let (lo, hi) = (vec![-2.0, -200.0, -200.0], vec![2.0, 200.0, 200.0]);
+        let (c, w_ad) = (1500.0, c_d * 400.0);
+        let w0 = c * lo[0] + c_d * lo[2];
+        let model =
+            LoliModel::new(lo, hi, vec![LocalModel { centre: vec![0.5; 3], sigma: vec![0.33; 3], weights: vec![w0, c * 4.0, 0.0, w_ad] }])
+                .unwrap();
+        let features: Vec<Feature> = ["v", "a", "a:delay(5ms)"].iter().map(|f| Feature::parse(f).unwrap()).collect();
+        ParamsFile::from_model(&features, &model, 0.33, Provenance::default()).to_damper(std::path::Path::new("t")).unwrap()
+    }
+
+    /// The car is driven, not only proven: a delayed-acceleration loop of gain 2.3 is well-posed
+    /// at every instant (∂F/∂a = 0) and still stops within the drive, with the input named;
+    /// at gain 0.28 it runs.
+    #[test]
+    fn a_damper_whose_inputs_feed_the_acceleration_back_is_driven_and_told() {
+        let mu = 1.0 / QcParams::default().m1 + 1.0 / QcParams::default().m2;
+        let unstable = check(&delayed_acceleration_damper(2.3 / mu), None);
+        assert!(!unstable.runs() && unstable.drive.starts_with("diverges: at t = "), "{unstable}");
+        assert_eq!(unstable.feedback_inputs, vec!["a:delay(5ms)".to_string()]);
+        assert!(unstable.to_string().contains("feed the solved acceleration back"), "{unstable}");
+        let stable = check(&delayed_acceleration_damper(0.28 / mu), None);
+        assert!(stable.runs(), "{stable}");
+    }
 
     #[test]
     fn the_lightest_wheel_is_where_the_margin_meets_its_floor() {

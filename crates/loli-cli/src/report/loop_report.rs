@@ -55,6 +55,9 @@ pub fn write(
         json["data_quality_validation_excluded"] = serde_json::json!(v.quality.excluded);
     }
     let mut md = markdown(&json);
+    if let Some(c) = json.get("coupling").and_then(|c| serde_json::from_value::<crate::coupling::Coupling>(c.clone()).ok()) {
+        md.push_str(&format!("\n## In the quarter car\n\n{c}.\n"));
+    }
     md.push_str(&super::quality_section(data));
     if let Some(v) = validate {
         md.push_str(&super::quality_section(v));
