@@ -87,3 +87,33 @@ def test_the_measured_dampers_loop_model_runs_in_the_quarter_car(mr_loop, tmp_pa
     # discretize them on different step sequences, so they agree to a few per cent, not to the
     # solver tolerance as a model without memory does.
     assert np.max(np.abs(cs["z2"][:n] - me["z2"][:n])) <= 3e-2 * np.max(np.abs(cs["z2"])), "CS and ME agree"
+
+
+def test_a_loop_model_the_car_cannot_run_is_refitted_without_the_inputs_that_feed_it_back(loli, tmp_path):
+    # a thermal damper on a soft mount under a duty cycle: the loop models the compliance with
+    # delayed accelerations and jerk, which the rig never fed back; in the car that loop runs away
+    rec = tmp_path / "rig.csv"
+    subprocess.run([loli, "rig", "--excitation", "duty", "--duration", "40", "--seed", "5", "--effects", "thermal",
+                    "--k-series", "3e5", "--valve-linear", "3000", "--noise-length", "20e-6", "--noise-force", "10",
+                    "-o", str(rec)], check=True, capture_output=True)
+    out = subprocess.run([loli, "loop", "--data", str(rec), "--json", str(tmp_path / "loop.json"), "--report", str(tmp_path / "rep")],
+                         check=True, capture_output=True, text=True)
+    rep = json.loads((tmp_path / "loop.json").read_text())
+    fb = rep["car_fallback"]
+    assert not fb["drive_before"].startswith("runs") and fb["dropped"] and fb["kept"], fb
+    assert "feed the solved acceleration back" in out.stderr, out.stderr[-2000:]
+    params = json.loads(open(rep["params"]).read())
+    names = [i["name"] for i in params["inputs"]]
+    assert not any(n.startswith("jerk") or n.startswith("a:") for n in names), names
+    assert rep["final"]["inputs"] == names and rep["final"]["nrmse_test"] == pytest.approx(fb["nrmse_test_after"], rel=1e-12)
+    assert rep["coupling"]["drive"] == "runs", rep["coupling"]
+    assert "Refitted without" in (tmp_path / "rep" / "report.md").read_text()
+    # what the loop wrote packs and runs in the quarter car through fmpy, its energy balance closed
+    fmus = pack(rep["params"], tmp_path / "fmu")
+    r = simulate_fmu(fmus["quarter_car"], stop_time=3.0, output_interval=1e-3,
+                     output=["l", "F_d", "W_road", "E_stored", "E_damper"])
+    for name in r.dtype.names:
+        assert np.all(np.isfinite(r[name])), name
+    W = r["W_road"][-1]
+    bal = W - (r["E_stored"][-1] + r["E_damper"][-1] - r["F_d"][0] * r["l"][-1])
+    assert abs(bal) <= 1e-6 * abs(W), (bal, W)

@@ -369,6 +369,7 @@ pub fn run_with_window<E: From<LoopError>>(
         models: opts.models,
         seconds,
         car_safe: None,
+        car_fallback: None,
         baseline_trained: baseline,
         final_trained: fin.trained,
     };

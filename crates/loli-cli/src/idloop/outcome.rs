@@ -208,10 +208,29 @@ pub struct LoopOutcome {
     /// what `--car-safe` did to the final model (`final` then describes the model it kept)
     #[serde(skip_serializing_if = "Option::is_none")]
     pub car_safe: Option<crate::coupling::CarSafe>,
+    /// what the loop did when the quarter car could not run its final model (see
+    /// [`LoopOutcome::fall_back_for_car`])
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub car_fallback: Option<CarFallback>,
     #[serde(skip)]
     pub(crate) baseline_trained: Trained,
     #[serde(skip)]
     pub(crate) final_trained: Trained,
+}
+
+/// The final model refitted without the inputs that feed the car's solved acceleration back,
+/// because the car could not run it with them.
+#[derive(Debug, Clone, Serialize)]
+pub struct CarFallback {
+    /// the inputs left out
+    pub dropped: Vec<String>,
+    /// what the car did with the loop's model
+    pub drive_before: String,
+    /// what it did with the refitted one; the refitted model is kept only if it runs
+    pub drive_after: String,
+    pub kept: bool,
+    pub nrmse_test_before: f64,
+    pub nrmse_test_after: f64,
 }
 
 impl LoopOutcome {
@@ -238,5 +257,40 @@ impl LoopOutcome {
         self.final_model = ModelSummary::of(&self.final_trained);
         self.car_safe = Some(r);
         Ok(())
+    }
+
+    /// Where the quarter car (default masses, 2 s of its default road) cannot run the final
+    /// model and the model has inputs that remember the solved acceleration (delayed or lagged
+    /// accelerations, jerk), refits it on `d` without them at the same size, and keeps that
+    /// model if the car runs it: the rig imposed the motion and never closed the loop those
+    /// inputs close in the car, so the data cannot say whether it is stable. None: nothing to do.
+    pub fn fall_back_for_car(&mut self, d: &super::LoopData) -> Result<Option<&CarFallback>, String> {
+        use loli_model::features::{Base, Transform};
+        let t = &self.final_trained;
+        let to_damper =
+            |t: &Trained| t.params_file(Default::default()).to_damper(std::path::Path::new("damper_final.json")).map_err(|e| e.to_string());
+        let before = crate::coupling::check(&to_damper(t)?, None);
+        if before.runs() || before.feedback_inputs.is_empty() {
+            return Ok(None);
+        }
+        let feeds = |f: &Feature| (f.base == Base::A && f.transform != Transform::Raw) || f.base == Base::Jerk;
+        let keep: Vec<Feature> = t.features.iter().filter(|f| !feeds(f)).cloned().collect();
+        let params = lolimot::LolimotParams::new().max_models(t.fitted.model().n_models()).check().map_err(|e| e.to_string())?;
+        let refit = crate::pipeline::train(&d.split(&keep), &keep, &params, |_| {}).map_err(|e| e.to_string())?;
+        let after = crate::coupling::check(&to_damper(&refit)?, None);
+        let fb = CarFallback {
+            dropped: before.feedback_inputs.clone(),
+            drive_before: before.drive.clone(),
+            drive_after: after.drive.clone(),
+            kept: after.runs(),
+            nrmse_test_before: ModelSummary::of(t).nrmse_test,
+            nrmse_test_after: ModelSummary::of(&refit).nrmse_test,
+        };
+        if fb.kept {
+            self.final_trained = refit;
+            self.final_model = ModelSummary::of(&self.final_trained);
+        }
+        self.car_fallback = Some(fb);
+        Ok(self.car_fallback.as_ref())
     }
 }

@@ -57,6 +57,18 @@ pub fn write(
     let mut md = markdown(&json);
     if let Some(c) = json.get("coupling").and_then(|c| serde_json::from_value::<crate::coupling::Coupling>(c.clone()).ok()) {
         md.push_str(&format!("\n## In the quarter car\n\n{c}.\n"));
+        if let Some(fb) = json.get("car_fallback").filter(|f| !f.is_null()) {
+            let names: Vec<String> = fb["dropped"].as_array().into_iter().flatten().filter_map(|v| v.as_str().map(String::from)).collect();
+            md.push_str(&format!(
+                "\nWith the loop's own inputs the car {}. Refitted without [{}], the inputs that feed its solved acceleration back (the rig imposed the motion and never closed that loop), it {}; test NRMSE {:.4} → {:.4}. {}\n",
+                fb["drive_before"].as_str().unwrap_or(""),
+                names.join(", "),
+                fb["drive_after"].as_str().unwrap_or(""),
+                fb["nrmse_test_before"].as_f64().unwrap_or(f64::NAN),
+                fb["nrmse_test_after"].as_f64().unwrap_or(f64::NAN),
+                if fb["kept"].as_bool() == Some(true) { "That model is the one written (`final`)." } else { "The loop's model is written; the car will not run it." }
+            ));
+        }
     }
     md.push_str(&super::quality_section(data));
     if let Some(v) = validate {
