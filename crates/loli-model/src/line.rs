@@ -119,14 +119,7 @@ impl Line {
                 let mut e = [0.0f64; LANES];
                 let mut y: [f64; LANES] = g.cols_w[r0..r0 + LANES].try_into().expect("a whole block");
                 for &j in &held_j[..nh] {
-                    let c = &g.cols_c[j * st + r0..j * st + r0 + LANES];
-                    let s = &g.cols_is2[j * st + r0..j * st + r0 + LANES];
-                    let w = &g.cols_w[(j + 1) * st + r0..(j + 1) * st + r0 + LANES];
-                    for l in 0..LANES {
-                        let dz = zc[j] - c[l];
-                        e[l] += dz * dz * s[l];
-                        y[l] += w[l] * z[j];
-                    }
+                    g.add_input(j, r0, zc[j], z[j], &mut e, &mut y);
                 }
                 self.es[r0..r0 + LANES].copy_from_slice(&e);
                 self.ys[r0..r0 + LANES].copy_from_slice(&y);
@@ -141,14 +134,7 @@ impl Line {
             let mut e: [f64; LANES] = self.es[r0..r0 + LANES].try_into().expect("a whole block");
             let mut y: [f64; LANES] = self.ys[r0..r0 + LANES].try_into().expect("a whole block");
             for &j in &vary_j[..nv] {
-                let c = &g.cols_c[j * st + r0..j * st + r0 + LANES];
-                let s = &g.cols_is2[j * st + r0..j * st + r0 + LANES];
-                let w = &g.cols_w[(j + 1) * st + r0..(j + 1) * st + r0 + LANES];
-                for l in 0..LANES {
-                    let dz = zc[j] - c[l];
-                    e[l] += dz * dz * s[l];
-                    y[l] += w[l] * z[j];
-                }
+                g.add_input(j, r0, zc[j], z[j], &mut e, &mut y);
             }
             for l in 0..LANES {
                 e[l] *= -0.5;
