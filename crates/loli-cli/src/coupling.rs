@@ -4,7 +4,7 @@
 //! root while 1 + μ·∂F/∂a > 0, μ = 1/m1 + 1/m2; so the figure that decides is the smallest
 //! ∂F/∂a, over the model's training box (certified) and over the data it was trained on.
 
-use loli_model::features::{Base, Transform};
+use loli_model::features::{Base, Feature, Transform};
 use loli_model::params::{Damper, ParamsFile};
 use loli_model::quarter_car::{box_budget, Guarantee, QcParams, QuarterCar, MIN_MARGIN};
 use loli_model::wellposed::{self, Budget};
@@ -83,6 +83,12 @@ fn drive(mut qc: QuarterCar) -> String {
     "runs".into()
 }
 
+/// Whether a model input remembers the solved acceleration (a delayed or lagged l̈, the jerk):
+/// in the car it closes a loop through time that the rig, which imposed the motion, never did.
+pub fn feeds_acceleration_back(f: &Feature) -> bool {
+    (f.base == Base::A && f.transform != Transform::Raw) || f.base == Base::Jerk
+}
+
 /// The lightest wheel at body mass m2 for which 1 + μ·D > MIN_MARGIN (None: no wheel mass).
 fn min_wheel(d: f64, m2: f64) -> Option<f64> {
     if !d.is_finite() {
@@ -119,12 +125,7 @@ pub fn check(damper: &Damper, samples: Option<&[Vec<f64>]>) -> Coupling {
             "not run: refused at initialization".into(),
         ),
     };
-    let feedback_inputs = damper
-        .features
-        .iter()
-        .filter(|f| (f.base == Base::A && f.transform != Transform::Raw) || f.base == Base::Jerk)
-        .map(|f| f.to_string())
-        .collect();
+    let feedback_inputs = damper.features.iter().filter(|f| feeds_acceleration_back(f)).map(|f| f.to_string()).collect();
     let (mut bound, mut worst, mut point) = (f64::INFINITY, f64::INFINITY, Vec::new());
     if let Some(c) = &certificate {
         bound = (c.bound - 1.0) / mu;

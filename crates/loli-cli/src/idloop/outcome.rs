@@ -265,7 +265,6 @@ impl LoopOutcome {
     /// model if the car runs it: the rig imposed the motion and never closed the loop those
     /// inputs close in the car, so the data cannot say whether it is stable. None: nothing to do.
     pub fn fall_back_for_car(&mut self, d: &super::LoopData) -> Result<Option<&CarFallback>, String> {
-        use loli_model::features::{Base, Transform};
         let t = &self.final_trained;
         let to_damper =
             |t: &Trained| t.params_file(Default::default()).to_damper(std::path::Path::new("damper_final.json")).map_err(|e| e.to_string());
@@ -273,8 +272,7 @@ impl LoopOutcome {
         if before.runs() || before.feedback_inputs.is_empty() {
             return Ok(None);
         }
-        let feeds = |f: &Feature| (f.base == Base::A && f.transform != Transform::Raw) || f.base == Base::Jerk;
-        let keep: Vec<Feature> = t.features.iter().filter(|f| !feeds(f)).cloned().collect();
+        let keep: Vec<Feature> = t.features.iter().filter(|f| !crate::coupling::feeds_acceleration_back(f)).cloned().collect();
         let params = lolimot::LolimotParams::new().max_models(t.fitted.model().n_models()).check().map_err(|e| e.to_string())?;
         let refit = crate::pipeline::train(&d.split(&keep), &keep, &params, |_| {}).map_err(|e| e.to_string())?;
         let after = crate::coupling::check(&to_damper(&refit)?, None);

@@ -46,7 +46,8 @@ pub fn write(
     let feats = &o.final_trained.features;
     let damper = o.final_trained.params_file(Provenance::default()).to_damper(&params_path).expect("the file just written loads");
     let train = crate::pipeline::Split::train_only(fd, feats);
-    json["coupling"] = serde_json::to_value(crate::coupling::check(&damper, Some(&train.train_x))).expect("plain data");
+    let coupling = crate::coupling::check(&damper, Some(&train.train_x));
+    json["coupling"] = serde_json::to_value(&coupling).expect("plain data");
     json["plots"] = serde_json::json!({"force_velocity": loops_plot, "residuals": residual_plots});
     json["data_quality"] = serde_json::json!(data.quality.flags);
     json["data_quality_excluded"] = serde_json::json!(data.quality.excluded);
@@ -55,20 +56,17 @@ pub fn write(
         json["data_quality_validation_excluded"] = serde_json::json!(v.quality.excluded);
     }
     let mut md = markdown(&json);
-    if let Some(c) = json.get("coupling").and_then(|c| serde_json::from_value::<crate::coupling::Coupling>(c.clone()).ok()) {
-        md.push_str(&format!("\n## In the quarter car\n\n{c}.\n"));
-        if let Some(fb) = json.get("car_fallback").filter(|f| !f.is_null()) {
-            let names: Vec<String> = fb["dropped"].as_array().into_iter().flatten().filter_map(|v| v.as_str().map(String::from)).collect();
-            md.push_str(&format!(
-                "\nWith the loop's own inputs the car {}. Refitted without [{}], the inputs that feed its solved acceleration back (the rig imposed the motion and never closed that loop), it {}; test NRMSE {:.4} → {:.4}. {}\n",
-                fb["drive_before"].as_str().unwrap_or(""),
-                names.join(", "),
-                fb["drive_after"].as_str().unwrap_or(""),
-                fb["nrmse_test_before"].as_f64().unwrap_or(f64::NAN),
-                fb["nrmse_test_after"].as_f64().unwrap_or(f64::NAN),
-                if fb["kept"].as_bool() == Some(true) { "That model is the one written (`final`)." } else { "The loop's model is written; the car will not run it." }
-            ));
-        }
+    md.push_str(&format!("\n## In the quarter car\n\n{coupling}.\n"));
+    if let Some(fb) = &o.car_fallback {
+        md.push_str(&format!(
+            "\nWith the loop's own inputs the car {}. Refitted without [{}], the inputs that feed its solved acceleration back (the rig imposed the motion and never closed that loop), it {}; test NRMSE {:.4} → {:.4}. {}\n",
+            fb.drive_before,
+            fb.dropped.join(", "),
+            fb.drive_after,
+            fb.nrmse_test_before,
+            fb.nrmse_test_after,
+            if fb.kept { "That model is the one written (`final`)." } else { "The loop's model is written; the car will not run it." }
+        ));
     }
     md.push_str(&super::quality_section(data));
     if let Some(v) = validate {
