@@ -89,26 +89,27 @@ def test_the_measured_dampers_loop_model_runs_in_the_quarter_car(mr_loop, tmp_pa
     assert np.max(np.abs(cs["z2"][:n] - me["z2"][:n])) <= 3e-2 * np.max(np.abs(cs["z2"])), "CS and ME agree"
 
 
-def test_a_loop_model_the_car_cannot_run_is_refitted_without_the_inputs_that_feed_it_back(loli, tmp_path):
-    # a thermal damper on a soft mount under a duty cycle: the loop models the compliance with
-    # delayed accelerations and jerk, which the rig never fed back; in the car that loop runs away
+def soft_duty_loop(loli, tmp_path, effect):
+    """`loli loop` on a 40 s duty-cycle record of a damper on a soft mount (0.3 MN/m, linear valve,
+    20 µm / 10 N noise) with `effect`: its JSON and its console."""
     rec = tmp_path / "rig.csv"
-    subprocess.run([loli, "rig", "--excitation", "duty", "--duration", "40", "--seed", "5", "--effects", "thermal",
+    subprocess.run([loli, "rig", "--excitation", "duty", "--duration", "40", "--seed", "5", "--effects", effect,
                     "--k-series", "3e5", "--valve-linear", "3000", "--noise-length", "20e-6", "--noise-force", "10",
                     "-o", str(rec)], check=True, capture_output=True)
     out = subprocess.run([loli, "loop", "--data", str(rec), "--json", str(tmp_path / "loop.json"), "--report", str(tmp_path / "rep")],
                          check=True, capture_output=True, text=True)
-    rep = json.loads((tmp_path / "loop.json").read_text())
+    return json.loads((tmp_path / "loop.json").read_text()), out.stderr
+
+
+def assert_written_model_runs_in_the_car(rep, tmp_path):
+    """What the loop wrote is the refit, packs, and runs 3 s in the quarter car through fmpy, its
+    energy balance closed."""
     fb = rep["car_fallback"]
-    assert not fb["drive_before"].startswith("runs") and fb["dropped"] and fb["kept"], fb
-    assert "feed the solved acceleration back" in out.stderr, out.stderr[-2000:]
     params = json.loads(open(rep["params"]).read())
     names = [i["name"] for i in params["inputs"]]
-    assert not any(n.startswith("jerk") or n.startswith("a:") for n in names), names
     assert rep["final"]["inputs"] == names and rep["final"]["nrmse_test"] == pytest.approx(fb["nrmse_test_after"], rel=1e-12)
     assert rep["coupling"]["drive"] == "runs", rep["coupling"]
-    assert "Refitted without" in (tmp_path / "rep" / "report.md").read_text()
-    # what the loop wrote packs and runs in the quarter car through fmpy, its energy balance closed
+    assert "refitted without" in (tmp_path / "rep" / "report.md").read_text()
     fmus = pack(rep["params"], tmp_path / "fmu")
     r = simulate_fmu(fmus["quarter_car"], stop_time=3.0, output_interval=1e-3,
                      output=["l", "F_d", "W_road", "E_stored", "E_damper"])
@@ -117,3 +118,33 @@ def test_a_loop_model_the_car_cannot_run_is_refitted_without_the_inputs_that_fee
     W = r["W_road"][-1]
     bal = W - (r["E_stored"][-1] + r["E_damper"][-1] - r["F_d"][0] * r["l"][-1])
     assert abs(bal) <= 1e-6 * abs(W), (bal, W)
+    return names
+
+
+def test_a_loop_model_the_car_cannot_run_is_refitted_without_the_inputs_that_feed_it_back(loli, tmp_path):
+    # a thermal damper on a soft mount under a duty cycle: the loop models the compliance with
+    # delayed accelerations and jerk, which the rig never fed back; in the car that loop runs away
+    rep, err = soft_duty_loop(loli, tmp_path, "thermal")
+    fb = rep["car_fallback"]
+    assert not fb["drive_before"].startswith("runs") and fb["dropped"] and fb["kept"], fb
+    assert len(fb["tries"]) == 1 and "feed the solved acceleration back" in fb["tries"][0]["why"], fb
+    assert "feed the solved acceleration back" in err, err[-2000:]
+    names = assert_written_model_runs_in_the_car(rep, tmp_path)
+    assert not any(n.startswith("jerk") or n.startswith("a:") for n in names), names
+    assert "a" in names, names
+
+
+def test_a_loop_model_ill_posed_in_the_car_is_refitted_without_the_acceleration(loli, tmp_path):
+    # an end stop on a soft mount under a duty cycle: hitting the stop decelerates the stroke as
+    # it pushes, so the fit gives the force a steep negative slope in a there, which makes the
+    # wheel's equation ill-posed at the default masses; it has no memory inputs to leave out
+    rep, err = soft_duty_loop(loli, tmp_path, "endstop")
+    fb = rep["car_fallback"]
+    assert fb["drive_before"] == "not run: refused at initialization" and fb["kept"], fb
+    assert [t["dropped"] for t in fb["tries"]] == [["a"]] and "explicit" in fb["tries"][0]["why"], fb
+    assert "the car's equation becomes explicit" in err, err[-2000:]
+    names = assert_written_model_runs_in_the_car(rep, tmp_path)
+    assert "a" not in names and "l" in names, names
+    assert rep["coupling"]["guarantee"] == "explicit", rep["coupling"]
+    # the cost is stated, and it is a cost: the refit cannot use the acceleration
+    assert fb["nrmse_test_after"] > fb["nrmse_test_before"], fb

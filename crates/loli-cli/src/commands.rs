@@ -554,15 +554,7 @@ pub fn run_loop(a: LoopArgs) -> Result<()> {
             None => idloop::loop_data(&data, validate.as_ref(), &opts),
         };
         if let Some(fb) = o.fall_back_for_car(&d).map_err(|e| anyhow::anyhow!("{}: {e}", a.data.display()))? {
-            eprintln!(
-                "in the quarter car the final model {}; refitted without [{}] (the inputs that feed the solved acceleration back): it {}, test NRMSE {:.4} -> {:.4}; {}",
-                fb.drive_before,
-                fb.dropped.join(", "),
-                fb.drive_after,
-                fb.nrmse_test_before,
-                fb.nrmse_test_after,
-                if fb.kept { "that model is written" } else { "the loop's model is written, and the car will not run it" }
-            );
+            eprintln!("in the quarter car: {}", fb.describe());
         }
     }
     let final_ms = if refit.is_some() { o.final_window.as_ref().map_or(window_ms, |w| w.window_ms) } else { window_ms };

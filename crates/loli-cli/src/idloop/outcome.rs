@@ -3,7 +3,7 @@
 
 use super::final_stage::{FinalWindow, ModelSize};
 use crate::pipeline::Trained;
-use loli_model::features::Feature;
+use loli_model::features::{Base, Feature, Transform};
 use serde::{Serialize, Serializer};
 
 /// The physical kind of an effect (serialized as its lower-case name).
@@ -218,19 +218,52 @@ pub struct LoopOutcome {
     pub(crate) final_trained: Trained,
 }
 
-/// The final model refitted without the inputs that feed the car's solved acceleration back,
-/// because the car could not run it with them.
+/// What the loop did when the quarter car could not run its final model: refits that leave out
+/// the inputs the car closes a loop through, tried in order until the car runs one.
 #[derive(Debug, Clone, Serialize)]
 pub struct CarFallback {
-    /// the inputs left out
+    /// the inputs the last refit left out (the kept one's, if one is kept)
     pub dropped: Vec<String>,
     /// what the car did with the loop's model
     pub drive_before: String,
-    /// what it did with the refitted one; the refitted model is kept only if it runs
+    /// what it did with the last refit; a refit is kept only if it runs
     pub drive_after: String,
     pub kept: bool,
     pub nrmse_test_before: f64,
     pub nrmse_test_after: f64,
+    /// every refit tried, in order
+    pub tries: Vec<FallbackTry>,
+}
+
+/// Which inputs a refit of [`LoopOutcome::fall_back_for_car`] leaves out.
+type LeftOut = fn(&Feature) -> bool;
+
+/// One refit of [`CarFallback`].
+#[derive(Debug, Clone, Serialize)]
+pub struct FallbackTry {
+    pub dropped: Vec<String>,
+    /// why these inputs: what the car does through them
+    pub why: String,
+    pub drive: String,
+    pub nrmse_test: f64,
+}
+
+impl CarFallback {
+    /// The tries in one sentence, for the console and the report.
+    pub fn describe(&self) -> String {
+        let tries: Vec<String> = self
+            .tries
+            .iter()
+            .map(|t| format!("refitted without [{}] ({}): {}, test NRMSE {:.4}", t.dropped.join(", "), t.why, t.drive, t.nrmse_test))
+            .collect();
+        format!(
+            "with the loop's own inputs, in the car: {} (test NRMSE {:.4}); {}; {}",
+            self.drive_before,
+            self.nrmse_test_before,
+            tries.join("; then "),
+            if self.kept { "that model is the one written (`final`)" } else { "the loop's model is written, and the car will not run it" }
+        )
+    }
 }
 
 impl LoopOutcome {
@@ -260,31 +293,66 @@ impl LoopOutcome {
     }
 
     /// Where the quarter car (default masses, 2 s of its default road) cannot run the final
-    /// model and the model has inputs that remember the solved acceleration (delayed or lagged
-    /// accelerations, jerk), refits it on `d` without them at the same size, and keeps that
-    /// model if the car runs it: the rig imposed the motion and never closed the loop those
-    /// inputs close in the car, so the data cannot say whether it is stable. None: nothing to do.
+    /// model, refits it on `d` at the same size without the inputs that remember the solved
+    /// acceleration (delayed or lagged accelerations, jerk): the rig imposed the motion and
+    /// never closed the loop those inputs close in the car, so the data cannot say whether it
+    /// is stable. Where the car still cannot run it (or there were none), without the
+    /// acceleration too: a ∂F/∂a the rig's collinear l and l̈ let the fit choose (an end stop
+    /// decelerates the stroke as it pushes) can make the wheel's equation ill-posed, and a
+    /// model without it leaves the car explicit. The first refit the car runs is kept.
+    /// None: the car runs the model as it is.
     pub fn fall_back_for_car(&mut self, d: &super::LoopData) -> Result<Option<&CarFallback>, String> {
         let t = &self.final_trained;
         let to_damper =
             |t: &Trained| t.params_file(Default::default()).to_damper(std::path::Path::new("damper_final.json")).map_err(|e| e.to_string());
         let before = crate::coupling::check(&to_damper(t)?, None);
-        if before.runs() || before.feedback_inputs.is_empty() {
+        if before.runs() {
             return Ok(None);
         }
-        let keep: Vec<Feature> = t.features.iter().filter(|f| !crate::coupling::feeds_acceleration_back(f)).cloned().collect();
+        // First the inputs that feed the solved acceleration back (the rig imposed the motion
+        // and never closed the loop they close in the car); then the acceleration itself, which
+        // leaves the car an explicit equation, well-posed whatever the masses.
+        let stages: [(LeftOut, &str); 2] = [
+            (crate::coupling::feeds_acceleration_back, "the inputs that feed the solved acceleration back"),
+            (
+                |f| crate::coupling::feeds_acceleration_back(f) || (f.base == Base::A && f.transform == Transform::Raw),
+                "and the acceleration: the car's equation becomes explicit",
+            ),
+        ];
         let params = lolimot::LolimotParams::new().max_models(t.fitted.model().n_models()).check().map_err(|e| e.to_string())?;
-        let refit = crate::pipeline::train(&d.split(&keep), &keep, &params, |_| {}).map_err(|e| e.to_string())?;
-        let after = crate::coupling::check(&to_damper(&refit)?, None);
+        let mut tries = Vec::new();
+        let mut kept = None;
+        let mut tried: Vec<Vec<Feature>> = Vec::new();
+        for (drop, why) in stages {
+            let keep: Vec<Feature> = t.features.iter().filter(|f| !drop(f)).cloned().collect();
+            if keep.len() == t.features.len() || keep.is_empty() || tried.contains(&keep) {
+                continue;
+            }
+            tried.push(keep.clone());
+            let refit = crate::pipeline::train(&d.split(&keep), &keep, &params, |_| {}).map_err(|e| e.to_string())?;
+            let after = crate::coupling::check(&to_damper(&refit)?, None);
+            tries.push(FallbackTry {
+                dropped: t.features.iter().filter(|f| drop(f)).map(|f| f.to_string()).collect(),
+                why: why.trim_start_matches("and ").to_string(),
+                drive: after.drive.clone(),
+                nrmse_test: ModelSummary::of(&refit).nrmse_test,
+            });
+            if after.runs() {
+                kept = Some(refit);
+                break;
+            }
+        }
+        let Some(last) = tries.last() else { return Ok(None) };
         let fb = CarFallback {
-            dropped: before.feedback_inputs.clone(),
+            dropped: last.dropped.clone(),
             drive_before: before.drive.clone(),
-            drive_after: after.drive.clone(),
-            kept: after.runs(),
+            drive_after: last.drive.clone(),
+            kept: kept.is_some(),
             nrmse_test_before: ModelSummary::of(t).nrmse_test,
-            nrmse_test_after: ModelSummary::of(&refit).nrmse_test,
+            nrmse_test_after: last.nrmse_test,
+            tries,
         };
-        if fb.kept {
+        if let Some(refit) = kept {
             self.final_trained = refit;
             self.final_model = ModelSummary::of(&self.final_trained);
         }

@@ -58,15 +58,11 @@ pub fn write(
     let mut md = markdown(&json);
     md.push_str(&format!("\n## In the quarter car\n\n{coupling}.\n"));
     if let Some(fb) = &o.car_fallback {
-        md.push_str(&format!(
-            "\nWith the loop's own inputs the car {}. Refitted without [{}], the inputs that feed its solved acceleration back (the rig imposed the motion and never closed that loop), it {}; test NRMSE {:.4} → {:.4}. {}\n",
-            fb.drive_before,
-            fb.dropped.join(", "),
-            fb.drive_after,
-            fb.nrmse_test_before,
-            fb.nrmse_test_after,
-            if fb.kept { "That model is the one written (`final`)." } else { "The loop's model is written; the car will not run it." }
-        ));
+        let mut text = fb.describe();
+        if let Some(c) = text.get_mut(..1) {
+            c.make_ascii_uppercase();
+        }
+        md.push_str(&format!("\n{text}.\n"));
     }
     md.push_str(&super::quality_section(data));
     if let Some(v) = validate {
