@@ -197,3 +197,33 @@ def test_a_flagged_spike_steers_neither_the_window_scan_nor_the_loop(loli, tmp_p
         r = run(loli, "loop", "--data", str(data), "--json", str(tmp_path / "l.json"), "--report", str(tmp_path / "rep"))
         assert r.returncode == 0, r.stderr
         assert json.loads((tmp_path / "l.json").read_text())["effects"] == [], data
+
+
+def test_a_test_part_beyond_the_training_stroke_is_named_with_its_share_of_the_error(loli, tmp_path):
+    # an end stop under random excitation: the training part (the first 70 %) never reaches the
+    # stop, the test part does; the loop cannot find the effect, and says where its test error is
+    rec = tmp_path / "rig.csv"
+    subprocess.run([loli, "rig", "--excitation", "random", "--duration", "40", "--seed", "5", "--effects", "endstop", "-o", str(rec)],
+                   check=True, capture_output=True)
+    out = subprocess.run([loli, "loop", "--data", str(rec), "--json", str(tmp_path / "loop.json"), "--report", str(tmp_path / "rep")],
+                         check=True, capture_output=True, text=True)
+    rep = json.loads((tmp_path / "loop.json").read_text())
+    c = rep["test_coverage"]
+    # the stroke, read back from the record: the training part's range and the test part's
+    t, l = [], []
+    for row in rec.read_text().splitlines()[1:]:
+        f = row.split(",")
+        t.append(float(f[0]))
+        l.append(float(f[1]))
+    cut = next(k for k, tk in enumerate(t) if tk >= 0.7 * t[-1])
+    lr = next(r for r in c["signals"] if r["signal"] == "l")
+    assert lr["train"][1] == pytest.approx(max(l[:cut]), abs=1e-9) and lr["test"][1] == pytest.approx(max(l[cut:]), abs=1e-9), lr
+    beyond = sum(1 for x in l[cut:] if x > max(l[:cut]) or x < min(l[:cut]))
+    assert abs(lr["test_samples_outside"] - beyond) <= 2, (lr, beyond)
+    assert c["test_samples_outside"] >= lr["test_samples_outside"] > 0
+    # those few samples carry most of the error, and the figures add up to the test NRMSE
+    assert c["test_samples_outside"] < 0.1 * c["test_samples"] and c["error_share_outside"] > 0.5, c
+    assert c["nrmse_test"] == pytest.approx(rep["final"]["nrmse_test"], rel=1e-9)
+    assert c["nrmse_test_inside"] == pytest.approx(c["nrmse_test"] * (1 - c["error_share_outside"]) ** 0.5, rel=1e-9)
+    assert "lie beyond the training part's range" in out.stderr and "the loop cannot find" in out.stderr, out.stderr[-2000:]
+    assert "## The test part against the training part" in (tmp_path / "rep" / "report.md").read_text()

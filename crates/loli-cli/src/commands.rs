@@ -539,23 +539,20 @@ pub fn run_loop(a: LoopArgs) -> Result<()> {
         fs.p_value,
         fs.folds_improved
     );
+    // the final model's own records: refitted at another window, or the loop's
+    let d = match &refit {
+        Some((p, v)) => idloop::loop_data(p, v.as_ref(), &opts),
+        None => idloop::loop_data(&data, validate.as_ref(), &opts),
+    };
     if let Some(m1) = a.car.car_safe {
-        // the final model's own records: refitted at another window, or the loop's
-        let d = match &refit {
-            Some((p, v)) => idloop::loop_data(p, v.as_ref(), &opts),
-            None => idloop::loop_data(&data, validate.as_ref(), &opts),
-        };
         o.make_car_safe(&d, m1, a.car.car_safe_body).map_err(|e| anyhow::anyhow!("{}: {e}", a.data.display()))?;
         eprintln!("{}", o.car_safe.as_ref().expect("just made"));
+    } else if let Some(fb) = o.fall_back_for_car(&d).map_err(|e| anyhow::anyhow!("{}: {e}", a.data.display()))? {
+        eprintln!("in the quarter car: {}", fb.describe());
     }
-    if a.car.car_safe.is_none() {
-        let d = match &refit {
-            Some((p, v)) => idloop::loop_data(p, v.as_ref(), &opts),
-            None => idloop::loop_data(&data, validate.as_ref(), &opts),
-        };
-        if let Some(fb) = o.fall_back_for_car(&d).map_err(|e| anyhow::anyhow!("{}: {e}", a.data.display()))? {
-            eprintln!("in the quarter car: {}", fb.describe());
-        }
+    o.test_coverage = idloop::coverage::Coverage::of_model(&d, o.final_trained());
+    if let Some(c) = &o.test_coverage {
+        eprintln!("test coverage: {c}");
     }
     let final_ms = if refit.is_some() { o.final_window.as_ref().map_or(window_ms, |w| w.window_ms) } else { window_ms };
     o.window_ms = Some(final_ms);

@@ -13,6 +13,7 @@
 //! part gives the before and after figures of the report.
 
 mod candidates;
+pub mod coverage;
 pub mod final_stage;
 pub mod outcome;
 mod ranking;
@@ -370,6 +371,7 @@ pub fn run_with_window<E: From<LoopError>>(
         seconds,
         car_safe: None,
         car_fallback: None,
+        test_coverage: None,
         baseline_trained: baseline,
         final_trained: fin.trained,
     };

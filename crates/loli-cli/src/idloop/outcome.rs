@@ -212,6 +212,10 @@ pub struct LoopOutcome {
     /// [`LoopOutcome::fall_back_for_car`])
     #[serde(skip_serializing_if = "Option::is_none")]
     pub car_fallback: Option<CarFallback>,
+    /// where the test part leaves the training part's ranges, and its share of the test error
+    /// (set by the caller once the final model is settled)
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub test_coverage: Option<super::coverage::Coverage>,
     #[serde(skip)]
     pub(crate) baseline_trained: Trained,
     #[serde(skip)]
