@@ -11,12 +11,16 @@ use lolimot::predict;
 use serde::Serialize;
 use std::fmt;
 
-/// One signal's range on either part, and the test samples beyond the training one.
+/// One signal's range on either part, and the test samples beyond the training one by more
+/// than `margin`.
 #[derive(Debug, Clone, Serialize)]
 pub struct Range {
     pub signal: String,
     pub train: (f64, f64),
     pub test: (f64, f64),
+    /// for a model input its finest local model's σ along it (closer to the training range,
+    /// a sample is still inside that model's Gaussian); 0 for a signal the model does not take
+    pub margin: f64,
     pub test_samples_outside: usize,
 }
 
@@ -36,9 +40,9 @@ pub struct Coverage {
 }
 
 impl Coverage {
-    /// Over columns: `signals` (name, training column, test column), the test force and the
-    /// model's prediction of it. None without a test part.
-    pub fn of(signals: &[(String, &[f64], &[f64])], y: &[f64], yhat: &[f64]) -> Option<Coverage> {
+    /// Over columns: `signals` (name, training column, test column, margin), the test force and
+    /// the model's prediction of it. None without a test part.
+    pub fn of(signals: &[(String, &[f64], &[f64], f64)], y: &[f64], yhat: &[f64]) -> Option<Coverage> {
         if y.is_empty() {
             return None;
         }
@@ -46,16 +50,16 @@ impl Coverage {
         let mut outside = vec![false; y.len()];
         let ranges = signals
             .iter()
-            .map(|(name, tr, te)| {
+            .map(|&(ref name, tr, te, margin)| {
                 let (lo, hi) = span(tr);
                 let mut n = 0;
                 for (k, v) in te.iter().enumerate() {
-                    if *v < lo || *v > hi {
+                    if *v < lo - margin || *v > hi + margin {
                         outside[k] = true;
                         n += 1;
                     }
                 }
-                Range { signal: name.clone(), train: (lo, hi), test: span(te), test_samples_outside: n }
+                Range { signal: name.clone(), train: (lo, hi), test: span(te), margin, test_samples_outside: n }
             })
             .collect();
         let var = super::stats::variance(y);
@@ -94,10 +98,15 @@ impl Coverage {
         if !sp.has_validation() {
             return None;
         }
+        let model = t.fitted.model();
         let m = t.features.len();
-        let yhat = predict(t.fitted.model(), &sp.val_x[..m].iter().map(|c| c.as_slice()).collect::<Vec<_>>());
-        let signals: Vec<(String, &[f64], &[f64])> =
-            features.iter().enumerate().map(|(j, f)| (f.to_string(), sp.train_x[j].as_slice(), sp.val_x[j].as_slice())).collect();
+        let yhat = predict(model, &sp.val_x[..m].iter().map(|c| c.as_slice()).collect::<Vec<_>>());
+        let finest = |j: usize| model.locals().iter().map(|l| l.sigma[j]).fold(f64::INFINITY, f64::min) * (model.hi()[j] - model.lo()[j]);
+        let signals: Vec<(String, &[f64], &[f64], f64)> = features
+            .iter()
+            .enumerate()
+            .map(|(j, f)| (f.to_string(), sp.train_x[j].as_slice(), sp.val_x[j].as_slice(), if j < m { finest(j) } else { 0.0 }))
+            .collect();
         Coverage::of(&signals, &sp.val_y, &yhat)
     }
 
@@ -110,15 +119,17 @@ impl Coverage {
 impl fmt::Display for Coverage {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         if self.test_samples_outside == 0 {
-            return write!(f, "the test part stays within the training part's range of every input and of l, v and a");
+            return write!(f, "the test part stays within the training part's range of l, v and a, and of every input to within its finest local model's σ");
         }
         let beyond: Vec<String> = self
             .signals
             .iter()
             .filter(|r| r.test_samples_outside > 0)
             .map(|r| {
+                let by =
+                    if r.margin > 0.0 { format!(" by more than its finest local model's σ, {:.3e}", r.margin) } else { String::new() };
                 format!(
-                    "{} {:.4e} … {:.4e} against {:.4e} … {:.4e} ({} samples)",
+                    "{} {:.4e} … {:.4e} against {:.4e} … {:.4e} ({} samples{by})",
                     r.signal, r.test.0, r.test.1, r.train.0, r.train.1, r.test_samples_outside
                 )
             })
@@ -156,7 +167,7 @@ mod tests {
         let v_te: Vec<f64> = (0..100).map(|k| if k == 5 { -0.5 } else { 0.5 }).collect();
         let y: Vec<f64> = (0..100).map(|k| k as f64).collect();
         let yhat: Vec<f64> = (0..100).map(|k| k as f64 + if k >= 90 { 10.0 } else { 1.0 }).collect();
-        let c = Coverage::of(&[("l".into(), &tr, &te), ("v".into(), &v_tr, &v_te)], &y, &yhat).unwrap();
+        let c = Coverage::of(&[("l".into(), &tr, &te, 0.0), ("v".into(), &v_tr, &v_te, 0.0)], &y, &yhat).unwrap();
         assert_eq!(c.test_samples, 100);
         assert_eq!((c.signals[0].test_samples_outside, c.signals[1].test_samples_outside), (10, 1));
         assert_eq!(c.test_samples_outside, 11);
@@ -171,9 +182,14 @@ mod tests {
         let s = c.to_string();
         assert!(s.contains("11 of 100 test samples (11.0 %)") && s.contains("l 0.0000e0 … 1.5000e0") && s.contains("92 %"), "{s}");
         // a test part inside the training ranges
-        let inside = Coverage::of(&[("l".into(), &tr, &te[..90])], &y[..90], &yhat[..90]).unwrap();
+        let inside = Coverage::of(&[("l".into(), &tr, &te[..90], 0.0)], &y[..90], &yhat[..90]).unwrap();
         assert_eq!((inside.test_samples_outside, inside.error_share_outside), (0, 0.0));
         assert!(!inside.decides_the_test() && inside.to_string().starts_with("the test part stays within"));
+        // a margin: l at 1.5 is within 0.5 of the training range, v at -0.5 is not
+        let near = Coverage::of(&[("l".into(), &tr, &te, 0.5), ("v".into(), &v_tr, &v_te, 0.25)], &y, &yhat).unwrap();
+        assert_eq!((near.signals[0].test_samples_outside, near.signals[1].test_samples_outside, near.test_samples_outside), (0, 1, 1));
+        approx::assert_relative_eq!(near.error_share_outside, 1.0 / 1090.0, max_relative = 1e-12);
+        assert!(near.to_string().contains("by more than its finest local model's σ, 2.500e-1"), "{near}");
         assert!(Coverage::of(&[], &[], &[]).is_none());
     }
 }
