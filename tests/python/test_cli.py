@@ -227,3 +227,10 @@ def test_a_test_part_beyond_the_training_stroke_is_named_with_its_share_of_the_e
     assert c["nrmse_test_inside"] == pytest.approx(c["nrmse_test"] * (1 - c["error_share_outside"]) ** 0.5, rel=1e-9)
     assert "lie beyond the training part's range" in out.stderr and "the loop cannot find" in out.stderr, out.stderr[-2000:]
     assert "## The test part against the training part" in (tmp_path / "rep" / "report.md").read_text()
+    # `loli train` states the same for its validation record: the record itself covers itself
+    subprocess.run([loli, "train", "--data", str(rec), "--validate", str(rec), "--inputs", "v,a", "--models", "8",
+                    "-o", str(tmp_path / "d.json"), "--json", str(tmp_path / "train.json")], check=True, capture_output=True)
+    tj = json.loads((tmp_path / "train.json").read_text())
+    vc = tj["validation_coverage"]
+    assert vc["test_samples_outside"] == 0 and vc["test_samples"] > 0, vc
+    assert vc["nrmse_test"] == pytest.approx(tj["nrmse_validation"], rel=1e-9), (vc, tj["nrmse_validation"])

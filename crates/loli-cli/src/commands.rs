@@ -550,7 +550,7 @@ pub fn run_loop(a: LoopArgs) -> Result<()> {
     } else if let Some(fb) = o.fall_back_for_car(&d).map_err(|e| anyhow::anyhow!("{}: {e}", a.data.display()))? {
         eprintln!("in the quarter car: {}", fb.describe());
     }
-    o.test_coverage = idloop::coverage::Coverage::of_model(&d, o.final_trained());
+    o.test_coverage = o.coverage(&d);
     if let Some(c) = &o.test_coverage {
         eprintln!("test coverage: {c}");
     }
@@ -743,6 +743,9 @@ pub struct TrainSummary<'a> {
     /// what `--car-safe` did: the guarantee's masses and its cost
     #[serde(skip_serializing_if = "Option::is_none")]
     pub car_safe: Option<crate::coupling::CarSafe>,
+    /// where the validation record leaves the training record's ranges (see [`crate::coverage`])
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub validation_coverage: Option<crate::coverage::Coverage>,
 }
 
 /// `loli train`
@@ -759,12 +762,16 @@ pub fn train(a: TrainArgs) -> Result<()> {
     }
     let (data, window_ms, scan) = a.data_args.load_scan(&a.data)?;
     data.check_features(&features)?;
-    let split = match &a.validate {
+    let validation = match &a.validate {
         Some(p) => {
             let v = a.data_args.load_with(p, window_ms)?;
             v.check_features(&features)?;
-            Split::two(&data, &v, &features)
+            Some(v)
         }
+        None => None,
+    };
+    let split = match &validation {
+        Some(v) => Split::two(&data, v, &features),
         None => Split::train_only(&data, &features),
     };
     let start = std::time::Instant::now();
@@ -802,6 +809,13 @@ pub fn train(a: TrainArgs) -> Result<()> {
     }
     let coupling = crate::coupling::check(&damper, Some(&split.train_x));
     println!("{coupling}");
+    let coverage = validation.as_ref().and_then(|v| {
+        let signals = crate::coverage::Coverage::signals(&features);
+        crate::coverage::Coverage::of_split(&damper.model, &signals, &Split::two(&data, v, &signals))
+    });
+    if let Some(c) = &coverage {
+        println!("validation coverage: {c}");
+    }
     if let Some(j) = a.json {
         let summary = TrainSummary {
             inputs: names,
@@ -816,6 +830,7 @@ pub fn train(a: TrainArgs) -> Result<()> {
             window_scan: scan.as_ref().map(|s| s.scan.as_slice()),
             coupling,
             car_safe,
+            validation_coverage: coverage,
         };
         write_json(&j, &summary)?;
         if let Some(s) = &scan {

@@ -7,6 +7,7 @@
 pub mod bench;
 pub mod commands;
 pub mod coupling;
+pub mod coverage;
 pub mod eval;
 pub mod idloop;
 pub mod licenses;

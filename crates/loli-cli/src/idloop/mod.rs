@@ -13,7 +13,6 @@
 //! part gives the before and after figures of the report.
 
 mod candidates;
-pub mod coverage;
 pub mod final_stage;
 pub mod outcome;
 mod ranking;

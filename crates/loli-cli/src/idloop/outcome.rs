@@ -215,7 +215,7 @@ pub struct LoopOutcome {
     /// where the test part leaves the training part's ranges, and its share of the test error
     /// (set by the caller once the final model is settled)
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub test_coverage: Option<super::coverage::Coverage>,
+    pub test_coverage: Option<crate::coverage::Coverage>,
     #[serde(skip)]
     pub(crate) baseline_trained: Trained,
     #[serde(skip)]
@@ -281,6 +281,13 @@ impl LoopOutcome {
 
     /// Makes the final model well-posed in the quarter car for wheels ≥ `m1` and bodies ≥ `m2`
     /// ([`crate::coupling::make_safe`]), on its own training and test parts `d`.
+    /// Where the final model's test part (on `d`, the records it was fitted on) leaves its
+    /// training part.
+    pub fn coverage(&self, d: &super::LoopData) -> Option<crate::coverage::Coverage> {
+        let t = &self.final_trained;
+        let signals = crate::coverage::Coverage::signals(&t.features);
+        crate::coverage::Coverage::of_split(t.fitted.model(), &signals, &d.split(&signals))
+    }
     pub fn make_car_safe(&mut self, d: &super::LoopData, m1: f64, m2: f64) -> Result<(), String> {
         let t = &self.final_trained;
         let split = d.split(&t.features);

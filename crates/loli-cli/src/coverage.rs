@@ -1,12 +1,11 @@
-//! Where the test part leaves the ground the training part covered. A loop can only find an
-//! effect the training part shows: an end stop the training stroke never reached, or a speed
-//! it never ran, is extrapolated on the test part, and the test error gathers there. This
-//! names those samples and their share of the error, so that a poor test figure is read as
-//! what it is.
+//! Where the test part leaves the ground the training part covered. A fit can only learn what
+//! its training part shows: an end stop the training stroke never reached, or a speed it never
+//! ran, is extrapolated on the test part, and the test error gathers there. This names those
+//! samples and their share of the error, so that a poor test figure is read as what it is.
 
-use super::LoopData;
-use crate::pipeline::Trained;
+use crate::pipeline::Split;
 use loli_model::features::{Base, Feature};
+use loli_model::model::LoliModel;
 use lolimot::predict;
 use serde::Serialize;
 use std::fmt;
@@ -62,7 +61,7 @@ impl Coverage {
                 Range { signal: name.clone(), train: (lo, hi), test: span(te), margin, test_samples_outside: n }
             })
             .collect();
-        let var = super::stats::variance(y);
+        let var = crate::idloop::stats::variance(y);
         let (mut sse_in, mut sse_out) = (0.0, 0.0);
         for k in 0..y.len() {
             let e2 = (y[k] - yhat[k]).powi(2);
@@ -84,30 +83,33 @@ impl Coverage {
         })
     }
 
-    /// The final model's test part against its training part, on `d` (the records it was
-    /// fitted on).
-    pub fn of_model(d: &LoopData, t: &Trained) -> Option<Coverage> {
-        let mut features = t.features.clone();
+    /// The model's inputs, then l, v and a where it does not take them: the columns a split
+    /// for [`Coverage::of_split`] holds.
+    pub fn signals(inputs: &[Feature]) -> Vec<Feature> {
+        let mut out = inputs.to_vec();
         for b in [Base::L, Base::V, Base::A] {
             let f = Feature::raw(b);
-            if !features.contains(&f) {
-                features.push(f);
+            if !out.contains(&f) {
+                out.push(f);
             }
         }
-        let sp = d.split(&features);
+        out
+    }
+
+    /// `model` on `sp`, whose columns are [`Coverage::signals`] of its inputs.
+    pub fn of_split(model: &LoliModel, signals: &[Feature], sp: &Split) -> Option<Coverage> {
         if !sp.has_validation() {
             return None;
         }
-        let model = t.fitted.model();
-        let m = t.features.len();
+        let m = model.n_inputs();
         let yhat = predict(model, &sp.val_x[..m].iter().map(|c| c.as_slice()).collect::<Vec<_>>());
         let finest = |j: usize| model.locals().iter().map(|l| l.sigma[j]).fold(f64::INFINITY, f64::min) * (model.hi()[j] - model.lo()[j]);
-        let signals: Vec<(String, &[f64], &[f64], f64)> = features
+        let cols: Vec<(String, &[f64], &[f64], f64)> = signals
             .iter()
             .enumerate()
             .map(|(j, f)| (f.to_string(), sp.train_x[j].as_slice(), sp.val_x[j].as_slice(), if j < m { finest(j) } else { 0.0 }))
             .collect();
-        Coverage::of(&signals, &sp.val_y, &yhat)
+        Coverage::of(&cols, &sp.val_y, &yhat)
     }
 
     /// Whether the samples beyond the training ranges carry most of the test error.
@@ -175,7 +177,7 @@ mod tests {
         assert_eq!(c.signals[0].test, (0.0, 1.5));
         // squared error: 10·100 + 1 outside, 89 inside
         approx::assert_relative_eq!(c.error_share_outside, 1001.0 / 1090.0, max_relative = 1e-12);
-        let var = super::super::stats::variance(&y);
+        let var = crate::idloop::stats::variance(&y);
         approx::assert_relative_eq!(c.nrmse_test, (1090.0 / 100.0 / var).sqrt(), max_relative = 1e-12);
         approx::assert_relative_eq!(c.nrmse_test_inside, (89.0 / 100.0 / var).sqrt(), max_relative = 1e-12);
         assert!(c.decides_the_test());
