@@ -225,7 +225,7 @@ def test_a_test_part_beyond_the_training_stroke_is_named_with_its_share_of_the_e
     assert c["test_samples_outside"] < 0.1 * c["test_samples"] and c["error_share_outside"] > 0.5, c
     assert c["nrmse_test"] == pytest.approx(rep["final"]["nrmse_test"], rel=1e-9)
     assert c["nrmse_test_inside"] == pytest.approx(c["nrmse_test"] * (1 - c["error_share_outside"]) ** 0.5, rel=1e-9)
-    assert "lie beyond the training part's range" in out.stderr and "the loop cannot find" in out.stderr, out.stderr[-2000:]
+    assert "lie beyond the training part's range" in out.stderr and "the fit cannot learn" in out.stderr, out.stderr[-2000:]
     assert "## The test part against the training part" in (tmp_path / "rep" / "report.md").read_text()
     # `loli train` states the same for its validation record: the record itself covers itself
     subprocess.run([loli, "train", "--data", str(rec), "--validate", str(rec), "--inputs", "v,a", "--models", "8",

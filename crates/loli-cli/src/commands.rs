@@ -814,7 +814,7 @@ pub fn train(a: TrainArgs) -> Result<()> {
         crate::coverage::Coverage::of_split(&damper.model, &signals, &Split::two(&data, v, &signals))
     });
     if let Some(c) = &coverage {
-        println!("validation coverage: {c}");
+        println!("validation coverage: {}", c.describe("validation", "the validation record"));
     }
     if let Some(j) = a.json {
         let summary = TrainSummary {

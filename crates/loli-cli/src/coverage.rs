@@ -118,10 +118,14 @@ impl Coverage {
     }
 }
 
-impl fmt::Display for Coverage {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+impl Coverage {
+    /// The finding in one sentence, the held-out samples named `kind` ("test", "validation")
+    /// and their part `part` ("the test part", "the validation record").
+    pub fn describe(&self, kind: &str, part: &str) -> String {
         if self.test_samples_outside == 0 {
-            return write!(f, "the test part stays within the training part's range of l, v and a, and of every input to within its finest local model's σ");
+            return format!(
+                "{part} stays within the training part's range of l, v and a, and of every input to within its finest local model's σ"
+            );
         }
         let beyond: Vec<String> = self
             .signals
@@ -136,9 +140,8 @@ impl fmt::Display for Coverage {
                 )
             })
             .collect();
-        write!(
-            f,
-            "{} of {} test samples ({:.1} %) lie beyond the training part's range — {} — and carry {:.0} % of the test part's squared error: test NRMSE {:.4}, {:.4} from the samples inside alone{}",
+        format!(
+            "{} of {} {kind} samples ({:.1} %) lie beyond the training part's range — {} — and carry {:.0} % of {part}'s squared error: {kind} NRMSE {:.4}, {:.4} from the samples inside alone{}",
             self.test_samples_outside,
             self.test_samples,
             100.0 * self.test_samples_outside as f64 / self.test_samples as f64,
@@ -147,11 +150,17 @@ impl fmt::Display for Coverage {
             self.nrmse_test,
             self.nrmse_test_inside,
             if self.decides_the_test() {
-                "; what the training part never showed, the loop cannot find: record a training part that reaches them"
+                "; what the training part never showed, the fit cannot learn: record a training part that reaches them"
             } else {
                 ""
             }
         )
+    }
+}
+
+impl fmt::Display for Coverage {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.describe("test", "the test part"))
     }
 }
 
@@ -187,6 +196,10 @@ mod tests {
         let inside = Coverage::of(&[("l".into(), &tr, &te[..90], 0.0)], &y[..90], &yhat[..90]).unwrap();
         assert_eq!((inside.test_samples_outside, inside.error_share_outside), (0, 0.0));
         assert!(!inside.decides_the_test() && inside.to_string().starts_with("the test part stays within"));
+        assert!(
+            c.describe("validation", "the validation record").contains("of 100 validation samples")
+                && inside.describe("validation", "the validation record").starts_with("the validation record stays")
+        );
         // a margin: l at 1.5 is within 0.5 of the training range, v at -0.5 is not
         let near = Coverage::of(&[("l".into(), &tr, &te, 0.5), ("v".into(), &v_tr, &v_te, 0.25)], &y, &yhat).unwrap();
         assert_eq!((near.signals[0].test_samples_outside, near.signals[1].test_samples_outside, near.test_samples_outside), (0, 1, 1));
