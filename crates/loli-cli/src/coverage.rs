@@ -116,9 +116,7 @@ impl Coverage {
     pub fn decides_the_test(&self) -> bool {
         self.error_share_outside > 0.5
     }
-}
 
-impl Coverage {
     /// The finding in one sentence, the held-out samples named `kind` ("test", "validation")
     /// and their part `part` ("the test part", "the validation record").
     pub fn describe(&self, kind: &str, part: &str) -> String {

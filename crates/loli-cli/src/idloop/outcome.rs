@@ -327,7 +327,7 @@ impl LoopOutcome {
             (crate::coupling::feeds_acceleration_back, "the inputs that feed the solved acceleration back"),
             (
                 |f| crate::coupling::feeds_acceleration_back(f) || (f.base == Base::A && f.transform == Transform::Raw),
-                "and the acceleration: the car's equation becomes explicit",
+                "the acceleration: the car's equation becomes explicit",
             ),
         ];
         let params = lolimot::LolimotParams::new().max_models(t.fitted.model().n_models()).check().map_err(|e| e.to_string())?;
@@ -344,7 +344,7 @@ impl LoopOutcome {
             let after = crate::coupling::check(&to_damper(&refit)?, None);
             tries.push(FallbackTry {
                 dropped: t.features.iter().filter(|f| drop(f)).map(|f| f.to_string()).collect(),
-                why: why.trim_start_matches("and ").to_string(),
+                why: why.to_string(),
                 drive: after.drive.clone(),
                 nrmse_test: ModelSummary::of(&refit).nrmse_test,
             });

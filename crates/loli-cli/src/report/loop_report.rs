@@ -65,13 +65,8 @@ pub fn write(
         md.push_str(&format!("\n{text}.\n"));
     }
     if let Some(c) = &o.test_coverage {
-        md.push_str(&format!("\n## The test part against the training part\n\n{}{c}.\n", {
-            let mut s = String::new();
-            if c.decides_the_test() {
-                s.push_str("**The test figure is decided where the model extrapolates.** ");
-            }
-            s
-        }));
+        let lead = if c.decides_the_test() { "**The test figure is decided where the model extrapolates.** " } else { "" };
+        md.push_str(&format!("\n## The test part against the training part\n\n{lead}{c}.\n"));
     }
     md.push_str(&super::quality_section(data));
     if let Some(v) = validate {
