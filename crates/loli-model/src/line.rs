@@ -3,7 +3,9 @@
 //! the other inputs is summed once per solve, and the models whose validity stays below
 //! e^−[`DROP`] of the largest everywhere on the line are left out (together they change F by
 //! less than a rounding error). An iteration then costs one exponential per model that matters
-//! on the line, not a pass over every model and input.
+//! on the line, not a pass over every model and input. The solve itself passes only over the
+//! members that can matter while the moving inputs stay near where they were ([`Live`]), with
+//! an exponential that vectorizes ([`exp_neg`]).
 //!
 //! Along the line the well-posedness margin m(z) = 1 + κ·∂F/∂z has the pair form of
 //! [`crate::wellposed`], m = Σ_p Σ_q φ_p φ_q t_pq with t_pq = 1 + κ/2 (w_p + w_q +
@@ -43,11 +45,16 @@ pub struct Line {
     ex: Vec<f64>,
     ym: Vec<f64>,
     top: Vec<f64>,
+    /// scratch: each live member's group's largest exponent, then its validity relative to it
+    gx: Vec<f64>,
+    mu: Vec<f64>,
     /// the held inputs' share of every model's exponent and output (see
     /// [`Line::rebuild_held`]), and what it is for: model, line input, mask, values
     es: Vec<f64>,
     ys: Vec<f64>,
     held_key: Option<(u64, usize, u32, [u64; MAX_INPUTS])>,
+    /// the members that may matter while the moving inputs stay near their last values
+    live: Live,
     /// the proof's buffers, reused from solve to solve
     scratch: RefCell<Scratch>,
 }
@@ -63,9 +70,194 @@ fn scaled(m: &LoliModel, x: &[f64]) -> ([f64; MAX_INPUTS], [f64; MAX_INPUTS]) {
     (z, zc)
 }
 
+/// How far, in scaled units, the moving inputs may move from where a [`Live`] set was built
+/// before it is built again. It decides the cost alone, never the result: a wider reach keeps
+/// more members, a narrower one builds the set more often. 1/64 cost the fewest instructions
+/// of 1/16, 1/32, 1/64, 1/256 and 1/1024 for both models of the main job's loops (the measured
+/// MR damper, 8 inputs, and the semi-active rig model, 6) in the quarter car, by 0.3–2 %.
+const REACH: f64 = 1.0 / 64.0;
+
+/// The members of every group along a that can come within e^−[`DROP`] of their group's largest
+/// for any value of the moving inputs in a box around where the set was built, gathered with
+/// their held sums and their columns. A member left out is below e^−DROP of a group mate at
+/// every point of that box, so the sums over the live members are the sums over all, bit for
+/// bit: the same members are added, in the same order.
+#[derive(Debug, Clone, Default)]
+struct Live {
+    /// per moving input: the box (clamped scaled coordinates)
+    lo: [f64; MAX_INPUTS],
+    hi: [f64; MAX_INPUTS],
+    /// per group: where its live members start (one past the last group: their number)
+    start: Vec<usize>,
+    /// per live member: the held exponent sum and output, the weight on a
+    es: Vec<f64>,
+    ys: Vec<f64>,
+    wa: Vec<f64>,
+    /// per moving input (a column of live members each): centre, 1/σ², weight
+    c: Vec<f64>,
+    is2: Vec<f64>,
+    w: Vec<f64>,
+    /// the live members (in group order), and scratch: each model's exponent bounds over the box
+    members: Vec<usize>,
+    up: Vec<f64>,
+    dn: Vec<f64>,
+}
+
+impl Live {
+    fn covers(&self, moving: &[usize], zc: &[f64; MAX_INPUTS]) -> bool {
+        !self.start.is_empty() && moving.iter().enumerate().all(|(jj, &j)| self.lo[jj] <= zc[j] && zc[j] <= self.hi[jj])
+    }
+
+    fn build(&mut self, g: &crate::model::Grouping, a: usize, es: &[f64], ys: &[f64], moving: &[usize], zc: &[f64; MAX_INPUTS]) {
+        let st = g.stride;
+        // every model's exponent sum at its nearest and its farthest over the box
+        self.up.clear();
+        self.up.extend_from_slice(es);
+        self.dn.clear();
+        self.dn.extend_from_slice(es);
+        for (jj, &j) in moving.iter().enumerate() {
+            let (p, q) = ((zc[j] - REACH).max(0.0), (zc[j] + REACH).min(1.0));
+            (self.lo[jj], self.hi[jj]) = (p, q);
+            add_reach(&mut self.up, &mut self.dn, &g.cols_c[j * st..(j + 1) * st], &g.cols_is2[j * st..(j + 1) * st], p, q);
+        }
+        self.start.clear();
+        self.members.clear();
+        for k in 0..g.c.len() {
+            self.start.push(self.members.len());
+            let members = g.start[k]..g.start[k + 1];
+            // the group's largest is at least its best member's farthest; a member whose
+            // nearest stays below that by DROP (and by a rounding margin) is never added
+            let sure = -0.5 * self.dn[members.clone()].iter().fold(f64::INFINITY, |m, &d| if d < m { d } else { m });
+            for r in members {
+                let up = -0.5 * self.up[r];
+                if !(up < sure - DROP - 1e-9 * (1.0 + up.abs() + sure.abs())) {
+                    self.members.push(r);
+                }
+            }
+        }
+        self.start.push(self.members.len());
+        let (live, n) = (&self.members, self.members.len());
+        for v in [&mut self.es, &mut self.ys, &mut self.wa] {
+            v.resize(n, 0.0);
+        }
+        for v in [&mut self.c, &mut self.is2, &mut self.w] {
+            v.resize(n * moving.len(), 0.0);
+        }
+        gather(&mut self.es, es, live);
+        gather(&mut self.ys, ys, live);
+        gather(&mut self.wa, &g.cols_w[(a + 1) * st..(a + 2) * st], live);
+        for (jj, &j) in moving.iter().enumerate() {
+            let col = jj * n..(jj + 1) * n;
+            gather(&mut self.c[col.clone()], &g.cols_c[j * st..(j + 1) * st], live);
+            gather(&mut self.is2[col.clone()], &g.cols_is2[j * st..(j + 1) * st], live);
+            gather(&mut self.w[col], &g.cols_w[(j + 1) * st..(j + 2) * st], live);
+        }
+    }
+}
+
+// The hot loops, each a function of its own: LLVM knows that slices passed as arguments do not
+// overlap (Rust marks them noalias), and only then vectorizes them without run-time checks.
+
+/// One input's share of the exponent sums (z − c)²/σ² and of the outputs w·z.
+fn add_share(ex: &mut [f64], ym: &mut [f64], c: &[f64], is2: &[f64], w: &[f64], zc: f64, z: f64) {
+    pulp::Arch::new().dispatch(
+        #[inline(always)]
+        || {
+            let n = ex.len();
+            let (ym, c, is2, w) = (&mut ym[..n], &c[..n], &is2[..n], &w[..n]);
+            for i in 0..n {
+                let dz = zc - c[i];
+                ex[i] += dz * dz * is2[i];
+                ym[i] += w[i] * z;
+            }
+        },
+    )
+}
+
+/// One input's share of the exponent sums at their nearest (`up`) and farthest (`dn`) over
+/// [p, q].
+fn add_reach(up: &mut [f64], dn: &mut [f64], c: &[f64], is2: &[f64], p: f64, q: f64) {
+    pulp::Arch::new().dispatch(
+        #[inline(always)]
+        || {
+            let n = up.len();
+            let (dn, c, is2) = (&mut dn[..n], &c[..n], &is2[..n]);
+            for i in 0..n {
+                let (far, near) = reach(c[i], p, q);
+                up[i] += near * near * is2[i];
+                dn[i] += far * far * is2[i];
+            }
+        },
+    )
+}
+
+/// `out[i] = col[idx[i]]`.
+fn gather(out: &mut [f64], col: &[f64], idx: &[usize]) {
+    for (o, &r) in out.iter_mut().zip(idx) {
+        *o = col[r];
+    }
+}
+
+/// Validities relative to the group's largest exponent `gx`: below e^−DROP exactly nothing,
+/// so which members a [`Live`] set keeps changes no bit.
+fn validities(mu: &mut [f64], ex: &[f64], gx: &[f64]) {
+    pulp::Arch::new().dispatch(
+        #[inline(always)]
+        || {
+            let n = mu.len();
+            let (ex, gx) = (&ex[..n], &gx[..n]);
+            for i in 0..n {
+                let rel = ex[i] - gx[i];
+                mu[i] = if rel < -DROP { 0.0 } else { exp_neg(rel) };
+            }
+        },
+    )
+}
+
+/// e^x for x ≤ 0 to within a few ulp (below −708, e^−708: a validity that small only ever
+/// adds to a sum that holds a 1), branch-free so that a loop over it vectorizes: Cody and
+/// Waite's reduction x = k·ln 2 + r, |r| ≤ ln 2 / 2, Taylor's series of e^r to r¹³ (the rest
+/// below 2·10⁻¹⁷), and 2^k put into the exponent bits. NaN stays NaN.
+#[inline(always)]
+pub(crate) fn exp_neg(x: f64) -> f64 {
+    // adding 1.5·2⁵² rounds to an integer, which then sits in the low mantissa bits
+    const ROUND: f64 = 6755399441055744.0;
+    const LN2_HI: f64 = 0.693_147_180_369_123_8;
+    const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
+    let x = if x < -708.0 { -708.0 } else { x };
+    let t = x * std::f64::consts::LOG2_E + ROUND;
+    let k = t - ROUND;
+    let r = (x - k * LN2_HI) - k * LN2_LO;
+    let mut p = 1.0 / 6_227_020_800.0;
+    for c in [
+        1.0 / 479_001_600.0,
+        1.0 / 39_916_800.0,
+        1.0 / 3_628_800.0,
+        1.0 / 362_880.0,
+        1.0 / 40_320.0,
+        1.0 / 5_040.0,
+        1.0 / 720.0,
+        1.0 / 120.0,
+        1.0 / 24.0,
+        1.0 / 6.0,
+        0.5,
+        1.0,
+        1.0,
+    ] {
+        p = p * r + c;
+    }
+    // the low 12 bits of t's mantissa hold k + 2⁵¹ ≡ k (mod 2¹²): k + 1023 is 2^k's biased exponent
+    p * f64::from_bits(t.to_bits().wrapping_add(1023) << 52)
+}
+
 /// The farthest and the nearest distance from c to [p, q].
+#[inline(always)]
 fn reach(c: f64, p: f64, q: f64) -> (f64, f64) {
-    ((c - p).abs().max((q - c).abs()), (c - q).max(p - c).max(0.0))
+    // (comparisons rather than f64::max, whose NaN rule costs a vector loop three instructions)
+    let (dp, dq) = ((c - p).abs(), (q - c).abs());
+    let (above, below) = (c - q, p - c);
+    let near = if above > below { above } else { below };
+    (if dp > dq { dp } else { dq }, if near > 0.0 { near } else { 0.0 })
 }
 
 impl Line {
@@ -112,7 +304,8 @@ impl Line {
             key[j] = x[j].to_bits();
         }
         let key = (m.id(), a, held, key);
-        if self.held_key != Some(key) {
+        let fresh = self.held_key != Some(key);
+        if fresh {
             self.es.resize(st, 0.0);
             self.ys.resize(st, 0.0);
             for r0 in (0..st).step_by(LANES) {
@@ -126,44 +319,51 @@ impl Line {
             }
             self.held_key = Some(key);
         }
-        self.ex.resize(st, 0.0);
-        self.ym.resize(st, 0.0);
-        // the other inputs' share (a's own left out), LANES models at a time in registers,
-        // which the compiler vectorizes
-        for r0 in (0..st).step_by(LANES) {
-            let mut e: [f64; LANES] = self.es[r0..r0 + LANES].try_into().expect("a whole block");
-            let mut y: [f64; LANES] = self.ys[r0..r0 + LANES].try_into().expect("a whole block");
-            for &j in &vary_j[..nv] {
-                g.add_input(j, r0, zc[j], z[j], &mut e, &mut y);
-            }
-            for l in 0..LANES {
-                e[l] *= -0.5;
-            }
-            self.ex[r0..r0 + LANES].copy_from_slice(&e);
-            self.ym[r0..r0 + LANES].copy_from_slice(&y);
+        let moving = &vary_j[..nv];
+        if fresh || !self.live.covers(moving, &zc) {
+            self.live.build(g, a, &self.es, &self.ys, moving, &zc);
         }
-        let wa_col = &g.cols_w[(a + 1) * st..(a + 2) * st];
+        // the moving inputs' share (a's own left out) of the live members' sums, in the order
+        // the held share began, so the sums are those of every model
+        let lv = &self.live;
+        let n = lv.es.len();
+        self.ex.clear();
+        self.ex.extend_from_slice(&lv.es);
+        self.ym.clear();
+        self.ym.extend_from_slice(&lv.ys);
+        for (jj, &j) in moving.iter().enumerate() {
+            let col = jj * n..(jj + 1) * n;
+            add_share(&mut self.ex, &mut self.ym, &lv.c[col.clone()], &lv.is2[col.clone()], &lv.w[col], zc[j], z[j]);
+        }
+        for e in &mut self.ex {
+            *e *= -0.5;
+        }
         for v in [&mut self.e, &mut self.c, &mut self.is2, &mut self.y0, &mut self.wa, &mut self.top] {
             v.clear();
         }
         // the largest exponent the line is sure to reach somewhere, and each group's largest
         let mut floor = f64::NEG_INFINITY;
         let (mut gm, mut ym, mut wmin) = (0.0f64, 0.0f64, 0.0f64);
+        // every member's validity relative to its group's largest, in one pass that vectorizes
+        // (libm's exp is a call per member)
+        self.gx.resize(n, 0.0);
+        self.mu.resize(n, 0.0);
         for k in 0..ng {
-            // the group's blend: validity-weighted output and a-weight (members below e^−DROP
-            // of the group's largest change neither)
-            let members = g.start[k]..g.start[k + 1];
-            let gmax = self.ex[members.clone()].iter().fold(f64::NEG_INFINITY, |m, &e| m.max(e));
-            let [mut sw, mut sy, mut swa] = [0.0; 3];
-            for r in members {
-                let rel = self.ex[r] - gmax;
-                if rel < -DROP {
-                    continue;
-                }
-                let w = if rel == 0.0 { 1.0 } else { rel.exp() };
-                sw += w;
-                sy += w * self.ym[r];
-                swa += w * wa_col[r];
+            let members = lv.start[k]..lv.start[k + 1];
+            let gmax = self.ex[members.clone()].iter().fold(f64::NEG_INFINITY, |m, &e| if e > m { e } else { m });
+            self.gx[members].fill(gmax);
+        }
+        validities(&mut self.mu, &self.ex, &self.gx);
+        for k in 0..ng {
+            // the group's blend: validity-weighted output and a-weight
+            let members = lv.start[k]..lv.start[k + 1];
+            let gmax = self.gx[members.start];
+            let [mut sw, mut sy, mut swa] = [0.0f64; 3];
+            let (mu, y, wa) = (&self.mu[members.clone()], &self.ym[members.clone()], &lv.wa[members]);
+            for i in 0..mu.len() {
+                sw += mu[i];
+                sy += mu[i] * y[i];
+                swa += mu[i] * wa[i];
             }
             // (a group of one, or whose members but one are negligible, needs no logarithm)
             let (e, y0, wa) = (if sw == 1.0 { gmax } else { gmax + sw.ln() }, sy / sw, swa / sw);
@@ -566,6 +766,60 @@ mod tests {
     fn points() -> Vec<[f64; 4]> {
         // inside, on the edges, and outside the box in every input
         vec![[0.1, 5.0, 1.0, 0.0], [-0.93, -140.0, 0.1, 0.019], [1.0, 150.0, 2.5, -0.02], [1.7, -400.0, -0.5, 0.05], [0.0, 0.0, 3.0, -0.1]]
+    }
+
+    #[test]
+    fn the_vectorizable_exponential_is_libms_to_a_few_ulp() {
+        let mut worst = 0.0f64;
+        for k in 0..=200_000 {
+            let x = -720.0 * (k as f64 / 200_000.0).powi(3);
+            let (got, want) = (exp_neg(x), x.max(-708.0).exp());
+            worst = worst.max(((got - want) / want).abs());
+        }
+        for x in [0.0, -0.0, -1e-300, -0.5 * std::f64::consts::LN_2, -std::f64::consts::LN_2, -50.0, -708.0] {
+            let want = x.exp();
+            assert!(((exp_neg(x) - want) / want).abs() <= 4.0 * f64::EPSILON, "x = {x}: {} against {want}", exp_neg(x));
+        }
+        assert_eq!(exp_neg(0.0), 1.0);
+        assert!(exp_neg(f64::NAN).is_nan());
+        assert!((exp_neg(-1e6) / (-708.0f64).exp() - 1.0).abs() <= 4.0 * f64::EPSILON);
+        assert!(worst <= 4.0 * f64::EPSILON, "worst relative error {worst:e}");
+    }
+
+    /// The loops compiled for the machine's widest vectors give the bits the same loops give
+    /// one element at a time: the FMU's results do not depend on the machine.
+    #[test]
+    fn the_vectorized_passes_are_the_scalar_ones_bit_for_bit() {
+        let mut seed = 3u64;
+        let mut r = move || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for n in [1, 3, 4, 7, 8, 77, 200] {
+            let col = |r: &mut dyn FnMut() -> f64, s: f64| (0..n).map(|_| s * r()).collect::<Vec<f64>>();
+            let (c, is2, w) = (col(&mut r, 1.0), col(&mut r, 4000.0), col(&mut r, 300.0));
+            let (ex0, ym0, gx) = (col(&mut r, 60.0), col(&mut r, 50.0), col(&mut r, 0.0));
+            let (zc, z, p, q) = (0.3 + 0.2 * r(), 1.2 * r() - 0.1, 0.25, 0.28);
+            let (mut ex, mut ym) = (ex0.clone(), ym0.clone());
+            add_share(&mut ex, &mut ym, &c, &is2, &w, zc, z);
+            let (mut up, mut dn) = (ex0.clone(), ex0.clone());
+            add_reach(&mut up, &mut dn, &c, &is2, p, q);
+            let rel: Vec<f64> = ex.iter().map(|e| -0.5 * e).collect();
+            let mut mu = vec![0.0; n];
+            validities(&mut mu, &rel, &gx);
+            for i in 0..n {
+                let dz = zc - c[i];
+                assert_eq!(ex[i].to_bits(), (ex0[i] + dz * dz * is2[i]).to_bits());
+                assert_eq!(ym[i].to_bits(), (ym0[i] + w[i] * z).to_bits());
+                let (far, near) = reach(c[i], p, q);
+                assert_eq!(
+                    (up[i].to_bits(), dn[i].to_bits()),
+                    ((ex0[i] + near * near * is2[i]).to_bits(), (ex0[i] + far * far * is2[i]).to_bits())
+                );
+                let want = if rel[i] - gx[i] < -DROP { 0.0 } else { exp_neg(rel[i] - gx[i]) };
+                assert_eq!(mu[i].to_bits(), want.to_bits(), "n = {n}, i = {i}");
+            }
+        }
     }
 
     /// The selection a few at a time against the fractional knapsack over a full sort.
