@@ -14,7 +14,7 @@
 //! proves m > threshold on the whole line, or finds a point where it is not.
 
 use crate::model::{LoliModel, LANES, MAX_INPUTS};
-use std::cell::RefCell;
+use std::cell::{Cell, RefCell};
 
 /// Exponent gap below which a model is left out of the line (e^−50 ≈ 2·10⁻²²).
 pub const DROP: f64 = 50.0;
@@ -55,8 +55,11 @@ pub struct Line {
     held_key: Option<(u64, usize, u32, [u64; MAX_INPUTS])>,
     /// the members that may matter while the moving inputs stay near their last values
     live: Live,
-    /// the proof's buffers, reused from solve to solve
+    /// the proof's buffers, reused from solve to solve, and how many equal parts of the range
+    /// the last proof needed (lines from solve to solve are alike: a line that needed the
+    /// branch and bound is likely followed by one that does)
     scratch: RefCell<Scratch>,
+    pieces: Cell<usize>,
 }
 
 /// Scaled inputs, as they are and clamped to the box (the validities see the clamped ones).
@@ -217,7 +220,9 @@ fn validities(mu: &mut [f64], ex: &[f64], gx: &[f64]) {
 /// e^x for x ≤ 0 to within a few ulp (below −708, e^−708: a validity that small only ever
 /// adds to a sum that holds a 1), branch-free so that a loop over it vectorizes: Cody and
 /// Waite's reduction x = k·ln 2 + r, |r| ≤ ln 2 / 2, Taylor's series of e^r to r¹³ (the rest
-/// below 2·10⁻¹⁷), and 2^k put into the exponent bits. NaN stays NaN.
+/// below 2·10⁻¹⁷), and 2^k put into the exponent bits. NaN stays NaN. (lolimot's kernels have
+/// one with fused multiply-adds where the machine has them; this one keeps to plain operations,
+/// so that the FMU gives the same bits on every machine.)
 #[inline(always)]
 pub(crate) fn exp_neg(x: f64) -> f64 {
     // adding 1.5·2⁵² rounds to an integer, which then sits in the low mantissa bits
@@ -467,11 +472,39 @@ impl Line {
         let scratch = &mut *self.scratch.borrow_mut();
         let (b, mut spent) = self.bound(0.0, 1.0, kappa, threshold, floor, scratch);
         // most lines are proven by one bound over the whole range: then no point is evaluated
-        if b > threshold {
-            let outside = self.outside_bound(kappa);
-            if outside > threshold {
-                let work = spent + 2.0 * self.len() as f64;
-                return LineCertificate { outcome: Proof::Proven, bound: b.min(outside), worst: f64::INFINITY, worst_at: f64::NAN, work };
+        let outside = self.outside_bound(kappa);
+        spent += 2.0 * self.len() as f64;
+        if b > threshold && outside > threshold {
+            return LineCertificate {
+                outcome: Proof::Proven,
+                bound: b.min(outside),
+                worst: f64::INFINITY,
+                worst_at: f64::NAN,
+                work: spent,
+            };
+        }
+        // then the partition the last branch and bound ended with, as bounds alone (a proof all
+        // the same: each part's bound holds on it); where a part falls short, the whole search
+        let pieces = self.pieces.get();
+        if pieces > 1 && outside > threshold {
+            let mut lb = f64::INFINITY;
+            for i in 0..pieces {
+                let (p, q) = (i as f64 / pieces as f64, (i + 1) as f64 / pieces as f64);
+                let (bp, w) = self.bound(p, q, kappa, threshold, floor, scratch);
+                spent += w;
+                lb = lb.min(bp.max(b));
+                if !(lb > threshold) {
+                    break;
+                }
+            }
+            if lb > threshold {
+                return LineCertificate {
+                    outcome: Proof::Proven,
+                    bound: lb.min(outside),
+                    worst: f64::INFINITY,
+                    worst_at: f64::NAN,
+                    work: spent,
+                };
             }
         }
         let mut worst = (f64::INFINITY, 0.0);
@@ -510,8 +543,10 @@ impl Line {
         let mut bound = open.iter().map(|o| o.0).fold(f64::INFINITY, f64::min);
         let mut outcome = outcome;
         if outcome == Proof::Proven {
-            bound = bound.min(self.outside_bound(kappa));
-            spent += 2.0 * self.len() as f64;
+            // the finest part of the partition that proved it, in equal parts (at most 16)
+            let finest = open.iter().map(|o| o.2 - o.1).fold(1.0, f64::min);
+            self.pieces.set(((1.0 / finest).round() as usize).clamp(1, 16));
+            bound = bound.min(outside);
             if !(bound > threshold) {
                 outcome = Proof::Unproven;
             }
@@ -784,6 +819,32 @@ mod tests {
         assert!(exp_neg(f64::NAN).is_nan());
         assert!((exp_neg(-1e6) / (-708.0f64).exp() - 1.0).abs() <= 4.0 * f64::EPSILON);
         assert!(worst <= 4.0 * f64::EPSILON, "worst relative error {worst:e}");
+    }
+
+    /// A line certified after another starts from the partition the last proof needed: the
+    /// same verdicts as a fresh line's, and a proven bound still below the sampled margin.
+    #[test]
+    fn a_proof_that_starts_from_the_last_partition_reaches_the_same_verdicts() {
+        let mu = 1.0 / 40.0 + 1.0 / 300.0;
+        let mut reused = Line::default();
+        let mut from_parts = 0;
+        for sigma_a in [0.11, 0.004, 0.05, 0.07, 0.11] {
+            let m = grid_model(sigma_a);
+            for x in points().into_iter().chain(points()) {
+                let fresh = Line::new(&m, &x, 1).certify(mu, 0.02, 2e6);
+                reused.rebuild(&m, &x, 1);
+                let c = reused.certify(mu, 0.02, 2e6);
+                assert_eq!(c.outcome, fresh.outcome, "{x:?}, sigma_a {sigma_a}: {c:?} against {fresh:?}");
+                if c.outcome == Proof::Proven {
+                    let sampled = sampled_min(&m, &x, mu);
+                    assert!(c.bound > 0.02 && c.bound <= sampled + 1e-9, "{x:?}: bound {} against sampled {sampled}", c.bound);
+                    // the fresh line needed the search (it evaluated points), the reused one not
+                    from_parts += usize::from(fresh.worst.is_finite() && c.worst == f64::INFINITY);
+                }
+            }
+        }
+        // some lines were proven from the last partition alone
+        assert!(from_parts > 0, "no line was proven from the last partition");
     }
 
     /// The loops compiled for the machine's widest vectors give the bits the same loops give
