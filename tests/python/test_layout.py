@@ -9,7 +9,7 @@ import pytest
 
 from conftest import ROOT
 
-CLI_OR_PLOTTING = {"plotters", "clap", "csv", "indicatif", "rayon", "zip", "anyhow", "rand", "pulp"}
+CLI_OR_PLOTTING = {"plotters", "clap", "csv", "indicatif", "rayon", "zip", "anyhow", "rand"}
 
 
 def crates(package, edges="normal", depth=None):
@@ -26,7 +26,10 @@ def test_runtime_and_model_link_no_cli_or_plotting_crate():
     assert "loli-model" in runtime and "fmi-sys" in runtime
     assert not (runtime & CLI_OR_PLOTTING), runtime & CLI_OR_PLOTTING
     assert not (model & CLI_OR_PLOTTING), model & CLI_OR_PLOTTING
-    assert crates("loli-model", depth=1) == {"loli-model", "nalgebra", "serde", "serde_json", "thiserror"}
+    # pulp compiles the quarter car's per-solve loops for the machine's widest vectors, chosen at
+    # run time; plain IEEE operations, so the FMU's bits do not depend on the machine (the
+    # model crate's own test compares them with the baseline build's)
+    assert crates("loli-model", depth=1) == {"loli-model", "nalgebra", "pulp", "serde", "serde_json", "thiserror"}
 
 
 @pytest.mark.skipif(shutil.which("cargo") is None, reason="needs cargo")
