@@ -4,7 +4,7 @@
 //! e^−[`DROP`] of the largest everywhere on the line are left out (together they change F by
 //! less than a rounding error). An iteration then costs one exponential per model that matters
 //! on the line, not a pass over every model and input. The solve itself passes only over the
-//! members that can matter while the moving inputs stay near where they were ([`Live`]), with
+//! members that can matter while the other inputs stay near where they were ([`Live`]), with
 //! an exponential that vectorizes ([`exp_neg`]).
 //!
 //! Along the line the well-posedness margin m(z) = 1 + κ·∂F/∂z has the pair form of
@@ -13,7 +13,7 @@
 //! pair has its exact range on an interval, and a short branch and bound over the acceleration
 //! proves m > threshold on the whole line, or finds a point where it is not.
 
-use crate::model::{LoliModel, LANES, MAX_INPUTS};
+use crate::model::{LoliModel, MAX_INPUTS};
 use std::cell::{Cell, RefCell};
 
 /// Exponent gap below which a model is left out of the line (e^−50 ≈ 2·10⁻²²).
@@ -48,12 +48,10 @@ pub struct Line {
     /// scratch: each live member's group's largest exponent, then its validity relative to it
     gx: Vec<f64>,
     mu: Vec<f64>,
-    /// the held inputs' share of every model's exponent and output (see
-    /// [`Line::rebuild_held`]), and what it is for: model, line input, mask, values
-    es: Vec<f64>,
-    ys: Vec<f64>,
+    /// what the held inputs' share of the live members' sums is for (see
+    /// [`Line::rebuild_held`]): model, line input, mask, values
     held_key: Option<(u64, usize, u32, [u64; MAX_INPUTS])>,
-    /// the members that may matter while the moving inputs stay near their last values
+    /// the members that may matter while the other inputs stay near their last values
     live: Live,
     /// the proof's buffers, reused from solve to solve, and how many equal parts of the range
     /// the last proof needed (lines from solve to solve are alike: a line that needed the
@@ -73,30 +71,34 @@ fn scaled(m: &LoliModel, x: &[f64]) -> ([f64; MAX_INPUTS], [f64; MAX_INPUTS]) {
     (z, zc)
 }
 
-/// How far, in scaled units, the moving inputs may move from where a [`Live`] set was built
-/// before it is built again. It decides the cost alone, never the result: a wider reach keeps
-/// more members, a narrower one builds the set more often. 1/64 cost the fewest instructions
-/// of 1/16, 1/32, 1/64, 1/256 and 1/1024 for both models of the main job's loops (the measured
-/// MR damper, 8 inputs, and the semi-active rig model, 6) in the quarter car, by 0.3–2 %.
-const REACH: f64 = 1.0 / 64.0;
+/// How far, in scaled units, the inputs other than a may move from where a [`Live`] set was
+/// built before it is built again. It decides the cost alone, never the result: a wider reach keeps
+/// more members, a narrower one builds the set more often. Of 1/16, 1/32, 1/64 and 1/128, 1/32
+/// came within 0.2 % of the fewest instructions for both models of the main job's loops (the
+/// measured MR damper, 8 inputs, and the semi-active rig model, 6) in the quarter car.
+const REACH: f64 = 1.0 / 32.0;
 
 /// The members of every group along a that can come within e^−[`DROP`] of their group's largest
-/// for any value of the moving inputs in a box around where the set was built, gathered with
-/// their held sums and their columns. A member left out is below e^−DROP of a group mate at
-/// every point of that box, so the sums over the live members are the sums over all, bit for
-/// bit: the same members are added, in the same order.
+/// for any value of the other inputs in a box around where the set was built, gathered with
+/// their columns (and the held inputs' share of their sums, kept while those inputs stay). A
+/// member left out is below e^−DROP of a group mate at every point of that box, and inside a
+/// solve such a member counts exactly 0 either way, so the sums over the live members are the
+/// sums over all, bit for bit.
 #[derive(Debug, Clone, Default)]
 struct Live {
-    /// per moving input: the box (clamped scaled coordinates)
+    /// what the set is for (model, line input, held inputs) and, per other input, its box
+    /// (clamped scaled coordinates)
+    key: Option<(u64, usize, u32)>,
     lo: [f64; MAX_INPUTS],
     hi: [f64; MAX_INPUTS],
     /// per group: where its live members start (one past the last group: their number)
     start: Vec<usize>,
-    /// per live member: the held exponent sum and output, the weight on a
+    /// per live member: the held inputs' exponent sum and output, w_0, the weight on a
     es: Vec<f64>,
     ys: Vec<f64>,
+    w0: Vec<f64>,
     wa: Vec<f64>,
-    /// per moving input (a column of live members each): centre, 1/σ², weight
+    /// per other input, the held ones first (a column of live members each): centre, 1/σ², weight
     c: Vec<f64>,
     is2: Vec<f64>,
     w: Vec<f64>,
@@ -107,18 +109,19 @@ struct Live {
 }
 
 impl Live {
-    fn covers(&self, moving: &[usize], zc: &[f64; MAX_INPUTS]) -> bool {
-        !self.start.is_empty() && moving.iter().enumerate().all(|(jj, &j)| self.lo[jj] <= zc[j] && zc[j] <= self.hi[jj])
+    fn covers(&self, key: (u64, usize, u32), boxed: &[usize], zc: &[f64; MAX_INPUTS]) -> bool {
+        self.key == Some(key) && boxed.iter().enumerate().all(|(jj, &j)| self.lo[jj] <= zc[j] && zc[j] <= self.hi[jj])
     }
 
-    fn build(&mut self, g: &crate::model::Grouping, a: usize, es: &[f64], ys: &[f64], moving: &[usize], zc: &[f64; MAX_INPUTS]) {
+    fn build(&mut self, g: &crate::model::Grouping, a: usize, key: (u64, usize, u32), boxed: &[usize], zc: &[f64; MAX_INPUTS]) {
         let st = g.stride;
+        self.key = Some(key);
         // every model's exponent sum at its nearest and its farthest over the box
         self.up.clear();
-        self.up.extend_from_slice(es);
+        self.up.resize(st, 0.0);
         self.dn.clear();
-        self.dn.extend_from_slice(es);
-        for (jj, &j) in moving.iter().enumerate() {
+        self.dn.resize(st, 0.0);
+        for (jj, &j) in boxed.iter().enumerate() {
             let (p, q) = ((zc[j] - REACH).max(0.0), (zc[j] + REACH).min(1.0));
             (self.lo[jj], self.hi[jj]) = (p, q);
             add_reach(&mut self.up, &mut self.dn, &g.cols_c[j * st..(j + 1) * st], &g.cols_is2[j * st..(j + 1) * st], p, q);
@@ -140,16 +143,15 @@ impl Live {
         }
         self.start.push(self.members.len());
         let (live, n) = (&self.members, self.members.len());
-        for v in [&mut self.es, &mut self.ys, &mut self.wa] {
+        for v in [&mut self.w0, &mut self.wa] {
             v.resize(n, 0.0);
         }
         for v in [&mut self.c, &mut self.is2, &mut self.w] {
-            v.resize(n * moving.len(), 0.0);
+            v.resize(n * boxed.len(), 0.0);
         }
-        gather(&mut self.es, es, live);
-        gather(&mut self.ys, ys, live);
+        gather(&mut self.w0, &g.cols_w[..st], live);
         gather(&mut self.wa, &g.cols_w[(a + 1) * st..(a + 2) * st], live);
-        for (jj, &j) in moving.iter().enumerate() {
+        for (jj, &j) in boxed.iter().enumerate() {
             let col = jj * n..(jj + 1) * n;
             gather(&mut self.c[col.clone()], &g.cols_c[j * st..(j + 1) * st], live);
             gather(&mut self.is2[col.clone()], &g.cols_is2[j * st..(j + 1) * st], live);
@@ -280,7 +282,7 @@ impl Line {
 
     /// [`Line::rebuild`] for a caller that holds the inputs in the bit mask `held` between
     /// rebuilds (an integrator holds the lags and the external inputs over a step and moves the
-    /// velocity at every stage): their share of every model's sums is kept and reused while
+    /// velocity at every stage): their share of the live members' sums is kept and reused while
     /// their values stay the same. The sums add the held inputs first, then the others, whether
     /// or not the held share was kept, so a line depends on its inputs alone.
     pub fn rebuild_held(&mut self, m: &LoliModel, x: &[f64], a: usize, held: u32) {
@@ -291,7 +293,6 @@ impl Line {
         self.span = m.hi()[a] - m.lo()[a];
         let g = m.grouping(a);
         let ng = g.c.len();
-        let st = g.stride;
         let (mut held_j, mut vary_j) = ([0usize; MAX_INPUTS], [0usize; MAX_INPUTS]);
         let (mut nh, mut nv) = (0, 0);
         for j in (0..d).filter(|&j| j != a) {
@@ -303,40 +304,42 @@ impl Line {
                 nv += 1;
             }
         }
-        // the held inputs' share: every model's exponent sum, and its output from w_0 on
+        // the inputs other than a, the held ones first: the order the sums add them in
+        let mut boxed = [0usize; MAX_INPUTS];
+        boxed[..nh].copy_from_slice(&held_j[..nh]);
+        boxed[nh..nh + nv].copy_from_slice(&vary_j[..nv]);
+        let boxed = &boxed[..nh + nv];
         let mut key = [0u64; MAX_INPUTS];
         for &j in &held_j[..nh] {
             key[j] = x[j].to_bits();
         }
         let key = (m.id(), a, held, key);
-        let fresh = self.held_key != Some(key);
-        if fresh {
-            self.es.resize(st, 0.0);
-            self.ys.resize(st, 0.0);
-            for r0 in (0..st).step_by(LANES) {
-                let mut e = [0.0f64; LANES];
-                let mut y: [f64; LANES] = g.cols_w[r0..r0 + LANES].try_into().expect("a whole block");
-                for &j in &held_j[..nh] {
-                    g.add_input(j, r0, zc[j], z[j], &mut e, &mut y);
-                }
-                self.es[r0..r0 + LANES].copy_from_slice(&e);
-                self.ys[r0..r0 + LANES].copy_from_slice(&y);
+        let gathered = !self.live.covers((m.id(), a, held), boxed, &zc);
+        if gathered {
+            self.live.build(g, a, (m.id(), a, held), boxed, &zc);
+        }
+        let lv = &mut self.live;
+        let n = lv.wa.len();
+        // the held inputs' share of the live members' sums: their exponent sums, and their
+        // outputs from w_0 on, kept while the held inputs stay
+        if gathered || self.held_key != Some(key) {
+            lv.es.clear();
+            lv.es.resize(n, 0.0);
+            lv.ys.clear();
+            lv.ys.extend_from_slice(&lv.w0);
+            for (jj, &j) in boxed[..nh].iter().enumerate() {
+                let col = jj * n..(jj + 1) * n;
+                add_share(&mut lv.es, &mut lv.ys, &lv.c[col.clone()], &lv.is2[col.clone()], &lv.w[col], zc[j], z[j]);
             }
             self.held_key = Some(key);
         }
-        let moving = &vary_j[..nv];
-        if fresh || !self.live.covers(moving, &zc) {
-            self.live.build(g, a, &self.es, &self.ys, moving, &zc);
-        }
-        // the moving inputs' share (a's own left out) of the live members' sums, in the order
-        // the held share began, so the sums are those of every model
+        // then the moving inputs' share (a's own left out)
         let lv = &self.live;
-        let n = lv.es.len();
         self.ex.clear();
         self.ex.extend_from_slice(&lv.es);
         self.ym.clear();
         self.ym.extend_from_slice(&lv.ys);
-        for (jj, &j) in moving.iter().enumerate() {
+        for (jj, &j) in boxed.iter().enumerate().skip(nh) {
             let col = jj * n..(jj + 1) * n;
             add_share(&mut self.ex, &mut self.ym, &lv.c[col.clone()], &lv.is2[col.clone()], &lv.w[col], zc[j], z[j]);
         }

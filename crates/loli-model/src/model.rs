@@ -77,33 +77,18 @@ pub(crate) struct Grouping {
     pub start: Vec<usize>,
     /// the models' centres, 1/σ² and weights, input-major (a column of [`Grouping::stride`]
     /// per input or weight, the models in group order and members in model order, so every sum
-    /// adds in the order it always did, padded with zeros to whole [`LANES`]): a line's
-    /// per-solve sums then run along the models in registers, which the compiler vectorizes
+    /// adds in the order it always did, padded with zeros to whole [`LANES`]): the columns a
+    /// line gathers its live members from
     pub stride: usize,
     pub cols_c: Vec<f64>,
     pub cols_is2: Vec<f64>,
     pub cols_w: Vec<f64>,
 }
 
-/// Models summed together in a line's per-solve sums (four SSE2 or two AVX vectors).
+/// The columns' padding (whole vectors of the widest machine).
 pub(crate) const LANES: usize = 8;
 
 impl Grouping {
-    /// Adds input j's share to the block of LANES models from r0: (z_j − c)²/σ² to the
-    /// exponent sums `e`, w_j·z_j to the outputs `y` (`zc` the input clamped to the box).
-    #[inline(always)]
-    pub fn add_input(&self, j: usize, r0: usize, zc: f64, z: f64, e: &mut [f64; LANES], y: &mut [f64; LANES]) {
-        let st = self.stride;
-        let c = &self.cols_c[j * st + r0..j * st + r0 + LANES];
-        let s = &self.cols_is2[j * st + r0..j * st + r0 + LANES];
-        let w = &self.cols_w[(j + 1) * st + r0..(j + 1) * st + r0 + LANES];
-        for l in 0..LANES {
-            let dz = zc - c[l];
-            e[l] += dz * dz * s[l];
-            y[l] += w[l] * z;
-        }
-    }
-
     fn along(c: &[f64], inv_s2: &[f64], w: &[f64], d: usize, a: usize) -> Grouping {
         let n = c.len() / d;
         let key = |i: usize| (c[i * d + a].to_bits(), inv_s2[i * d + a].to_bits());
