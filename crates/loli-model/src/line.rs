@@ -219,6 +219,25 @@ fn validities(mu: &mut [f64], ex: &[f64], gx: &[f64]) {
     )
 }
 
+/// Taylor's coefficients of e^r from r¹³ down to r⁰, for Horner's scheme on |r| ≤ ln 2 / 2 (the
+/// rest below 2·10⁻¹⁷): [`exp_neg`]'s, and lolimot's vector exponential's.
+pub const EXP_SERIES: [f64; 14] = [
+    1.0 / 6_227_020_800.0,
+    1.0 / 479_001_600.0,
+    1.0 / 39_916_800.0,
+    1.0 / 3_628_800.0,
+    1.0 / 362_880.0,
+    1.0 / 40_320.0,
+    1.0 / 5_040.0,
+    1.0 / 720.0,
+    1.0 / 120.0,
+    1.0 / 24.0,
+    1.0 / 6.0,
+    0.5,
+    1.0,
+    1.0,
+];
+
 /// e^x for x ≤ 0 to within a few ulp (below −708, e^−708: a validity that small only ever
 /// adds to a sum that holds a 1), branch-free so that a loop over it vectorizes: Cody and
 /// Waite's reduction x = k·ln 2 + r, |r| ≤ ln 2 / 2, Taylor's series of e^r to r¹³ (the rest
@@ -235,22 +254,8 @@ pub(crate) fn exp_neg(x: f64) -> f64 {
     let t = x * std::f64::consts::LOG2_E + ROUND;
     let k = t - ROUND;
     let r = (x - k * LN2_HI) - k * LN2_LO;
-    let mut p = 1.0 / 6_227_020_800.0;
-    for c in [
-        1.0 / 479_001_600.0,
-        1.0 / 39_916_800.0,
-        1.0 / 3_628_800.0,
-        1.0 / 362_880.0,
-        1.0 / 40_320.0,
-        1.0 / 5_040.0,
-        1.0 / 720.0,
-        1.0 / 120.0,
-        1.0 / 24.0,
-        1.0 / 6.0,
-        0.5,
-        1.0,
-        1.0,
-    ] {
+    let mut p = EXP_SERIES[0];
+    for c in &EXP_SERIES[1..] {
         p = p * r + c;
     }
     // the low 12 bits of t's mantissa hold k + 2⁵¹ ≡ k (mod 2¹²): k + 1023 is 2^k's biased exponent

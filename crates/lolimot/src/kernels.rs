@@ -107,22 +107,8 @@ fn exp_v<S: Simd>(sd: S, x: S::f64s) -> S::f64s {
     // Cody–Waite: ln 2 in two parts keeps r exact to the last bit for |k| up to ~1000.
     let r = sd.mul_add_e_f64s(k, sd.splat_f64s(-6.931_471_803_691_238e-1), x);
     let r = sd.mul_add_e_f64s(k, sd.splat_f64s(-1.908_214_929_270_587_7e-10), r);
-    let mut p = sd.splat_f64s(1.0 / 6_227_020_800.0);
-    for q in [
-        1.0 / 479_001_600.0,
-        1.0 / 39_916_800.0,
-        1.0 / 3_628_800.0,
-        1.0 / 362_880.0,
-        1.0 / 40_320.0,
-        1.0 / 5_040.0,
-        1.0 / 720.0,
-        1.0 / 120.0,
-        1.0 / 24.0,
-        1.0 / 6.0,
-        0.5,
-        1.0,
-        1.0,
-    ] {
+    let mut p = sd.splat_f64s(loli_model::line::EXP_SERIES[0]);
+    for &q in &loli_model::line::EXP_SERIES[1..] {
         p = sd.mul_add_e_f64s(p, r, sd.splat_f64s(q));
     }
     // 2^k from the exponent bits: k sits in the low mantissa bits of k + MAGIC (k ≥ −1010).
