@@ -366,13 +366,14 @@ impl FeatureState {
     /// The same with the dissipated energy given (an integrator's stage value), so a stage
     /// needs no copy of the state and its histories.
     pub fn values_with_energy(&self, raw: &Raw, energy: f64, out: &mut [f64]) {
+        // the base value only where it is read: a lag's output is its state once it has one
+        let x = |k: usize| if self.features[k].base == Base::Energy { energy } else { self.base_value(k, raw) };
         for k in 0..self.features.len() {
-            let x = if self.features[k].base == Base::Energy { energy } else { self.base_value(k, raw) };
             out[k] = match &self.tstates[k] {
-                TState::Raw => x,
-                TState::Lowpass { y, .. } | TState::Dahl { y, .. } => y.unwrap_or(x),
+                TState::Raw => x(k),
+                TState::Lowpass { y, .. } | TState::Dahl { y, .. } => y.unwrap_or_else(|| x(k)),
                 TState::Leak { q, .. } => *q,
-                TState::Delay { tau, hist } => delayed(hist, raw.t - tau, (raw.t, x)),
+                TState::Delay { tau, hist } => delayed(hist, raw.t - tau, (raw.t, x(k))),
             };
         }
     }

@@ -106,6 +106,11 @@ struct Live {
     members: Vec<usize>,
     up: Vec<f64>,
     dn: Vec<f64>,
+    /// per group: half its exponent's fall to the farthest and to the nearest end of the line,
+    /// and over all groups the largest |∂ exponent / ∂z| (for the floor of the pair terms)
+    far_drop: Vec<f64>,
+    near_drop: Vec<f64>,
+    gm: f64,
 }
 
 impl Live {
@@ -142,6 +147,15 @@ impl Live {
             }
         }
         self.start.push(self.members.len());
+        self.far_drop.clear();
+        self.near_drop.clear();
+        self.gm = 0.0;
+        for k in 0..g.c.len() {
+            let (far, near) = reach(g.c[k], 0.0, 1.0);
+            self.far_drop.push(0.5 * far * far * g.is2[k]);
+            self.near_drop.push(0.5 * near * near * g.is2[k]);
+            self.gm = self.gm.max(far * g.is2[k]);
+        }
         let (live, n) = (&self.members, self.members.len());
         for v in [&mut self.w0, &mut self.wa] {
             v.resize(n, 0.0);
@@ -351,28 +365,35 @@ impl Line {
         for e in &mut self.ex {
             *e *= -0.5;
         }
-        for v in [&mut self.e, &mut self.c, &mut self.is2, &mut self.y0, &mut self.wa, &mut self.top] {
-            v.clear();
-        }
-        // the largest exponent the line is sure to reach somewhere, and each group's largest
-        let mut floor = f64::NEG_INFINITY;
-        let (mut gm, mut ym, mut wmin) = (0.0f64, 0.0f64, 0.0f64);
         // every member's validity relative to its group's largest, in one pass that vectorizes
         // (libm's exp is a call per member)
         self.gx.resize(n, 0.0);
         self.mu.resize(n, 0.0);
         for k in 0..ng {
             let members = lv.start[k]..lv.start[k + 1];
-            let gmax = self.ex[members.clone()].iter().fold(f64::NEG_INFINITY, |m, &e| if e > m { e } else { m });
+            let mut gmax = f64::NEG_INFINITY;
+            for &e in &self.ex[members.clone()] {
+                if e > gmax {
+                    gmax = e;
+                }
+            }
             self.gx[members].fill(gmax);
         }
         validities(&mut self.mu, &self.ex, &self.gx);
+        for v in [&mut self.e, &mut self.y0, &mut self.wa, &mut self.top] {
+            v.resize(ng, 0.0);
+        }
+        // each group's blend: validity-weighted output and a-weight; the largest exponent the
+        // line is sure to reach somewhere, and each group's largest (comparisons rather than
+        // f64::max, whose NaN rule is the same here and costs more)
+        let mut floor = f64::NEG_INFINITY;
+        let (mut ym, mut wmin) = (0.0f64, 0.0f64);
         for k in 0..ng {
-            // the group's blend: validity-weighted output and a-weight
             let members = lv.start[k]..lv.start[k + 1];
             let gmax = self.gx[members.start];
             let [mut sw, mut sy, mut swa] = [0.0f64; 3];
-            let (mu, y, wa) = (&self.mu[members.clone()], &self.ym[members.clone()], &lv.wa[members]);
+            let mu = &self.mu[members.clone()];
+            let (y, wa) = (&self.ym[members.clone()][..mu.len()], &lv.wa[members][..mu.len()]);
             for i in 0..mu.len() {
                 sw += mu[i];
                 sy += mu[i] * y[i];
@@ -380,32 +401,36 @@ impl Line {
             }
             // (a group of one, or whose members but one are negligible, needs no logarithm)
             let (e, y0, wa) = (if sw == 1.0 { gmax } else { gmax + sw.ln() }, sy / sw, swa / sw);
-            let (far, near) = reach(g.c[k], 0.0, 1.0);
-            floor = floor.max(e - 0.5 * far * far * g.is2[k]);
-            self.top.push(e - 0.5 * near * near * g.is2[k]);
-            gm = gm.max(far * g.is2[k]);
-            ym = ym.max(y0.abs().max((y0 + wa).abs()));
-            wmin = wmin.min(wa);
-            self.e.push(e);
-            self.c.push(g.c[k]);
-            self.is2.push(g.is2[k]);
-            self.y0.push(y0);
-            self.wa.push(wa);
+            let sure = e - lv.far_drop[k];
+            if sure > floor {
+                floor = sure;
+            }
+            self.top[k] = e - lv.near_drop[k];
+            let big = y0.abs().max((y0 + wa).abs());
+            if big > ym {
+                ym = big;
+            }
+            if wa < wmin {
+                wmin = wa;
+            }
+            (self.e[k], self.y0[k], self.wa[k]) = (e, y0, wa);
         }
-        self.floor_parts = (gm, ym, wmin);
+        self.floor_parts = (lv.gm, ym, wmin);
         // keep the groups that come within DROP of the floor somewhere on the line
+        self.c.clear();
+        self.is2.clear();
         let mut kept = 0;
-        for k in 0..self.top.len() {
+        for k in 0..ng {
             if self.top[k] < floor - DROP {
                 continue;
             }
-            for v in [&mut self.e, &mut self.c, &mut self.is2, &mut self.y0, &mut self.wa] {
-                v[kept] = v[k];
-            }
+            (self.e[kept], self.y0[kept], self.wa[kept]) = (self.e[k], self.y0[k], self.wa[k]);
+            self.c.push(g.c[k]);
+            self.is2.push(g.is2[k]);
             kept += 1;
         }
-        self.dropped = self.top.len() - kept;
-        for v in [&mut self.e, &mut self.c, &mut self.is2, &mut self.y0, &mut self.wa] {
+        self.dropped = ng - kept;
+        for v in [&mut self.e, &mut self.y0, &mut self.wa] {
             v.truncate(kept);
         }
     }
@@ -473,10 +498,11 @@ impl Line {
     /// margin constant) by the edge's convex combination. `work` caps the pairs weighed.
     pub fn certify(&self, mu: f64, threshold: f64, work: f64) -> LineCertificate {
         let kappa = mu / self.span;
-        let floor = {
-            let (gmax, ymax, wmin) = self.floor_parts;
-            1.0 + kappa * wmin - 2.0 * kappa * gmax * ymax
-        };
+        let floor = self.floor(kappa);
+        if let Some(b) = self.weightless_bound(kappa, threshold, floor) {
+            let pairs = self.len() * (self.len() + 1) / 2;
+            return LineCertificate { outcome: Proof::Proven, bound: b, worst: f64::INFINITY, worst_at: f64::NAN, work: pairs as f64 };
+        }
         let scratch = &mut *self.scratch.borrow_mut();
         let (b, mut spent) = self.bound(0.0, 1.0, kappa, threshold, floor, scratch);
         // most lines are proven by one bound over the whole range: then no point is evaluated
@@ -560,6 +586,45 @@ impl Line {
             }
         }
         LineCertificate { outcome, bound: bound.min(worst.0), worst: worst.0, worst_at: self.lo + self.span * worst.1, work: spent }
+    }
+
+    /// A lower bound of every pair term t_pq (the dropped groups' included): |g| ≤ max |g|,
+    /// |y| ≤ max |y| and w ≥ min(0, w) over all groups.
+    fn floor(&self, kappa: f64) -> f64 {
+        let (gmax, ymax, wmin) = self.floor_parts;
+        1.0 + kappa * wmin - 2.0 * kappa * gmax * ymax
+    }
+
+    /// A bound that needs no validities: when every pair term t_pq of the kept groups clears θ on
+    /// the whole range, m − θ = Σ φ_p φ_q (t_pq − θ) is positive whatever the weights, up to the
+    /// dropped groups' share r ≤ dropped·e^−DROP (their pairs at the floor): m − θ ≥ (1 − r)²
+    /// (min t − θ) + (2r + r²)·min(floor − θ, 0). Beyond the range the margin is a convex
+    /// combination of the 1 + κ w_k, all ≥ 1 + κ·min(0, w). Half of the measured MR damper's
+    /// lines in the car are proven so, without an exponential. None when a term falls short.
+    fn weightless_bound(&self, kappa: f64, theta: f64, floor: f64) -> Option<f64> {
+        let beyond = 1.0 + kappa * self.floor_parts.2;
+        if !(beyond > theta) {
+            return None;
+        }
+        let n = self.len();
+        let mut t_min = f64::INFINITY;
+        for i in 0..n {
+            let t = 1.0 + kappa * self.wa[i];
+            if !(t > theta) {
+                return None;
+            }
+            t_min = t_min.min(t);
+            for j in i + 1..n {
+                let t = self.pair_t(i, j, 0.0, 1.0, kappa);
+                if !(t > theta) {
+                    return None;
+                }
+                t_min = t_min.min(t);
+            }
+        }
+        let r = self.dropped as f64 * (-DROP).exp();
+        let b = theta + (1.0 - r) * (1.0 - r) * (t_min - theta) + (2.0 * r + r * r) * (floor - theta).min(0.0);
+        (b > theta).then_some(b.min(beyond))
     }
 
     /// A lower bound of the margin beyond the a-range: 1 + κ Σ φ_k w_k with the validities at
@@ -993,6 +1058,35 @@ mod tests {
                 1.0 + mu * g[1]
             })
             .fold(f64::INFINITY, f64::min)
+    }
+
+    /// The bound without validities holds wherever it is given (below the sampled margin), and
+    /// it is given for some lines and not for others, whose proof then needs the weights.
+    #[test]
+    fn a_bound_without_validities_holds_on_the_lines_it_proves() {
+        let (mut given, mut withheld) = (0, 0);
+        for sigma_a in [0.3, 0.11, 0.004] {
+            let m = grid_model(sigma_a);
+            for scale in [1.0, 0.2, 0.02] {
+                let mu = scale * (1.0 / 40.0 + 1.0 / 300.0);
+                for x in points() {
+                    let line = Line::new(&m, &x, 1);
+                    let kappa = mu / line.span;
+                    match line.weightless_bound(kappa, 0.02, line.floor(kappa)) {
+                        Some(b) => {
+                            given += 1;
+                            let sampled = sampled_min(&m, &x, mu);
+                            assert!(b > 0.02 && b <= sampled + 1e-9, "{x:?}, σ_a {sigma_a}, μ {mu}: bound {b} against sampled {sampled}");
+                            // the certificate is then that bound
+                            let c = line.certify(mu, 0.02, 2e6);
+                            assert_eq!((c.outcome, c.bound.to_bits()), (Proof::Proven, b.to_bits()));
+                        }
+                        None => withheld += 1,
+                    }
+                }
+            }
+        }
+        assert!(given > 0 && withheld > 0, "given {given}, withheld {withheld}");
     }
 
     #[test]

@@ -477,9 +477,12 @@ pub struct SolveStats {
     pub work: f64,
     /// blended models on a line, the most of any check
     pub max_line_models: usize,
-    /// wall seconds spent in the checks
+    /// wall seconds spent in the checks (every [`CLOCKED`]th timed, for as many)
     pub seconds: f64,
 }
+
+/// One check in this many is timed for [`SolveStats::seconds`].
+pub const CLOCKED: u64 = 16;
 
 /// Work (pairs weighed) one line's proof may spend.
 pub const LINE_WORK: f64 = 2e6;
@@ -499,7 +502,8 @@ impl SolveCertifier {
 
     /// [`SolveCertifier::check`] with the line through `x` already built.
     pub fn check_line(&mut self, line: &Line, x: &[f64]) -> Result<(), Certificate> {
-        let t0 = std::time::Instant::now();
+        // the clock costs a tenth of a check: every 16th is timed, for 16
+        let t0 = (self.stats.checks % CLOCKED == 0).then(std::time::Instant::now);
         let (m, a) = (&self.m, self.a);
         self.stats.checks += 1;
         if (0..m.n_inputs()).any(|j| j != a && !(x[j] >= m.lo()[j] && x[j] <= m.hi()[j])) {
@@ -508,7 +512,9 @@ impl SolveCertifier {
         let c = line.certify(self.mu, self.threshold, LINE_WORK);
         self.stats.work += c.work;
         self.stats.max_line_models = self.stats.max_line_models.max(line.len());
-        self.stats.seconds += t0.elapsed().as_secs_f64();
+        if let Some(t0) = t0 {
+            self.stats.seconds += CLOCKED as f64 * t0.elapsed().as_secs_f64();
+        }
         if c.outcome == Proof::Proven {
             self.stats.min_bound = self.stats.min_bound.min(c.bound);
             return Ok(());
