@@ -637,11 +637,18 @@ impl Line {
                 let dz = edge - self.c[k];
                 self.e[k] - 0.5 * dz * dz * self.is2[k]
             };
-            let e_star = (0..self.len()).map(ex).fold(f64::NEG_INFINITY, f64::max);
+            let mut e_star = f64::NEG_INFINITY;
+            for k in 0..self.len() {
+                let e = ex(k);
+                if e > e_star {
+                    e_star = e;
+                }
+            }
             let (mut m, mut rest) = (f64::INFINITY, self.dropped as f64 * (-DROP).exp());
             for k in 0..self.len() {
-                if ex(k) < e_star - CUT {
-                    rest += (ex(k) - e_star).exp();
+                let e = ex(k);
+                if e < e_star - CUT {
+                    rest += (e - e_star).exp();
                 } else {
                     m = m.min(1.0 + kappa * self.wa[k]);
                 }
@@ -679,14 +686,25 @@ impl Line {
             let (far, near) = reach(self.c[k], p, q);
             (self.e[k] - 0.5 * far * far * self.is2[k], self.e[k] - 0.5 * near * near * self.is2[k])
         };
-        let e_star = (0..n).map(|k| range(k).0).fold(f64::NEG_INFINITY, f64::max);
-        // validities relative to the largest possible one, so that none overflows (one that
+        // each group's exponent range on [p, q], the largest lower and upper ends; validities
+        // are taken relative to the largest possible one, so that none overflows (one that
         // underflows to 0 only makes the bound more cautious)
-        let top = (0..n).map(|k| range(k).1).fold(f64::NEG_INFINITY, f64::max);
+        sc.rng.clear();
+        let (mut e_star, mut top) = (f64::NEG_INFINITY, f64::NEG_INFINITY);
+        for k in 0..n {
+            let (lo, hi) = range(k);
+            if lo > e_star {
+                e_star = lo;
+            }
+            if hi > top {
+                top = hi;
+            }
+            sc.rng.push((lo, hi));
+        }
         sc.act.clear();
         let mut rest = self.dropped as f64 * (-DROP).exp();
         for k in 0..n {
-            let (lo, hi) = range(k);
+            let (lo, hi) = sc.rng[k];
             if hi < e_star - CUT {
                 rest += (hi - e_star).exp();
             } else {
@@ -811,6 +829,7 @@ fn sums_without_each(x: &[f64]) -> Vec<f64> {
 /// Buffers one proof reuses from bound to bound.
 #[derive(Debug, Clone, Default)]
 struct Scratch {
+    rng: Vec<(f64, f64)>,
     act: Vec<(usize, f64, f64)>,
     ts: Vec<f64>,
     items: Vec<(f64, f64, f64)>,
