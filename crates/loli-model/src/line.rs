@@ -38,7 +38,8 @@ pub struct Line {
     wa: Vec<f64>,
     /// groups left out
     pub dropped: usize,
-    /// over every group: max |g|, max |y| and min(0, w_a), for a floor of the pair terms
+    /// for a floor of the pair terms: max |g| over every group; max |y| and min(0, w_a) over
+    /// the kept groups, and where any is dropped, over every model's weights
     floor_parts: (f64, f64, f64),
     /// scratch: each model's exponent and output without the a term (in group order), each
     /// group's largest exponent on the line
@@ -106,14 +107,44 @@ struct Live {
     members: Vec<usize>,
     up: Vec<f64>,
     dn: Vec<f64>,
-    /// per group: half its exponent's fall to the farthest and to the nearest end of the line,
-    /// and over all groups the largest |∂ exponent / ∂z| (for the floor of the pair terms)
+    /// per group, for the model and line input in `consts_for`: half its exponent's fall to the
+    /// farthest and to the nearest end of the line, and the logarithm of its size (above that of
+    /// its validities' sum, each validity at most 1); over all groups the largest |∂ exponent /
+    /// ∂z|, and over all models max |w_0|, max |w_a| (in `w_abs[0]`, `w_abs[a + 1]`), max |w_j|
+    /// and min(0, w_a) (for the floor of the pair terms)
+    consts_for: Option<(u64, usize)>,
     far_drop: Vec<f64>,
     near_drop: Vec<f64>,
+    ln_size: Vec<f64>,
     gm: f64,
+    w_abs: [f64; MAX_INPUTS + 1],
+    wa_lo: f64,
+    /// per group: left out of every line through the box (no member within DROP of the floor)
+    out: Vec<bool>,
 }
 
 impl Live {
+    fn consts(&mut self, g: &crate::model::Grouping, a: usize) {
+        let (st, n) = (g.stride, g.start[g.c.len()]);
+        let d = g.cols_w.len() / st - 1;
+        for v in [&mut self.far_drop, &mut self.near_drop, &mut self.ln_size] {
+            v.clear();
+        }
+        self.gm = 0.0;
+        for k in 0..g.c.len() {
+            let (far, near) = reach(g.c[k], 0.0, 1.0);
+            self.far_drop.push(0.5 * far * far * g.is2[k]);
+            self.near_drop.push(0.5 * near * near * g.is2[k]);
+            self.gm = self.gm.max(far * g.is2[k]);
+            self.ln_size.push(((g.start[k + 1] - g.start[k]) as f64).ln());
+        }
+        self.w_abs = [0.0; MAX_INPUTS + 1];
+        for j in 0..=d {
+            self.w_abs[j] = g.cols_w[j * st..j * st + n].iter().fold(0.0, |m: f64, &w| m.max(w.abs()));
+        }
+        self.wa_lo = g.cols_w[(a + 1) * st..(a + 1) * st + n].iter().fold(0.0, |m: f64, &w| m.min(w));
+    }
+
     fn covers(&self, key: (u64, usize, u32), boxed: &[usize], zc: &[f64; MAX_INPUTS]) -> bool {
         self.key == Some(key) && boxed.iter().enumerate().all(|(jj, &j)| self.lo[jj] <= zc[j] && zc[j] <= self.hi[jj])
     }
@@ -131,10 +162,35 @@ impl Live {
             (self.lo[jj], self.hi[jj]) = (p, q);
             add_reach(&mut self.up, &mut self.dn, &g.cols_c[j * st..(j + 1) * st], &g.cols_is2[j * st..(j + 1) * st], p, q);
         }
+        if self.consts_for != Some((key.0, a)) {
+            self.consts(g, a);
+            self.consts_for = Some((key.0, a));
+        }
+        // A group whose largest exponent anywhere in the box, with its size's logarithm, stays
+        // below the line's floor there (each group's largest exponent is at least its best
+        // member's farthest) by DROP is left out of every line through the box: it is not
+        // gathered at all.
+        let ng = g.c.len();
+        self.out.clear();
+        let mut floor_lo = f64::NEG_INFINITY;
+        for k in 0..ng {
+            let members = g.start[k]..g.start[k + 1];
+            let far = -0.5 * self.dn[members].iter().fold(f64::INFINITY, |m, &d| if d < m { d } else { m });
+            floor_lo = floor_lo.max(far - self.far_drop[k]);
+        }
+        for k in 0..ng {
+            let members = g.start[k]..g.start[k + 1];
+            let near = -0.5 * self.up[members].iter().fold(f64::INFINITY, |m, &d| if d < m { d } else { m });
+            let top = near + self.ln_size[k] - self.near_drop[k];
+            self.out.push(top < floor_lo - DROP - 1e-9 * (1.0 + top.abs() + floor_lo.abs()));
+        }
         self.start.clear();
         self.members.clear();
-        for k in 0..g.c.len() {
+        for k in 0..ng {
             self.start.push(self.members.len());
+            if self.out[k] {
+                continue;
+            }
             let members = g.start[k]..g.start[k + 1];
             // the group's largest is at least its best member's farthest; a member whose
             // nearest stays below that by DROP (and by a rounding margin) is never added
@@ -147,15 +203,6 @@ impl Live {
             }
         }
         self.start.push(self.members.len());
-        self.far_drop.clear();
-        self.near_drop.clear();
-        self.gm = 0.0;
-        for k in 0..g.c.len() {
-            let (far, near) = reach(g.c[k], 0.0, 1.0);
-            self.far_drop.push(0.5 * far * far * g.is2[k]);
-            self.near_drop.push(0.5 * near * near * g.is2[k]);
-            self.gm = self.gm.max(far * g.is2[k]);
-        }
         let (live, n) = (&self.members, self.members.len());
         for v in [&mut self.w0, &mut self.wa] {
             v.resize(n, 0.0);
@@ -383,12 +430,15 @@ impl Line {
         for v in [&mut self.e, &mut self.y0, &mut self.wa, &mut self.top] {
             v.resize(ng, 0.0);
         }
-        // each group's blend: validity-weighted output and a-weight; the largest exponent the
-        // line is sure to reach somewhere, and each group's largest (comparisons rather than
-        // f64::max, whose NaN rule is the same here and costs more)
+        // each group's blend (the groups left out of the box's lines skipped): validity-weighted
+        // output and a-weight; the largest exponent the line is sure to reach somewhere, and each
+        // group's largest (comparisons rather than f64::max, whose NaN rule is the same here and
+        // costs more)
         let mut floor = f64::NEG_INFINITY;
-        let (mut ym, mut wmin) = (0.0f64, 0.0f64);
         for k in 0..ng {
+            if lv.out[k] {
+                continue;
+            }
             let members = lv.start[k]..lv.start[k + 1];
             let gmax = self.gx[members.start];
             let [mut sw, mut sy, mut swa] = [0.0f64; 3];
@@ -406,6 +456,17 @@ impl Line {
                 floor = sure;
             }
             self.top[k] = e - lv.near_drop[k];
+            (self.e[k], self.y0[k], self.wa[k]) = (e, y0, wa);
+        }
+        // keep the groups that come within DROP of the floor somewhere on the line
+        self.c.clear();
+        self.is2.clear();
+        let (mut kept, mut ym, mut wmin) = (0, 0.0f64, 0.0f64);
+        for k in 0..ng {
+            if lv.out[k] || self.top[k] < floor - DROP {
+                continue;
+            }
+            let (y0, wa) = (self.y0[k], self.wa[k]);
             let big = y0.abs().max((y0 + wa).abs());
             if big > ym {
                 ym = big;
@@ -413,23 +474,23 @@ impl Line {
             if wa < wmin {
                 wmin = wa;
             }
-            (self.e[k], self.y0[k], self.wa[k]) = (e, y0, wa);
-        }
-        self.floor_parts = (lv.gm, ym, wmin);
-        // keep the groups that come within DROP of the floor somewhere on the line
-        self.c.clear();
-        self.is2.clear();
-        let mut kept = 0;
-        for k in 0..ng {
-            if self.top[k] < floor - DROP {
-                continue;
-            }
-            (self.e[kept], self.y0[kept], self.wa[kept]) = (self.e[k], self.y0[k], self.wa[k]);
+            (self.e[kept], self.y0[kept], self.wa[kept]) = (self.e[k], y0, wa);
             self.c.push(g.c[k]);
             self.is2.push(g.is2[k]);
             kept += 1;
         }
         self.dropped = ng - kept;
+        if self.dropped > 0 {
+            // the dropped groups' outputs and a-weights, bounded by every model's weights (the
+            // same bound whichever groups a live set left out): |y| ≤ max|w_0| + Σ_j max|w_j|·|z_j|
+            let mut big = lv.w_abs[0] + lv.w_abs[a + 1];
+            for j in (0..d).filter(|&j| j != a) {
+                big += lv.w_abs[j + 1] * z[j].abs();
+            }
+            ym = ym.max(big);
+            wmin = wmin.min(lv.wa_lo);
+        }
+        self.floor_parts = (lv.gm, ym, wmin);
         for v in [&mut self.e, &mut self.y0, &mut self.wa] {
             v.truncate(kept);
         }
@@ -1034,6 +1095,57 @@ mod tests {
 
     /// The held inputs' share kept from rebuild to rebuild gives the line a fresh one gives,
     /// bit for bit, and is not taken for another model or other held values.
+    /// A tree over (v, a, u): v split into eight cells, each split along a into two to four
+    /// cells of its own, u (held) into two. Along a at one v, the groups of the far v-cells are
+    /// negligible on every line through the live set's box, so the set leaves them out.
+    fn tree_model() -> LoliModel {
+        let mut locals = Vec::new();
+        for i in 0..8 {
+            let na = 2 + i % 3;
+            for k in 0..na {
+                for p in 0..2 {
+                    let c = vec![(i as f64 + 0.5) / 8.0, (k as f64 + 0.5) / na as f64 + 0.01 * i as f64, (p as f64 + 0.5) / 2.0];
+                    let sigma = vec![0.33 / 8.0, 0.33 / na as f64, 0.33 / 2.0];
+                    let (i, k, p) = (i as f64, k as f64, p as f64);
+                    let weights = vec![100.0 * (i - 3.5), 900.0 + 40.0 * k, -5.0 - 3.0 * i - k, 60.0 * (p - 0.5)];
+                    locals.push(LocalModel { centre: c, sigma, weights });
+                }
+            }
+        }
+        LoliModel::new(vec![-1.0, -100.0, 0.0], vec![1.0, 100.0, 1.0], locals).unwrap()
+    }
+
+    /// Groups left out of a live set's lines change nothing: the line kept from solve to solve
+    /// is the line built afresh (its values, and its certificate to the bit), and the model.
+    #[test]
+    fn the_groups_a_live_set_leaves_out_change_no_line() {
+        let m = tree_model();
+        let mu = 1.0 / 40.0 + 1.0 / 300.0;
+        let mut kept = Line::default();
+        let mut g = [0.0; 3];
+        let mut left_out = 0;
+        for v in [0.82, 0.8201, 0.83, 0.78, 0.7, 0.1, 0.11, -0.6, 1.4] {
+            for u in [0.3, 0.3, 0.9] {
+                let x = [v, 0.0, u];
+                kept.rebuild_held(&m, &x, 1, 0b100);
+                let mut fresh = Line::default();
+                fresh.rebuild_held(&m, &x, 1, 0b100);
+                left_out += kept.live.out.iter().filter(|&&o| o).count();
+                assert_eq!((kept.len(), kept.dropped), (fresh.len(), fresh.dropped), "{x:?}");
+                let (ck, cf) = (kept.certify(mu, 0.02, 2e6), fresh.certify(mu, 0.02, 2e6));
+                assert_eq!((ck.outcome, ck.bound.to_bits()), (cf.outcome, cf.bound.to_bits()), "{x:?}");
+                for a in [-300.0, -99.0, -10.0, 0.0, 37.0, 100.0, 250.0] {
+                    assert_eq!(kept.eval_grad(a), fresh.eval_grad(a), "{x:?} a = {a}");
+                    let f = m.eval_grad(&[v, a, u], &mut g);
+                    let (lf, ldf) = kept.eval_grad(a);
+                    assert!((lf - f).abs() <= 1e-12 * (1.0 + f.abs()), "{x:?} a = {a}: {lf} against {f}");
+                    assert!((ldf - g[1]).abs() <= 1e-12 * (1.0 + g[1].abs()), "{x:?} a = {a}: {ldf} against {}", g[1]);
+                }
+            }
+        }
+        assert!(left_out > 0, "no group was left out of a live set");
+    }
+
     #[test]
     fn a_line_with_held_inputs_is_the_line_built_afresh() {
         let (m, narrow) = (grid_model(0.11), grid_model(0.004));
