@@ -119,8 +119,10 @@ struct Live {
     gm: f64,
     w_abs: [f64; MAX_INPUTS + 1],
     wa_lo: f64,
-    /// per group: left out of every line through the box (no member within DROP of the floor)
+    /// per group: left out of every line through the box (no member within DROP of the floor),
+    /// and scratch: its largest exponent there, with its size's logarithm
     out: Vec<bool>,
+    tops: Vec<f64>,
 }
 
 impl Live {
@@ -173,15 +175,15 @@ impl Live {
         let ng = g.c.len();
         self.out.clear();
         let mut floor_lo = f64::NEG_INFINITY;
+        self.tops.clear();
         for k in 0..ng {
             let members = g.start[k]..g.start[k + 1];
+            let near = -0.5 * self.up[members.clone()].iter().fold(f64::INFINITY, |m, &d| if d < m { d } else { m });
             let far = -0.5 * self.dn[members].iter().fold(f64::INFINITY, |m, &d| if d < m { d } else { m });
             floor_lo = floor_lo.max(far - self.far_drop[k]);
+            self.tops.push(near + self.ln_size[k] - self.near_drop[k]);
         }
-        for k in 0..ng {
-            let members = g.start[k]..g.start[k + 1];
-            let near = -0.5 * self.up[members].iter().fold(f64::INFINITY, |m, &d| if d < m { d } else { m });
-            let top = near + self.ln_size[k] - self.near_drop[k];
+        for &top in &self.tops {
             self.out.push(top < floor_lo - DROP - 1e-9 * (1.0 + top.abs() + floor_lo.abs()));
         }
         self.start.clear();
