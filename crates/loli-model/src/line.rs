@@ -76,7 +76,9 @@ fn scaled(m: &LoliModel, x: &[f64]) -> ([f64; MAX_INPUTS], [f64; MAX_INPUTS]) {
 /// built before it is built again. It decides the cost alone, never the result: a wider reach keeps
 /// more members, a narrower one builds the set more often. Of 1/16, 1/32, 1/64 and 1/128, 1/32
 /// came within 0.2 % of the fewest instructions for both models of the main job's loops (the
-/// measured MR damper, 8 inputs, and the semi-active rig model, 6) in the quarter car.
+/// measured MR damper, 8 inputs, and the semi-active rig model, 6) in the quarter car; again
+/// among 1/16, 1/32 and 1/64 once the set also left out whole groups (MR 197, 189, 198 M
+/// instructions over 2 s; semi-active 772, 765, 764 M).
 const REACH: f64 = 1.0 / 32.0;
 
 /// The members of every group along a that can come within e^−[`DROP`] of their group's largest
