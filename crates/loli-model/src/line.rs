@@ -59,6 +59,8 @@ pub struct Line {
     /// branch and bound is likely followed by one that does)
     scratch: RefCell<Scratch>,
     pieces: Cell<usize>,
+    /// the pair term that kept the last line from a proof without validities
+    short: Cell<(usize, usize)>,
 }
 
 /// Scaled inputs, as they are and clamped to the box (the validities see the clamped ones).
@@ -325,6 +327,17 @@ pub(crate) fn exp_neg(x: f64) -> f64 {
     }
     // the low 12 bits of t's mantissa hold k + 2⁵¹ ≡ k (mod 2¹²): k + 1023 is 2^k's biased exponent
     p * f64::from_bits(t.to_bits().wrapping_add(1023) << 52)
+}
+
+/// e^x for x ≤ 0, 0 below −708 (a bound's validities relative to the largest: one that small
+/// changes no sum it is in), without a call into libm.
+#[inline(always)]
+fn exp_le0(x: f64) -> f64 {
+    if x < -708.0 {
+        0.0
+    } else {
+        exp_neg(x)
+    }
 }
 
 /// The farthest and the nearest distance from c to [p, q].
@@ -664,32 +677,36 @@ impl Line {
     /// the whole range, m − θ = Σ φ_p φ_q (t_pq − θ) is positive whatever the weights, up to the
     /// dropped groups' share r ≤ dropped·e^−DROP (their pairs at the floor): m − θ ≥ (1 − r)²
     /// (min t − θ) + (2r + r²)·min(floor − θ, 0). Beyond the range the margin is a convex
-    /// combination of the 1 + κ w_k, all ≥ 1 + κ·min(0, w). Half of the measured MR damper's
+    /// combination of the groups' 1 + κ w_k, the dropped ones' within r. Half of the measured MR damper's
     /// lines in the car are proven so, without an exponential. None when a term falls short.
     fn weightless_bound(&self, kappa: f64, theta: f64, floor: f64) -> Option<f64> {
-        let beyond = 1.0 + kappa * self.floor_parts.2;
-        if !(beyond > theta) {
+        let n = self.len();
+        let t = |i: usize, j: usize| if i == j { 1.0 + kappa * self.wa[i] } else { self.pair_t(i, j, 0.0, 1.0, kappa) };
+        // the term that fell short on the last line first: lines from solve to solve are alike
+        let (i0, j0) = self.short.get();
+        if i0 <= j0 && j0 < n && !(t(i0, j0) > theta) {
             return None;
         }
-        let n = self.len();
-        let mut t_min = f64::INFINITY;
+        let (mut t_min, mut diag_min) = (f64::INFINITY, f64::INFINITY);
         for i in 0..n {
-            let t = 1.0 + kappa * self.wa[i];
-            if !(t > theta) {
-                return None;
-            }
-            t_min = t_min.min(t);
-            for j in i + 1..n {
-                let t = self.pair_t(i, j, 0.0, 1.0, kappa);
+            for j in i..n {
+                let t = t(i, j);
                 if !(t > theta) {
+                    self.short.set((i, j));
                     return None;
                 }
                 t_min = t_min.min(t);
+                if j == i {
+                    diag_min = diag_min.min(t);
+                }
             }
         }
         let r = self.dropped as f64 * (-DROP).exp();
-        let b = theta + (1.0 - r) * (1.0 - r) * (t_min - theta) + (2.0 * r + r * r) * (floor - theta).min(0.0);
-        (b > theta).then_some(b.min(beyond))
+        let inside = theta + (1.0 - r) * (1.0 - r) * (t_min - theta) + (2.0 * r + r * r) * (floor - theta).min(0.0);
+        // beyond the range: the kept groups' 1 + κ w_k, the dropped ones' share r at the floor
+        // of every w
+        let beyond = (1.0 - r) * diag_min + r * (1.0 + kappa * self.floor_parts.2).min(diag_min);
+        (inside > theta && beyond > theta).then_some(inside.min(beyond))
     }
 
     /// A lower bound of the margin beyond the a-range: 1 + κ Σ φ_k w_k with the validities at
@@ -773,7 +790,7 @@ impl Line {
             if hi < e_star - CUT {
                 rest += (hi - e_star).exp();
             } else {
-                sc.act.push((k, (lo - top).exp(), (hi - top).exp()));
+                sc.act.push((k, exp_le0(lo - top), exp_le0(hi - top)));
             }
         }
         let rest = rest * (e_star - top).exp();
