@@ -127,6 +127,18 @@ struct Live {
     /// and scratch: its largest exponent there, with its size's logarithm
     out: Vec<bool>,
     tops: Vec<f64>,
+    /// the groups not left out, in order
+    inside: Vec<Inside>,
+}
+
+/// A group a [`Live`] set keeps: its live members, and its constants along a.
+#[derive(Debug, Clone, Copy, Default)]
+struct Inside {
+    members: (usize, usize),
+    far_drop: f64,
+    near_drop: f64,
+    c: f64,
+    is2: f64,
 }
 
 impl Live {
@@ -209,6 +221,11 @@ impl Live {
             }
         }
         self.start.push(self.members.len());
+        self.inside.clear();
+        for k in (0..ng).filter(|&k| !self.out[k]) {
+            let (far_drop, near_drop) = (self.far_drop[k], self.near_drop[k]);
+            self.inside.push(Inside { members: (self.start[k], self.start[k + 1]), far_drop, near_drop, c: g.c[k], is2: g.is2[k] });
+        }
         let (live, n) = (&self.members, self.members.len());
         for v in [&mut self.w0, &mut self.wa] {
             v.resize(n, 0.0);
@@ -433,8 +450,9 @@ impl Line {
         // (libm's exp is a call per member)
         self.gx.resize(n, 0.0);
         self.mu.resize(n, 0.0);
-        for k in 0..ng {
-            let members = lv.start[k]..lv.start[k + 1];
+        let inside = &lv.inside;
+        for gi in inside {
+            let members = gi.members.0..gi.members.1;
             let mut gmax = f64::NEG_INFINITY;
             for &e in &self.ex[members.clone()] {
                 if e > gmax {
@@ -444,19 +462,17 @@ impl Line {
             self.gx[members].fill(gmax);
         }
         validities(&mut self.mu, &self.ex, &self.gx);
+        let ni = inside.len();
         for v in [&mut self.e, &mut self.y0, &mut self.wa, &mut self.top] {
-            v.resize(ng, 0.0);
+            v.resize(ni, 0.0);
         }
-        // each group's blend (the groups left out of the box's lines skipped): validity-weighted
-        // output and a-weight; the largest exponent the line is sure to reach somewhere, and each
-        // group's largest (comparisons rather than f64::max, whose NaN rule is the same here and
-        // costs more)
+        // each group's blend (only the groups some line through the box may keep): validity-
+        // weighted output and a-weight; the largest exponent the line is sure to reach
+        // somewhere, and each group's largest (comparisons rather than f64::max, whose NaN rule
+        // is the same here and costs more)
         let mut floor = f64::NEG_INFINITY;
-        for k in 0..ng {
-            if lv.out[k] {
-                continue;
-            }
-            let members = lv.start[k]..lv.start[k + 1];
+        for (r, gi) in inside.iter().enumerate() {
+            let members = gi.members.0..gi.members.1;
             let gmax = self.gx[members.start];
             let [mut sw, mut sy, mut swa] = [0.0f64; 3];
             let mu = &self.mu[members.clone()];
@@ -468,22 +484,22 @@ impl Line {
             }
             // (a group of one, or whose members but one are negligible, needs no logarithm)
             let (e, y0, wa) = (if sw == 1.0 { gmax } else { gmax + sw.ln() }, sy / sw, swa / sw);
-            let sure = e - lv.far_drop[k];
+            let sure = e - gi.far_drop;
             if sure > floor {
                 floor = sure;
             }
-            self.top[k] = e - lv.near_drop[k];
-            (self.e[k], self.y0[k], self.wa[k]) = (e, y0, wa);
+            self.top[r] = e - gi.near_drop;
+            (self.e[r], self.y0[r], self.wa[r]) = (e, y0, wa);
         }
         // keep the groups that come within DROP of the floor somewhere on the line
         self.c.clear();
         self.is2.clear();
         let (mut kept, mut ym, mut wmin) = (0, 0.0f64, 0.0f64);
-        for k in 0..ng {
-            if lv.out[k] || self.top[k] < floor - DROP {
+        for (r, gi) in inside.iter().enumerate() {
+            if self.top[r] < floor - DROP {
                 continue;
             }
-            let (y0, wa) = (self.y0[k], self.wa[k]);
+            let (y0, wa) = (self.y0[r], self.wa[r]);
             let big = y0.abs().max((y0 + wa).abs());
             if big > ym {
                 ym = big;
@@ -491,9 +507,9 @@ impl Line {
             if wa < wmin {
                 wmin = wa;
             }
-            (self.e[kept], self.y0[kept], self.wa[kept]) = (self.e[k], y0, wa);
-            self.c.push(g.c[k]);
-            self.is2.push(g.is2[k]);
+            (self.e[kept], self.y0[kept], self.wa[kept]) = (self.e[r], y0, wa);
+            self.c.push(gi.c);
+            self.is2.push(gi.is2);
             kept += 1;
         }
         self.dropped = ng - kept;
