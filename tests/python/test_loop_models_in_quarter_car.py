@@ -101,15 +101,14 @@ def soft_duty_loop(loli, tmp_path, effect):
     return json.loads((tmp_path / "loop.json").read_text()), out.stderr
 
 
-def assert_written_model_runs_in_the_car(rep, tmp_path):
-    """What the loop wrote is the refit, packs, and runs 3 s in the quarter car through fmpy, its
-    energy balance closed."""
-    fb = rep["car_fallback"]
+def assert_written_model_runs_in_the_car(rep, tmp_path, nrmse_test, report_says):
+    """What the loop wrote is the model it kept (test NRMSE `nrmse_test`), packs, and runs 3 s in
+    the quarter car through fmpy, its energy balance closed."""
     params = json.loads(open(rep["params"]).read())
     names = [i["name"] for i in params["inputs"]]
-    assert rep["final"]["inputs"] == names and rep["final"]["nrmse_test"] == pytest.approx(fb["nrmse_test_after"], rel=1e-12)
+    assert rep["final"]["inputs"] == names and rep["final"]["nrmse_test"] == pytest.approx(nrmse_test, rel=1e-12)
     assert rep["coupling"]["drive"] == "runs", rep["coupling"]
-    assert "refitted without" in (tmp_path / "rep" / "report.md").read_text()
+    assert report_says in (tmp_path / "rep" / "report.md").read_text()
     fmus = pack(rep["params"], tmp_path / "fmu")
     r = simulate_fmu(fmus["quarter_car"], stop_time=3.0, output_interval=1e-3,
                      output=["l", "F_d", "W_road", "E_stored", "E_damper"])
@@ -121,17 +120,30 @@ def assert_written_model_runs_in_the_car(rep, tmp_path):
     return names
 
 
-def test_a_loop_model_the_car_cannot_run_is_refitted_without_the_inputs_that_feed_it_back(loli, tmp_path):
+def feeds_back(name):
+    return name.startswith("jerk") or name.startswith("a:")
+
+
+def test_a_loop_model_the_car_cannot_run_is_selected_again_without_the_inputs_that_feed_it_back(loli, tmp_path):
     # a thermal damper on a soft mount under a duty cycle: the loop models the compliance with
     # delayed accelerations and jerk, which the rig never fed back; in the car that loop runs away
     rep, err = soft_duty_loop(loli, tmp_path, "thermal")
-    fb = rep["car_fallback"]
-    assert not fb["drive_before"].startswith("runs") and fb["dropped"] and fb["kept"], fb
-    assert len(fb["tries"]) == 1 and "feed the solved acceleration back" in fb["tries"][0]["why"], fb
-    assert "feed the solved acceleration back" in err, err[-2000:]
-    names = assert_written_model_runs_in_the_car(rep, tmp_path)
-    assert not any(n.startswith("jerk") or n.startswith("a:") for n in names), names
-    assert "a" in names, names
+    rs = rep["reselection"]
+    assert not rs["first_drive"].startswith("runs") and any(feeds_back(n) for n in rs["first_inputs"]), rs
+    assert "selecting again without the inputs that feed the solved acceleration back" in err, err[-2000:]
+    # two car-runnable answers, scored on the training part: the first selection refitted
+    # without those inputs, and the selection made without offering them; the lower CV decides
+    assert rs["refit_inputs"] == [n for n in rs["first_inputs"] if not feeds_back(n)], rs
+    assert rs["refit_nrmse_cv"] > 0 and rs["nrmse_cv"] > 0 and rs["drive"] == "runs", rs
+    assert rs["kept"] == (rs["nrmse_cv"] <= rs["refit_nrmse_cv"]), rs
+    # here the second selection wins (the refit keeps inputs chosen beside the ones it lost);
+    # it is the outcome, and it never offered an input that feeds the acceleration back
+    assert rs["kept"], rs
+    assert [e["signal"] for e in rep["effects"]] == rs["effects"] and "car_fallback" not in rep, rep.keys()
+    offered = [c["signal"] for c in rep["candidates"]] + [c["signal"] for rnd in rep["rounds"] for c in rnd["candidates"]]
+    assert offered and not any(feeds_back(n) for n in offered), offered
+    names = assert_written_model_runs_in_the_car(rep, tmp_path, rs["nrmse_test"], "selected again without offering")
+    assert not any(feeds_back(n) for n in names) and "a" in names, names
 
 
 def test_a_loop_model_ill_posed_in_the_car_is_refitted_without_the_acceleration(loli, tmp_path):
@@ -143,8 +155,8 @@ def test_a_loop_model_ill_posed_in_the_car_is_refitted_without_the_acceleration(
     assert fb["drive_before"] == "not run: refused at initialization" and fb["kept"], fb
     assert [t["dropped"] for t in fb["tries"]] == [["a"]] and "explicit" in fb["tries"][0]["why"], fb
     assert "the car's equation becomes explicit" in err, err[-2000:]
-    names = assert_written_model_runs_in_the_car(rep, tmp_path)
-    assert "a" not in names and "l" in names, names
+    names = assert_written_model_runs_in_the_car(rep, tmp_path, fb["nrmse_test_after"], "refitted without")
+    assert "a" not in names and "l" in names and "reselection" not in rep, names
     assert rep["coupling"]["guarantee"] == "explicit", rep["coupling"]
     # the cost is stated, and it is a cost: the refit cannot use the acceleration
     assert fb["nrmse_test_after"] > fb["nrmse_test_before"], fb

@@ -343,10 +343,14 @@ pub struct LoopArgs {
     /// blocked cross-validation folds of the training part
     #[arg(long, default_value_t = 5)]
     pub folds: usize,
-    /// the final model may grow up to this many local models, the count chosen on a held-out
-    /// block by the one-standard-error rule; 0 keeps --models
+    /// the final model may grow up to this many local models, the count chosen by blocked
+    /// K-fold CV over the training part with the one-standard-error rule; 0 keeps --models
     #[arg(long, default_value_t = 240)]
     pub final_models_max: usize,
+    /// offer only candidates the quarter car can close: no lagged or delayed accelerations,
+    /// no jerk (without it, the loop selects again this way when the car refuses its model)
+    #[arg(long)]
+    pub car_closable: bool,
     #[arg(long)]
     pub json: PathBuf,
     /// folder for the report (Markdown), plots and the final parameter file
@@ -503,6 +507,7 @@ pub fn run_loop(a: LoopArgs) -> Result<()> {
         alpha: a.alpha,
         folds: a.folds,
         final_models_max: (a.final_models_max > 0).then_some(a.final_models_max),
+        car_closable: a.car_closable,
         ..Default::default()
     };
     // A chosen window was chosen for F(v, a): the loop chooses it again for its final inputs.
@@ -518,7 +523,7 @@ pub fn run_loop(a: LoopArgs) -> Result<()> {
         Ok((p, vrec.as_ref().map(|r| a.data_args.prepare(r, &diff)).transpose()?))
     };
     let window = records.is_some().then_some((window_ms, &mut prepare as idloop::final_stage::Prepare<anyhow::Error>));
-    let (mut o, refit) = idloop::run_with_window(&data, validate.as_ref(), &opts, window)?;
+    let (mut o, mut refit) = idloop::run_with_window(&data, validate.as_ref(), &opts, window)?;
     if let Some(w) = &o.final_window {
         let scan: Vec<String> = w.scan.iter().map(|(ms, e)| format!("{ms}: {}", short(*e))).collect();
         eprintln!(
@@ -539,17 +544,63 @@ pub fn run_loop(a: LoopArgs) -> Result<()> {
         fs.p_value,
         fs.folds_improved
     );
+    let at = |e: String| anyhow::anyhow!("{}: {e}", a.data.display());
     // the final model's own records: refitted at another window, or the loop's
-    let d = match &refit {
-        Some((p, v)) => idloop::loop_data(p, v.as_ref(), &opts),
-        None => idloop::loop_data(&data, validate.as_ref(), &opts),
+    let data_of = |refit: &Option<idloop::Records>| match refit {
+        Some((p, v)) => (p.clone(), v.clone()),
+        None => (data.clone(), validate.clone()),
     };
+    let (mut fd, mut fv) = data_of(&refit);
     if let Some(m1) = a.car.car_safe {
-        o.make_car_safe(&d, m1, a.car.car_safe_body).map_err(|e| anyhow::anyhow!("{}: {e}", a.data.display()))?;
+        let d = idloop::loop_data(&fd, fv.as_ref(), &opts);
+        o.make_car_safe(&d, m1, a.car.car_safe_body).map_err(at)?;
         eprintln!("{}", o.car_safe.as_ref().expect("just made"));
-    } else if let Some(fb) = o.fall_back_for_car(&d).map_err(|e| anyhow::anyhow!("{}: {e}", a.data.display()))? {
-        eprintln!("in the quarter car: {}", fb.describe());
+    } else {
+        let feeds_back = o.final_trained().features.iter().any(crate::coupling::feeds_acceleration_back);
+        let first_drive = if feeds_back && !opts.car_closable { o.drive_in_car().map_err(at)? } else { "runs".into() };
+        if first_drive != "runs" {
+            // The car refuses a selection through inputs it cannot close: the loop selects again
+            // without offering them, and the answer with the lower CV error is kept.
+            eprintln!("in the quarter car: the loop's model {first_drive}; selecting again without the inputs that feed the solved acceleration back");
+            let first = (o.effect_names(), o.final_model.clone(), o.seconds.total);
+            let d = idloop::loop_data(&fd, fv.as_ref(), &opts);
+            o.fall_back_for_car(&d).map_err(at)?;
+            let fb = o.car_fallback.clone().expect("the car refused the model");
+            let refit_cv = if fb.kept { Some(o.final_cv(&d, &opts).map_err(at)?) } else { None };
+            let again = idloop::LoopOptions { car_closable: true, ..opts.clone() };
+            let window = records.is_some().then_some((window_ms, &mut prepare as idloop::final_stage::Prepare<anyhow::Error>));
+            let (mut o2, refit2) = idloop::run_with_window(&data, validate.as_ref(), &again, window)?;
+            let drive = o2.drive_in_car().map_err(at)?;
+            let kept = drive == "runs" && refit_cv.is_none_or(|cv| o2.final_stage_cv() <= cv);
+            let r = idloop::Reselection {
+                first_effects: first.0,
+                first_inputs: first.1.inputs,
+                first_drive,
+                first_nrmse_test: first.1.nrmse_test,
+                refit_inputs: if fb.kept { o.final_model.inputs.clone() } else { Vec::new() },
+                refit_nrmse_cv: refit_cv,
+                refit_nrmse_test: fb.kept.then_some(fb.nrmse_test_after),
+                effects: o2.effect_names(),
+                nrmse_cv: o2.final_stage_cv(),
+                nrmse_test: o2.final_model.nrmse_test,
+                drive,
+                kept,
+                seconds_first: first.2,
+            };
+            if kept {
+                o2.reselection = Some(r);
+                o = o2;
+                refit = refit2;
+                (fd, fv) = data_of(&refit);
+            } else {
+                o.reselection = Some(r);
+            }
+            eprintln!("in the quarter car: {}", o.reselection.as_ref().expect("just set").describe());
+        } else if let Some(fb) = o.fall_back_for_car(&idloop::loop_data(&fd, fv.as_ref(), &opts)).map_err(at)? {
+            eprintln!("in the quarter car: {}", fb.describe());
+        }
     }
+    let d = idloop::loop_data(&fd, fv.as_ref(), &opts);
     o.test_coverage = o.coverage(&d);
     if let Some(c) = &o.test_coverage {
         eprintln!("test coverage: {c}");

@@ -21,7 +21,7 @@ pub(crate) mod stats;
 
 pub use candidates::kind_of;
 pub use final_stage::{FinalWindow, ModelSize};
-pub use outcome::{Candidate, Competitor, Effect, FinalStage, Kind, LoopOutcome, ModelSummary, Round, Seconds};
+pub use outcome::{Candidate, Competitor, Effect, FinalStage, Kind, LoopOutcome, ModelSummary, Reselection, Round, Seconds};
 
 use crate::pipeline::{train, Prepared, Split};
 use candidates::Grids;
@@ -76,6 +76,9 @@ pub struct LoopOptions {
     /// candidates of different signals cross-validated per round before the loop stops (a
     /// rejected best-ranked one does not end the search while a runner-up may be significant)
     pub tries: usize,
+    /// leave out the candidates the quarter car cannot close (lagged or delayed accelerations,
+    /// the jerk: [`crate::coupling::feeds_acceleration_back`])
+    pub car_closable: bool,
 }
 
 impl Default for LoopOptions {
@@ -94,6 +97,7 @@ impl Default for LoopOptions {
             cooling: vec![0.125, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0],
             tries: 3,
             final_models_max: Some(240),
+            car_closable: false,
         }
     }
 }
@@ -272,7 +276,9 @@ pub fn run_with_window<E: From<LoopError>>(
     while effects.len() < opts.max_effects {
         let t0 = Instant::now();
         let screen = Screen::new(opts, &d, &cur.features);
-        let scored = screen.rank(&candidates::all(data, &grids, &cur.features, &ext_used));
+        let mut cands = candidates::all(data, &grids, &cur.features, &ext_used);
+        cands.retain(|f| !(opts.car_closable && crate::coupling::feeds_acceleration_back(f)));
+        let scored = screen.rank(&cands);
         seconds.ranking += t0.elapsed().as_secs_f64();
         let tried = scored.iter().filter(|c| c.excluded.is_none()).count();
         if first_round.is_empty() {
@@ -370,6 +376,7 @@ pub fn run_with_window<E: From<LoopError>>(
         seconds,
         car_safe: None,
         car_fallback: None,
+        reselection: None,
         test_coverage: None,
         baseline_trained: baseline,
         final_trained: fin.trained,

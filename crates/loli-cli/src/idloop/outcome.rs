@@ -212,6 +212,10 @@ pub struct LoopOutcome {
     /// [`LoopOutcome::fall_back_for_car`])
     #[serde(skip_serializing_if = "Option::is_none")]
     pub car_fallback: Option<CarFallback>,
+    /// where the car refused the model of a selection that used inputs it cannot close: the
+    /// selection made again without them, against the first one refitted without them
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reselection: Option<Reselection>,
     /// where the test part leaves the training part's ranges, and its share of the test error
     /// (set by the caller once the final model is settled)
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -250,6 +254,53 @@ pub struct FallbackTry {
     pub why: String,
     pub drive: String,
     pub nrmse_test: f64,
+}
+
+/// Two car-runnable answers to a first selection the quarter car refused because some of its
+/// inputs feed the solved acceleration back: that selection refitted without them
+/// ([`CarFallback`]), and the loop run again without offering them. The one with the lower
+/// blocked-CV error on the training part is kept; the test part only reports.
+#[derive(Debug, Clone, Serialize)]
+pub struct Reselection {
+    /// the first selection's effects and final inputs, and what the car did with its model
+    pub first_effects: Vec<String>,
+    pub first_inputs: Vec<String>,
+    pub first_drive: String,
+    pub first_nrmse_test: f64,
+    /// the first selection's refit without those inputs (`null` where the car refuses it too)
+    pub refit_inputs: Vec<String>,
+    pub refit_nrmse_cv: Option<f64>,
+    pub refit_nrmse_test: Option<f64>,
+    /// the selection without them: its effects, its final model's CV (the final stage's),
+    /// whether the car runs it
+    pub effects: Vec<String>,
+    pub nrmse_cv: f64,
+    pub nrmse_test: f64,
+    pub drive: String,
+    /// the selection without them is the outcome (else the first selection's refit is)
+    pub kept: bool,
+    /// the first selection's loop [s]; the outcome's `seconds` are the second's
+    pub seconds_first: f64,
+}
+
+impl Reselection {
+    pub fn describe(&self) -> String {
+        let refit = match (self.refit_nrmse_cv, self.refit_nrmse_test) {
+            (Some(cv), Some(t)) => format!("refitted without them as F({}): CV NRMSE {cv:.4} (test {t:.4})", self.refit_inputs.join(", ")),
+            _ => "refitted without them, the car refuses it too".into(),
+        };
+        format!(
+            "the car cannot run the selection [{}] (test NRMSE {:.4}; {}); {refit}; selected again without offering the inputs that feed the acceleration back: [{}], CV NRMSE {:.4} (test {:.4}), in the car {}; {} is kept, by the lower CV error on the training part",
+            self.first_effects.join(", "),
+            self.first_nrmse_test,
+            self.first_drive,
+            self.effects.join(", "),
+            self.nrmse_cv,
+            self.nrmse_test,
+            self.drive,
+            if self.kept { "the second selection" } else { "the refit" }
+        )
+    }
 }
 
 impl CarFallback {
@@ -301,6 +352,35 @@ impl LoopOutcome {
         self.final_model = ModelSummary::of(&self.final_trained);
         self.car_safe = Some(r);
         Ok(())
+    }
+
+    /// Whether the quarter car (default masses, 2 s of its default road) runs the final model,
+    /// and what it does with it.
+    pub fn drive_in_car(&self) -> Result<String, String> {
+        let damper = self
+            .final_trained
+            .params_file(Default::default())
+            .to_damper(std::path::Path::new("damper_final.json"))
+            .map_err(|e| e.to_string())?;
+        Ok(crate::coupling::check(&damper, None).drive)
+    }
+    /// The blocked-CV NRMSE of the final model's inputs at its size over the training part of `d`.
+    pub fn final_cv(&self, d: &super::LoopData, opts: &super::LoopOptions) -> Result<f64, String> {
+        let t = &self.final_trained;
+        let sp = d.split(&t.features);
+        let params = lolimot::LolimotParams::new().max_models(t.fitted.model().n_models()).check().map_err(|e| e.to_string())?;
+        let names: Vec<String> = t.features.iter().map(|f| f.to_string()).collect();
+        let cv =
+            super::stats::blocked_cv(&names, &d.train_rows(), &sp.train_x, &sp.train_y, opts.folds, &params).map_err(|e| e.to_string())?;
+        Ok(cv.nrmse())
+    }
+    /// The CV NRMSE the final stage gave the final model.
+    pub fn final_stage_cv(&self) -> f64 {
+        if self.final_stage.accepted {
+            self.final_stage.nrmse_cv_after
+        } else {
+            self.final_stage.nrmse_cv_before
+        }
     }
 
     /// Where the quarter car (default masses, 2 s of its default road) cannot run the final

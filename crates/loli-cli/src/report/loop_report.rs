@@ -57,8 +57,8 @@ pub fn write(
     }
     let mut md = markdown(&json);
     md.push_str(&format!("\n## In the quarter car\n\n{coupling}.\n"));
-    if let Some(fb) = &o.car_fallback {
-        let mut text = fb.describe();
+    let texts = [o.car_fallback.as_ref().map(|fb| fb.describe()), o.reselection.as_ref().map(|r| r.describe())];
+    for mut text in texts.into_iter().flatten() {
         if let Some(c) = text.get_mut(..1) {
             c.make_ascii_uppercase();
         }
