@@ -570,8 +570,19 @@ pub fn run_loop(a: LoopArgs) -> Result<()> {
             let again = idloop::LoopOptions { car_closable: true, ..opts.clone() };
             let window = records.is_some().then_some((window_ms, &mut prepare as idloop::final_stage::Prepare<anyhow::Error>));
             let (mut o2, refit2) = idloop::run_with_window(&data, validate.as_ref(), &again, window)?;
-            let drive = o2.drive_in_car().map_err(at)?;
-            let kept = drive == "runs" && refit_cv.is_none_or(|cv| o2.final_stage_cv() <= cv);
+            let mut drive = o2.drive_in_car().map_err(at)?;
+            let mut cv = o2.final_stage_cv();
+            if drive != "runs" {
+                // without feedback inputs the car may still refuse a steep ∂F/∂a: the same
+                // stages as for the first selection, and the refit's own CV
+                let (p2, v2) = data_of(&refit2);
+                let d2 = idloop::loop_data(&p2, v2.as_ref(), &opts);
+                if o2.fall_back_for_car(&d2).map_err(at)?.is_some_and(|fb| fb.kept) {
+                    drive = "runs".into();
+                    cv = o2.final_cv(&d2, &opts).map_err(at)?;
+                }
+            }
+            let kept = drive == "runs" && refit_cv.is_none_or(|r| cv <= r);
             let r = idloop::Reselection {
                 first_effects: first.0,
                 first_inputs: first.1.inputs,
@@ -581,7 +592,7 @@ pub fn run_loop(a: LoopArgs) -> Result<()> {
                 refit_nrmse_cv: refit_cv,
                 refit_nrmse_test: fb.kept.then_some(fb.nrmse_test_after),
                 effects: o2.effect_names(),
-                nrmse_cv: o2.final_stage_cv(),
+                nrmse_cv: cv,
                 nrmse_test: o2.final_model.nrmse_test,
                 drive,
                 kept,

@@ -271,8 +271,8 @@ pub struct Reselection {
     pub refit_inputs: Vec<String>,
     pub refit_nrmse_cv: Option<f64>,
     pub refit_nrmse_test: Option<f64>,
-    /// the selection without them: its effects, its final model's CV (the final stage's),
-    /// whether the car runs it
+    /// the selection without them: its effects, its final model's CV (the final stage's, or
+    /// its own refit's where the car needed one: its `car_fallback`), whether the car runs it
     pub effects: Vec<String>,
     pub nrmse_cv: f64,
     pub nrmse_test: f64,
