@@ -130,7 +130,7 @@ def test_a_loop_model_the_car_cannot_run_is_selected_again_without_the_inputs_th
     rep, err = soft_duty_loop(loli, tmp_path, "thermal")
     rs = rep["reselection"]
     assert not rs["first_drive"].startswith("runs") and any(feeds_back(n) for n in rs["first_inputs"]), rs
-    assert "selecting again without the inputs that feed the solved acceleration back" in err, err[-2000:]
+    assert "selected again without offering the inputs that feed the acceleration back" in err, err[-2000:]
     # two car-runnable answers, scored on the training part: the first selection refitted
     # without those inputs, and the selection made without offering them; the lower CV decides
     assert rs["refit_inputs"] == [n for n in rs["first_inputs"] if not feeds_back(n)], rs

@@ -523,7 +523,18 @@ pub fn run_loop(a: LoopArgs) -> Result<()> {
         Ok((p, vrec.as_ref().map(|r| a.data_args.prepare(r, &diff)).transpose()?))
     };
     let window = records.is_some().then_some((window_ms, &mut prepare as idloop::final_stage::Prepare<anyhow::Error>));
-    let (mut o, mut refit) = idloop::run_with_window(&data, validate.as_ref(), &opts, window)?;
+    let at = |e: String| anyhow::anyhow!("{}: {e}", a.data.display());
+    // with --car-safe the model is made well-posed by construction instead
+    let (mut o, refit) = if a.car.car_safe.is_some() {
+        idloop::run_with_window(&data, validate.as_ref(), &opts, window)?
+    } else {
+        idloop::run_for_car(&data, validate.as_ref(), &opts, window, at)?
+    };
+    // the final model's own records: refitted at another window, or the loop's
+    let d = match &refit {
+        Some((p, v)) => idloop::loop_data(p, v.as_ref(), &opts),
+        None => idloop::loop_data(&data, validate.as_ref(), &opts),
+    };
     if let Some(w) = &o.final_window {
         let scan: Vec<String> = w.scan.iter().map(|(ms, e)| format!("{ms}: {}", short(*e))).collect();
         eprintln!(
@@ -544,74 +555,13 @@ pub fn run_loop(a: LoopArgs) -> Result<()> {
         fs.p_value,
         fs.folds_improved
     );
-    let at = |e: String| anyhow::anyhow!("{}: {e}", a.data.display());
-    // the final model's own records: refitted at another window, or the loop's
-    let data_of = |refit: &Option<idloop::Records>| match refit {
-        Some((p, v)) => (p.clone(), v.clone()),
-        None => (data.clone(), validate.clone()),
-    };
-    let (mut fd, mut fv) = data_of(&refit);
     if let Some(m1) = a.car.car_safe {
-        let d = idloop::loop_data(&fd, fv.as_ref(), &opts);
         o.make_car_safe(&d, m1, a.car.car_safe_body).map_err(at)?;
         eprintln!("{}", o.car_safe.as_ref().expect("just made"));
-    } else {
-        let feeds_back = o.final_trained().features.iter().any(crate::coupling::feeds_acceleration_back);
-        let first_drive = if feeds_back && !opts.car_closable { o.drive_in_car().map_err(at)? } else { "runs".into() };
-        if first_drive != "runs" {
-            // The car refuses a selection through inputs it cannot close: the loop selects again
-            // without offering them, and the answer with the lower CV error is kept.
-            eprintln!("in the quarter car: the loop's model {first_drive}; selecting again without the inputs that feed the solved acceleration back");
-            let first = (o.effect_names(), o.final_model.clone(), o.seconds.total);
-            let d = idloop::loop_data(&fd, fv.as_ref(), &opts);
-            o.fall_back_for_car(&d).map_err(at)?;
-            let fb = o.car_fallback.clone().expect("the car refused the model");
-            let refit_cv = if fb.kept { Some(o.final_cv(&d, &opts).map_err(at)?) } else { None };
-            let again = idloop::LoopOptions { car_closable: true, ..opts.clone() };
-            let window = records.is_some().then_some((window_ms, &mut prepare as idloop::final_stage::Prepare<anyhow::Error>));
-            let (mut o2, refit2) = idloop::run_with_window(&data, validate.as_ref(), &again, window)?;
-            let mut drive = o2.drive_in_car().map_err(at)?;
-            let mut cv = o2.final_stage_cv();
-            if drive != "runs" {
-                // without feedback inputs the car may still refuse a steep ∂F/∂a: the same
-                // stages as for the first selection, and the refit's own CV
-                let (p2, v2) = data_of(&refit2);
-                let d2 = idloop::loop_data(&p2, v2.as_ref(), &opts);
-                if o2.fall_back_for_car(&d2).map_err(at)?.is_some_and(|fb| fb.kept) {
-                    drive = "runs".into();
-                    cv = o2.final_cv(&d2, &opts).map_err(at)?;
-                }
-            }
-            let kept = drive == "runs" && refit_cv.is_none_or(|r| cv <= r);
-            let r = idloop::Reselection {
-                first_effects: first.0,
-                first_inputs: first.1.inputs,
-                first_drive,
-                first_nrmse_test: first.1.nrmse_test,
-                refit_inputs: if fb.kept { o.final_model.inputs.clone() } else { Vec::new() },
-                refit_nrmse_cv: refit_cv,
-                refit_nrmse_test: fb.kept.then_some(fb.nrmse_test_after),
-                effects: o2.effect_names(),
-                nrmse_cv: cv,
-                nrmse_test: o2.final_model.nrmse_test,
-                drive,
-                kept,
-                seconds_first: first.2,
-            };
-            if kept {
-                o2.reselection = Some(r);
-                o = o2;
-                refit = refit2;
-                (fd, fv) = data_of(&refit);
-            } else {
-                o.reselection = Some(r);
-            }
-            eprintln!("in the quarter car: {}", o.reselection.as_ref().expect("just set").describe());
-        } else if let Some(fb) = o.fall_back_for_car(&idloop::loop_data(&fd, fv.as_ref(), &opts)).map_err(at)? {
-            eprintln!("in the quarter car: {}", fb.describe());
-        }
     }
-    let d = idloop::loop_data(&fd, fv.as_ref(), &opts);
+    for text in [o.reselection.as_ref().map(|r| r.describe()), o.car_fallback.as_ref().map(|fb| fb.describe())].into_iter().flatten() {
+        eprintln!("in the quarter car: {text}");
+    }
     o.test_coverage = o.coverage(&d);
     if let Some(c) = &o.test_coverage {
         eprintln!("test coverage: {c}");

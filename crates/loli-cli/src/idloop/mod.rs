@@ -13,6 +13,7 @@
 //! part gives the before and after figures of the report.
 
 mod candidates;
+mod car;
 pub mod final_stage;
 pub mod outcome;
 mod ranking;
@@ -20,6 +21,7 @@ mod rivals;
 pub(crate) mod stats;
 
 pub use candidates::kind_of;
+pub use car::run_for_car;
 pub use final_stage::{FinalWindow, ModelSize};
 pub use outcome::{Candidate, Competitor, Effect, FinalStage, Kind, LoopOutcome, ModelSummary, Reselection, Round, Seconds};
 
