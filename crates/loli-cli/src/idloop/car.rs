@@ -8,15 +8,16 @@
 
 use super::final_stage::Prepare;
 use super::outcome::{LoopOutcome, Reselection};
-use super::{loop_data, run_with_window, LoopError, LoopOptions, Records};
+use super::{loop_data, run_with_window, LoopData, LoopError, LoopOptions, Records};
 use crate::coupling::feeds_acceleration_back;
 use crate::pipeline::Prepared;
 
-/// The records the final model was fitted on: refitted at another window, or the loop's.
-fn records_of(data: &Prepared, validate: Option<&Prepared>, refit: &Option<Records>) -> Records {
+/// The loop's data on the records the final model was fitted on: refitted at another window,
+/// or the loop's.
+fn data_of<'a>(data: &'a Prepared, validate: Option<&'a Prepared>, refit: &'a Option<Records>, opts: &LoopOptions) -> LoopData<'a> {
     match refit {
-        Some((p, v)) => (p.clone(), v.clone()),
-        None => (data.clone(), validate.cloned()),
+        Some((p, v)) => loop_data(p, v.as_ref(), opts),
+        None => loop_data(data, validate, opts),
     }
 }
 
@@ -36,8 +37,7 @@ pub fn run_for_car<E: From<LoopError>>(
     err: impl Fn(String) -> E,
 ) -> Result<(LoopOutcome, Option<Records>), E> {
     let (mut o, refit) = run_with_window(data, validate, opts, again(&mut window))?;
-    let (fd, fv) = records_of(data, validate, &refit);
-    let d = loop_data(&fd, fv.as_ref(), opts);
+    let d = data_of(data, validate, &refit, opts);
     let feeds_back = o.final_trained().features.iter().any(feeds_acceleration_back);
     let first_drive = if feeds_back && !opts.car_closable { o.drive_in_car().map_err(&err)? } else { "runs".into() };
     if first_drive == "runs" {
@@ -50,8 +50,7 @@ pub fn run_for_car<E: From<LoopError>>(
     let refit_cv = if fb.kept { Some(o.final_cv(&d, opts).map_err(&err)?) } else { None };
     let closable = LoopOptions { car_closable: true, ..opts.clone() };
     let (mut o2, refit2) = run_with_window(data, validate, &closable, again(&mut window))?;
-    let (fd2, fv2) = records_of(data, validate, &refit2);
-    let d2 = loop_data(&fd2, fv2.as_ref(), opts);
+    let d2 = data_of(data, validate, &refit2, opts);
     let mut drive = o2.drive_in_car().map_err(&err)?;
     let mut cv = o2.final_stage_cv();
     // without those inputs the car may still refuse a steep ∂F/∂a: the same stages, and the

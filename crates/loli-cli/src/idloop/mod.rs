@@ -206,8 +206,13 @@ pub fn loop_data<'a>(data: &'a Prepared, validate: Option<&'a Prepared>, opts: &
 
 /// Blocked K-fold CV of the model with `features` over the kept training rows.
 fn cross_validate(d: &LoopData, features: &[Feature], opts: &LoopOptions) -> Result<Cv, LoopError> {
+    cross_validate_at(d, features, opts, opts.models)
+}
+
+/// [`cross_validate`] at `models` local models.
+pub(crate) fn cross_validate_at(d: &LoopData, features: &[Feature], opts: &LoopOptions, models: usize) -> Result<Cv, LoopError> {
     let sp = d.split(features);
-    let params = LolimotParams::new().max_models(opts.models).check()?;
+    let params = LolimotParams::new().max_models(models).check()?;
     let names: Vec<String> = features.iter().map(|f| f.to_string()).collect();
     stats::blocked_cv(&names, &d.train_rows(), &sp.train_x, &sp.train_y, opts.folds, &params)
 }

@@ -367,11 +367,7 @@ impl LoopOutcome {
     /// The blocked-CV NRMSE of the final model's inputs at its size over the training part of `d`.
     pub fn final_cv(&self, d: &super::LoopData, opts: &super::LoopOptions) -> Result<f64, String> {
         let t = &self.final_trained;
-        let sp = d.split(&t.features);
-        let params = lolimot::LolimotParams::new().max_models(t.fitted.model().n_models()).check().map_err(|e| e.to_string())?;
-        let names: Vec<String> = t.features.iter().map(|f| f.to_string()).collect();
-        let cv =
-            super::stats::blocked_cv(&names, &d.train_rows(), &sp.train_x, &sp.train_y, opts.folds, &params).map_err(|e| e.to_string())?;
+        let cv = super::cross_validate_at(d, &t.features, opts, t.fitted.model().n_models()).map_err(|e| e.to_string())?;
         Ok(cv.nrmse())
     }
     /// The CV NRMSE the final stage gave the final model.
