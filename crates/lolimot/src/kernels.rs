@@ -247,20 +247,30 @@ fn children_body<S: Simd, const D: usize, const P: usize>(
                 t += 1;
             }
         }
-        // Column blocks of at most 7 vectors, row blocks as wide as the registers allow.
+        // Column and row blocks sized so the accumulators stay in registers: 32 vector
+        // registers where a vector holds 8 lanes (AVX-512), 16 where it holds 4 (AVX2), where
+        // the wide blocks spilled. The tiling never changes an element's order of additions.
         let qv = q / lanes::<S>();
         let mut v0 = 0;
         while v0 < qv {
-            match qv - v0 {
-                1 => product::<S, 1, 8>(sd, &x, len, v0, &w, &mut acc, rows),
-                2 => product::<S, 2, 8>(sd, &x, len, v0, &w, &mut acc, rows),
-                3 => product::<S, 3, 6>(sd, &x, len, v0, &w, &mut acc, rows),
-                4 => product::<S, 4, 6>(sd, &x, len, v0, &w, &mut acc, rows),
-                5 => product::<S, 5, 4>(sd, &x, len, v0, &w, &mut acc, rows),
-                6 => product::<S, 6, 3>(sd, &x, len, v0, &w, &mut acc, rows),
-                _ => product::<S, 7, 3>(sd, &x, len, v0, &w, &mut acc, rows),
-            }
-            v0 += (qv - v0).min(7);
+            let take = if lanes::<S>() >= 8 {
+                match qv - v0 {
+                    1 => product::<S, 1, 8>(sd, &x, len, v0, &w, &mut acc, rows),
+                    2 => product::<S, 2, 8>(sd, &x, len, v0, &w, &mut acc, rows),
+                    3 => product::<S, 3, 6>(sd, &x, len, v0, &w, &mut acc, rows),
+                    4 => product::<S, 4, 6>(sd, &x, len, v0, &w, &mut acc, rows),
+                    5 => product::<S, 5, 4>(sd, &x, len, v0, &w, &mut acc, rows),
+                    6 => product::<S, 6, 3>(sd, &x, len, v0, &w, &mut acc, rows),
+                    _ => product::<S, 7, 3>(sd, &x, len, v0, &w, &mut acc, rows),
+                }
+            } else {
+                match qv - v0 {
+                    1 => product::<S, 1, 8>(sd, &x, len, v0, &w, &mut acc, rows),
+                    2 => product::<S, 2, 6>(sd, &x, len, v0, &w, &mut acc, rows),
+                    _ => product::<S, 3, 4>(sd, &x, len, v0, &w, &mut acc, rows),
+                }
+            };
+            v0 += take;
         }
         start += len;
     }
@@ -341,7 +351,7 @@ fn product<S: Simd, const QV: usize, const CB: usize>(
     w: &[[f64; BLOCK]; ROWS],
     acc: &mut [[f64; MAX_TERMS]; ROWS],
     rows: usize,
-) {
+) -> usize {
     let l = lanes::<S>();
     let cols = v0 * l..(v0 + QV) * l;
     let mut r0 = 0;
@@ -374,6 +384,7 @@ fn product<S: Simd, const QV: usize, const CB: usize>(
         }
         r0 += CB;
     }
+    QV
 }
 
 struct LossOp<'a, const D: usize, const P: usize> {
