@@ -12,4 +12,4 @@ phase() {
 }
 phase set-up bash scripts/setup.sh test
 phase "cargo test" cargo test --release --workspace --quiet
-phase pytest .venv/bin/python -m pytest -q -n auto --dist loadfile --durations=15 tests/python
+phase pytest .venv/bin/python -m pytest -q -n auto --dist loadgroup --durations=15 tests/python

@@ -152,3 +152,16 @@ def refused_set(fmu_path, name, value):
         raise AssertionError(f"{name} = {value} was accepted")
     finally:
         fmu.freeInstance()
+
+
+# Module fixtures that run a whole identification loop: the tests that share one are kept on
+# one xdist worker (`--dist loadgroup`), so the loop runs once; every other test goes to
+# whichever worker is free, so the slowest file no longer sets the wall time.
+SHARED_LOOPS = ("mr_loop", "semiactive_params", "thermal_params", "rig_csv")
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        shared = [f for f in SHARED_LOOPS if f in getattr(item, "fixturenames", ())]
+        if shared:
+            item.add_marker(pytest.mark.xdist_group(name=shared[0]))
