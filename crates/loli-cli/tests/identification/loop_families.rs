@@ -43,22 +43,43 @@ fn found(effects: Effects) -> (Vec<(String, Kind, String)>, f64, f64) {
     (o.effects.iter().map(|e| (e.signal.clone(), e.kind, e.description.clone())).collect(), o.baseline.nrmse_test, o.final_model.nrmse_test)
 }
 
+/// The switched-on effect is found and cuts the error; the soft mount's own relaxation may
+/// come first, a position effect is named by its shape in l. One test per effect, so that the
+/// harness spreads the six loops over its threads.
+fn names(name: &str, fx: Effects, kind: Kind, shape: &str) {
+    let (effects, before, after) = found(fx);
+    eprintln!("{name}: {effects:?}, test NRMSE {before:.4} -> {after:.4}");
+    assert!(effects.iter().any(|e| e.1 == kind && e.2.contains(shape)), "{name}: {effects:?}");
+    assert!(after < 0.7 * before, "{name}: {before} -> {after}");
+}
+
 #[test]
-fn a_soft_mount_linear_valve_family_names_each_effect() {
-    for (name, fx, kind, shape) in [
-        ("gas", Effects { gas: Some(Default::default()), ..Default::default() }, Kind::Position, "gas spring"),
-        ("end stop", Effects { end_stop: Some(Default::default()), ..Default::default() }, Kind::Position, "end stop"),
-        ("semi-active", Effects { semi_active: Some(Default::default()), ..Default::default() }, Kind::Control, ""),
-        ("thermal", Effects { thermal: Some(Default::default()), ..Default::default() }, Kind::Thermal, "cooling with time constant"),
-        ("sensor drift", Effects { sensor_drift: Some(5.0), ..Default::default() }, Kind::Drift, ""),
-    ] {
-        let (effects, before, after) = found(fx);
-        eprintln!("{name}: {effects:?}, test NRMSE {before:.4} -> {after:.4}");
-        // the soft mount's own relaxation may come first; the switched-on effect must be found,
-        // a position effect named by its shape in l
-        assert!(effects.iter().any(|e| e.1 == kind && e.2.contains(shape)), "{name}: {effects:?}");
-        assert!(after < 0.7 * before, "{name}: {before} -> {after}");
-    }
+fn soft_mount_gas_spring_is_a_position_effect() {
+    names("gas", Effects { gas: Some(Default::default()), ..Default::default() }, Kind::Position, "gas spring");
+}
+
+#[test]
+fn soft_mount_end_stop_is_a_position_effect() {
+    names("end stop", Effects { end_stop: Some(Default::default()), ..Default::default() }, Kind::Position, "end stop");
+}
+
+#[test]
+fn soft_mount_semi_active_valve_is_control() {
+    names("semi-active", Effects { semi_active: Some(Default::default()), ..Default::default() }, Kind::Control, "");
+}
+
+#[test]
+fn soft_mount_thermal_fade_is_heat_held_against_cooling() {
+    names("thermal", Effects { thermal: Some(Default::default()), ..Default::default() }, Kind::Thermal, "cooling with time constant");
+}
+
+#[test]
+fn soft_mount_sensor_drift_is_a_drift() {
+    names("sensor drift", Effects { sensor_drift: Some(5.0), ..Default::default() }, Kind::Drift, "");
+}
+
+#[test]
+fn soft_mount_effect_free_record_gives_at_most_its_own_relaxation() {
     let o = run(&record(Effects::default()), None, &effects_only()).unwrap();
     for e in &o.effects {
         assert!(e.kind == Kind::Compliance, "effect-free: {} is {}", e.signal, e.kind);
