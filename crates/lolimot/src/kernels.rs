@@ -387,10 +387,61 @@ fn product<S: Simd, const QV: usize, const CB: usize>(
     QV
 }
 
+struct ParentOp<'a, const D: usize, const P: usize> {
+    z: [&'a [f64]; D],
+    cols: [&'a [f64]; 3],
+    v: &'a [f64; P],
+    rest: &'a mut [f64],
+    base: &'a mut [f64],
+}
+
+impl<const D: usize, const P: usize> WithSimd for ParentOp<'_, D, P> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: Simd>(self, sd: S) {
+        let head = self.cols[0].len() / lanes::<S>() * lanes::<S>();
+        let (zv, zt) = split::<S, D>(self.z, head);
+        let (cv, ct) = split::<S, 3>(self.cols, head);
+        let (rv, rt) = split_mut::<S>(self.rest, head);
+        let (bv, bt) = split_mut::<S>(self.base, head);
+        parent_body::<S, D, P>(sd, zv, cv, self.v, rv, bv);
+        parent_body::<Scalar, D, P>(Scalar::new(), zt, ct, self.v, rt, bt);
+    }
+}
+
+/// What every trial split of one parent shares at a point: the others' Σ μ ŷ without the
+/// parent (`rest`) and their Σ μ (`base`); `cols` = μ_parent, S, Σ μ ŷ, `v` the parent's
+/// weights. Computed once for all the trials instead of once in each.
+pub(super) fn without_parent<const D: usize, const P: usize>(
+    z: [&[f64]; D],
+    cols: [&[f64]; 3],
+    v: &[f64; P],
+    rest: &mut [f64],
+    base: &mut [f64],
+) {
+    Arch::new().dispatch(ParentOp::<D, P> { z, cols, v, rest, base })
+}
+
+#[inline(always)]
+fn parent_body<S: Simd, const D: usize, const P: usize>(
+    sd: S,
+    z: [&[S::f64s]; D],
+    [mp, s, num]: [&[S::f64s]; 3],
+    v: &[f64; P],
+    rest: &mut [S::f64s],
+    base: &mut [S::f64s],
+) {
+    for i in 0..mp.len() {
+        let yp = affine_v::<S, D, P>(sd, v, &row::<S, D>(&z, i));
+        rest[i] = sd.negate_mul_add_e_f64s(mp[i], yp, num[i]);
+        base[i] = sd.sub_f64s(s[i], mp[i]);
+    }
+}
+
 struct LossOp<'a, const D: usize, const P: usize> {
     z: [&'a [f64]; D],
-    cols: [&'a [f64]; 6],
-    v: &'a [[f64; P]; 3],
+    cols: [&'a [f64]; 5],
+    v: &'a [[f64; P]; 2],
 }
 
 impl<const D: usize, const P: usize> WithSimd for LossOp<'_, D, P> {
@@ -399,14 +450,14 @@ impl<const D: usize, const P: usize> WithSimd for LossOp<'_, D, P> {
     fn with_simd<S: Simd>(self, sd: S) -> f64 {
         let head = self.cols[0].len() / lanes::<S>() * lanes::<S>();
         let (zv, zt) = split::<S, D>(self.z, head);
-        let (cv, ct) = split::<S, 6>(self.cols, head);
+        let (cv, ct) = split::<S, 5>(self.cols, head);
         loss_body::<S, D, P>(sd, zv, cv, self.v) + loss_body::<Scalar, D, P>(Scalar::new(), zt, ct, self.v)
     }
 }
 
-/// Σ e² if the parent (weights `v[2]`) were replaced by the two children (`v[0]`, `v[1]`).
-/// `cols` = y, μ_parent, S, Σ μ ŷ, μ_a, μ_b.
-pub(super) fn trial_loss<const D: usize, const P: usize>(z: [&[f64]; D], cols: [&[f64]; 6], v: &[[f64; P]; 3]) -> f64 {
+/// Σ e² if the parent were replaced by the two children (weights `v`); `cols` = y, and
+/// [`without_parent`]'s rest and base, μ_a, μ_b.
+pub(super) fn trial_loss<const D: usize, const P: usize>(z: [&[f64]; D], cols: [&[f64]; 5], v: &[[f64; P]; 2]) -> f64 {
     Arch::new().dispatch(LossOp::<D, P> { z, cols, v })
 }
 
@@ -414,15 +465,15 @@ pub(super) fn trial_loss<const D: usize, const P: usize>(z: [&[f64]; D], cols: [
 fn loss_body<S: Simd, const D: usize, const P: usize>(
     sd: S,
     z: [&[S::f64s]; D],
-    [y, mp, s, num, ma, mb]: [&[S::f64s]; 6],
-    v: &[[f64; P]; 3],
+    [y, rest, base, ma, mb]: [&[S::f64s]; 5],
+    v: &[[f64; P]; 2],
 ) -> f64 {
     let mut acc = sd.splat_f64s(0.0);
     for i in 0..y.len() {
         let zi = row::<S, D>(&z, i);
-        let (ya, yb, yp) = (affine_v::<S, D, P>(sd, &v[0], &zi), affine_v::<S, D, P>(sd, &v[1], &zi), affine_v::<S, D, P>(sd, &v[2], &zi));
-        let top = sd.mul_add_e_f64s(mb[i], yb, sd.mul_add_e_f64s(ma[i], ya, sd.negate_mul_add_e_f64s(mp[i], yp, num[i])));
-        let den = sd.add_f64s(sd.sub_f64s(s[i], mp[i]), sd.add_f64s(ma[i], mb[i]));
+        let (ya, yb) = (affine_v::<S, D, P>(sd, &v[0], &zi), affine_v::<S, D, P>(sd, &v[1], &zi));
+        let top = sd.mul_add_e_f64s(mb[i], yb, sd.mul_add_e_f64s(ma[i], ya, rest[i]));
+        let den = sd.add_f64s(base[i], sd.add_f64s(ma[i], mb[i]));
         let e = sd.sub_f64s(y[i], sd.div_f64s(top, den));
         acc = sd.mul_add_e_f64s(e, e, acc);
     }
@@ -751,9 +802,13 @@ mod tests {
             (s2[k], num2[k], w2[k]) = (den, top, e * e / den);
         }
         for name in BACKENDS {
-            let Some(got) = run(name, LossOp::<2, 3> { z: [&d.z0, &d.z1], cols: [&d.y, &d.mu_p, &d.s, &num, &ma, &mb], v: &v }) else {
+            let (mut rest, mut base) = (vec![0.0; n], vec![0.0; n]);
+            let op = ParentOp::<2, 3> { z: [&d.z0, &d.z1], cols: [&d.mu_p, &d.s, &num], v: &v[2], rest: &mut rest, base: &mut base };
+            if run(name, op).is_none() {
                 continue;
-            };
+            }
+            let got = run(name, LossOp::<2, 3> { z: [&d.z0, &d.z1], cols: [&d.y, &rest, &base, &ma, &mb], v: &[v[0], v[1]] })
+                .expect("the same backend");
             assert!(close(got, sse, sse), "{name}: {got} vs {sse}");
         }
         for backend in BACKENDS {

@@ -386,12 +386,14 @@ fn best_split_n<const D: usize, const P: usize>(tr: &Trainer, leaf: &Leaf, mu_p:
         .par_iter()
         .map(|r| {
             let z = tr.cols::<D>(r);
-            let (y, mp, s, num) = (&tr.y[r.clone()], &mu_p[r.clone()], &st.s[r.clone()], &st.num[r.clone()]);
+            let y = &tr.y[r.clone()];
+            let (mut rest, mut base) = (vec![0.0; r.len()], vec![0.0; r.len()]);
+            kernels::without_parent::<D, P>(z, [&mu_p[r.clone()], &st.s[r.clone()], &st.num[r.clone()]], &vp, &mut rest, &mut base);
             solved
                 .iter()
                 .zip(&bufs)
                 .map(|(sv, [ma, mb])| match sv {
-                    Some([va, vb]) => kernels::trial_loss::<D, P>(z, [y, mp, s, num, &ma[r.clone()], &mb[r.clone()]], &[*va, *vb, vp]),
+                    Some(v) => kernels::trial_loss::<D, P>(z, [y, &rest, &base, &ma[r.clone()], &mb[r.clone()]], v),
                     None => 0.0,
                 })
                 .collect()
