@@ -324,15 +324,22 @@ fn best_split_n<const D: usize, const P: usize>(tr: &Trainer, leaf: &Leaf, mu_p:
         .ranges
         .par_iter()
         .map(|r| {
-            let mut c = vec![[0usize; 2]; D];
-            for k in r.clone() {
-                if (0..D).all(|j| tr.z[j][k] >= leaf.lo[j] && tr.z[j][k] <= leaf.hi[j]) {
-                    for (dim, cd) in c.iter_mut().enumerate() {
-                        cd[usize::from(tr.z[dim][k] >= 0.5 * (leaf.lo[dim] + leaf.hi[dim]))] += 1;
-                    }
+            // column by column, so that the comparisons run in SIMD vectors
+            let mut inside = vec![1u8; r.len()];
+            for j in 0..D {
+                let (lo, hi) = (leaf.lo[j], leaf.hi[j]);
+                for (m, &z) in inside.iter_mut().zip(&tr.z[j][r.clone()]) {
+                    *m &= u8::from(z >= lo && z <= hi);
                 }
             }
-            c
+            let total: usize = inside.iter().map(|&m| usize::from(m)).sum();
+            (0..D)
+                .map(|dim| {
+                    let mid = 0.5 * (leaf.lo[dim] + leaf.hi[dim]);
+                    let upper: usize = inside.iter().zip(&tr.z[dim][r.clone()]).map(|(&m, &z)| usize::from(m & u8::from(z >= mid))).sum();
+                    [total - upper, upper]
+                })
+                .collect::<Vec<_>>()
         })
         .reduce(|| vec![[0usize; 2]; D], |a, b| a.iter().zip(&b).map(|(x, y)| [x[0] + y[0], x[1] + y[1]]).collect());
     let active: Vec<usize> = (0..D)
