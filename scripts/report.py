@@ -158,6 +158,13 @@ def main():
             if be.get("loop_exponent") is not None:
                 L.append(f"\nThe loop's time grows as N^{be['loop_exponent']:.2f} over these lengths (least squares of log t against log N); "
                          "the ranking works on a subsample of at most 20 000 samples, the cross-validation and the final stage on all of the training part.")
+        df = be.get("deep_fits")
+        if df:
+            L += ["", "### A deep fit: the lazy worst-leaf pick against every local loss computed anew after each split (`loli bench`, rig v, a and their delayed copies, best of the repetitions)", "",
+                  "| inputs | samples | local models | seconds | every loss anew, seconds | ratio | the same tree |", "|---|---|---|---|---|---|---|"]
+            for r in df:
+                L.append(f"| {r['inputs']} | {r['samples']} | {r['models']} | {r['seconds']:.3f} | {r['eager_seconds']:.3f} | "
+                         f"{r['eager_seconds'] / r['seconds']:.2f}× | {'yes' if r['same_tree'] else 'NO'} |")
         for title, j in [("measured MR damper", lm), ("semi-active rig damper", lr)]:
             s = (j or {}).get("seconds")
             if s:

@@ -373,8 +373,49 @@ pub struct BenchOutcome {
     /// `--loop`: the identification loop against the record's length, and its exponent
     pub loop_scaling: Vec<LoopRow>,
     pub loop_exponent: Option<f64>,
+    /// a deep fit's time with the lazy worst-leaf pick against every loss computed anew
+    pub deep_fits: Vec<DeepFitRow>,
     #[serde(skip)]
     pub quarter_car_error: Option<String>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct DeepFitRow {
+    pub inputs: usize,
+    pub samples: usize,
+    pub models: usize,
+    /// best of the repetitions, `fit` (the losses that may be the largest computed again)
+    pub seconds: f64,
+    /// best of the repetitions, `fit_eager` (every loss computed again after each split)
+    pub eager_seconds: f64,
+    /// whether both grew the same tree (they must)
+    pub same_tree: bool,
+}
+
+/// A fit grown to `models` local models on the damper record's v and a, and `inputs − 2`
+/// of their delayed copies, both ways, `reps` times each in turns.
+pub fn deep_fit_times(inputs: usize, samples: usize, models: usize, reps: usize) -> DeepFitRow {
+    let (v, a, f) = damper_data(samples + 1000, 11);
+    let mut cols: Vec<&[f64]> = vec![&v[1000..], &a[1000..]];
+    for j in 0..inputs.saturating_sub(2) {
+        let lag = 5 * (j + 1);
+        cols.push(if j % 2 == 0 { &v[1000 - lag..1000 - lag + samples] } else { &a[1000 - lag..1000 - lag + samples] });
+    }
+    let names = (0..cols.len()).map(|j| format!("x{j}")).collect();
+    let ds = Dataset::new(names, cols, &f[1000..]);
+    let params = LolimotParams::new().max_models(models).check().unwrap();
+    let (mut lazy, mut eager) = (f64::INFINITY, f64::INFINITY);
+    let mut same_tree = true;
+    for _ in 0..reps {
+        let t = Instant::now();
+        let a = params.fit(&ds, None).unwrap();
+        lazy = lazy.min(t.elapsed().as_secs_f64());
+        let t = Instant::now();
+        let b = params.fit_eager(&ds).unwrap();
+        eager = eager.min(t.elapsed().as_secs_f64());
+        same_tree &= a.model() == b.model();
+    }
+    DeepFitRow { inputs, samples, models, seconds: lazy, eager_seconds: eager, same_tree }
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -597,6 +638,10 @@ pub fn run(quick: bool, with_loop: bool, resources: &Path) -> BenchOutcome {
         quarter_car: qc.ok(),
         loop_scaling: loops.0,
         loop_exponent: loops.1,
+        deep_fits: [2, 5, 8]
+            .iter()
+            .map(|&d| deep_fit_times(d, if quick { 20_000 } else { 40_000 }, 240, if quick { 1 } else { 3 }))
+            .collect(),
     }
 }
 

@@ -626,6 +626,18 @@ pub fn bench(a: BenchArgs) -> Result<()> {
     if let Some(e) = o.loop_exponent {
         println!("  loop time ∝ N^{e:.2} (least squares over the sizes)");
     }
+    for r in &o.deep_fits {
+        println!(
+            "deep fit, {} inputs, {} samples, {} local models: {:.3} s, every loss anew after each split {:.3} s ({:.2}×), {}",
+            r.inputs,
+            r.samples,
+            r.models,
+            r.seconds,
+            r.eager_seconds,
+            r.eager_seconds / r.seconds,
+            if r.same_tree { "the same tree" } else { "A DIFFERENT TREE" }
+        );
+    }
     for c in &o.certify {
         println!("well-posedness proof, {:>6} models: {:.4} s, {} boxes, certified bound {:.4}", c.models, c.seconds, c.boxes, c.bound);
     }

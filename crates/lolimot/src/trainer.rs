@@ -116,6 +116,9 @@ struct Trainer<'a> {
     k: f64,
     ridge: f64,
     ranges: Vec<std::ops::Range<usize>>,
+    /// compute only the local losses that may be the largest ([`worst_leaf`]); the tests
+    /// compare against computing all of them after every split
+    lazy: bool,
 }
 
 /// Weighted normal equations of an affine model in z.
@@ -187,8 +190,11 @@ struct State {
     /// e² / S, so that the local loss of model i is Σ μ_i w.
     w: Vec<f64>,
     sse: f64,
-    /// Σ Φ_i e² per model; −1 for a model that cannot be split.
+    /// Σ Φ_i e² per model as last computed; −1 for a model that cannot be split.
     local: Vec<f64>,
+    /// per model, how far its loss may have moved since it was computed: 0 when `local` is
+    /// current (see [`worst_leaf`])
+    drift: Vec<f64>,
 }
 
 /// Point buffers recycled between splits, so that trial validities are written, never zeroed.
@@ -433,31 +439,125 @@ fn best_split_n<const D: usize, const P: usize>(tr: &Trainer, leaf: &Leaf, mu_p:
 }
 
 /// Replaces the validities `mu[2]` (weights `v[2]`) by `mu[0]` and `mu[1]` in the per-point
-/// sums, and computes every model's local loss in the same pass.
+/// sums and computes the local losses of the leaves in `fresh`. Every other leaf keeps its
+/// loss, and its drift grows by a bound on how far the split moved it: the loss Σ μ_i w
+/// changes by Σ μ_i Δw, at most (μ_i's largest value on `near`) × Σ_near |Δw| plus
+/// Σ_far |Δw| (a Gaussian is at most 1), twice that for the kernel's rounding. `near` is a
+/// box around the parent, where a split changes w; far from it the change vanishes.
+#[allow(clippy::too_many_arguments)]
 fn apply_n<const D: usize, const P: usize>(
     tr: &Trainer,
     leaves: &[Leaf],
     mus: &[Vec<f64>],
     mu: [&[f64]; 3],
     v: [&[f64]; 3],
+    near: (&[f64], &[f64]),
+    fresh: &[usize],
     st: &mut State,
 ) {
     let v = [weights::<P>(v[0]), weights::<P>(v[1]), weights::<P>(v[2])];
-    let per_chunk: Vec<(f64, Vec<f64>)> =
+    let (nlo, nhi): ([f64; D], [f64; D]) = (std::array::from_fn(|j| near.0[j]), std::array::from_fn(|j| near.1[j]));
+    let per_chunk: Vec<[f64; 3]> =
         st.s.par_chunks_mut(CHUNK)
             .zip(st.num.par_chunks_mut(CHUNK))
             .zip(st.w.par_chunks_mut(CHUNK))
             .zip(tr.ranges.par_iter())
             .map(|(((s, num), w), r)| {
                 let z = tr.cols::<D>(r);
+                let mut old = [0.0; CHUNK];
+                let old = &mut old[..w.len()];
+                old.copy_from_slice(w);
                 let sse =
                     kernels::update::<D, P>(z, [&tr.y[r.clone()], &mu[0][r.clone()], &mu[1][r.clone()], &mu[2][r.clone()]], &v, s, num, w);
-                let local = leaves.iter().zip(mus).map(|(l, m)| if l.splittable { kernels::dot(&m[r.clone()], w) } else { 0.0 }).collect();
-                (sse, local)
+                let (mut dn, mut df) = (0.0, 0.0);
+                for (k, (new, old)) in w.iter().zip(old.iter()).enumerate() {
+                    let d = (new - old).abs();
+                    if (0..D).all(|j| z[j][k] >= nlo[j] && z[j][k] <= nhi[j]) {
+                        dn += d;
+                    } else {
+                        df += d;
+                    }
+                }
+                [sse, dn, df]
             })
             .collect();
-    st.sse = per_chunk.iter().map(|c| c.0).sum();
-    st.local = (0..leaves.len()).map(|i| if leaves[i].splittable { per_chunk.iter().map(|c| c.1[i]).sum() } else { -1.0 }).collect();
+    st.sse = per_chunk.iter().map(|c| c[0]).sum();
+    let (dn, df): (f64, f64) = (per_chunk.iter().map(|c| c[1]).sum(), per_chunk.iter().map(|c| c[2]).sum());
+    st.local.resize(leaves.len(), -1.0);
+    st.drift.resize(leaves.len(), f64::INFINITY);
+    for (i, leaf) in leaves.iter().enumerate() {
+        if !leaf.splittable {
+            st.local[i] = -1.0;
+        } else if !fresh.contains(&i) && st.drift[i] < f64::INFINITY {
+            let g = leaf.gauss::<D>(tr.k);
+            let mut e = 0.0;
+            for j in 0..D {
+                let gap = (nlo[j] - g.c[j]).max(g.c[j] - nhi[j]).max(0.0);
+                e += g.h[j] * gap * gap;
+            }
+            // a NaN (a non-finite w) makes the drift infinite: the loss is computed again
+            let step = 2.0 * ((-e).exp() * dn + df);
+            st.drift[i] = if step >= 0.0 { st.drift[i] + step } else { f64::INFINITY };
+        }
+    }
+    let fresh: Vec<usize> = fresh.iter().copied().filter(|&i| leaves[i].splittable).collect();
+    recompute(tr, mus, &fresh, st);
+}
+
+/// The local losses Σ μ_i w of `which`, chunk by chunk in a fixed order (so that a loss is the
+/// same number whenever it is computed from the same w).
+fn recompute(tr: &Trainer, mus: &[Vec<f64>], which: &[usize], st: &mut State) {
+    let parts: Vec<Vec<f64>> =
+        tr.ranges.par_iter().map(|r| which.iter().map(|&i| kernels::dot(&mus[i][r.clone()], &st.w[r.clone()])).collect()).collect();
+    for (t, &i) in which.iter().enumerate() {
+        st.local[i] = parts.iter().map(|c| c[t]).sum();
+        st.drift[i] = 0.0;
+    }
+}
+
+/// The leaf with the largest local loss, as if every loss were computed anew after each split,
+/// but computing only those that may be largest: a loss computed before is at most its drift
+/// (plus the rounding of two sums of positive terms) from what it would be now, and only a
+/// leaf whose bound reaches the largest current loss is computed again. The pick is the one a
+/// full recomputation makes, ties included.
+fn worst_leaf(tr: &Trainer, mus: &[Vec<f64>], st: &mut State) -> Option<usize> {
+    let round = 2.0 * tr.n as f64 * f64::EPSILON;
+    if !tr.lazy {
+        let all: Vec<usize> = (0..st.local.len()).filter(|&i| st.local[i] >= 0.0).collect();
+        let before: Vec<(f64, f64)> = all.iter().map(|&i| (st.local[i], st.drift[i])).collect();
+        recompute(tr, mus, &all, st);
+        // the bound the lazy pick relies on: no loss moved further than its drift
+        for (&i, (old, drift)) in all.iter().zip(before) {
+            assert!(
+                st.local[i] <= (old + drift) * (1.0 + round) && st.local[i] >= old - drift - round * old,
+                "leaf {i}: {old} -> {} beyond {drift}",
+                st.local[i]
+            );
+        }
+    }
+    loop {
+        let top =
+            st.local.iter().zip(&st.drift).filter(|(l, d)| **l >= 0.0 && **d == 0.0).map(|(l, _)| *l).fold(f64::NEG_INFINITY, f64::max);
+        let mut pending: Vec<(usize, f64)> = (0..st.local.len())
+            .filter(|&i| st.local[i] >= 0.0 && st.drift[i] != 0.0)
+            .map(|i| (i, (st.local[i] + st.drift[i]) * (1.0 + round)))
+            .filter(|(_, up)| !(*up < top))
+            .collect();
+        if pending.is_empty() {
+            break;
+        }
+        // the likeliest first, a few at a time so that the threads share the work
+        pending.sort_by(|a, b| b.1.total_cmp(&a.1));
+        let which: Vec<usize> = pending.iter().take(8).map(|p| p.0).collect();
+        recompute(tr, mus, &which, st);
+    }
+    st.local
+        .iter()
+        .zip(&st.drift)
+        .enumerate()
+        .filter(|(_, (l, d))| **l >= 0.0 && **d == 0.0)
+        .max_by(|a, b| a.1 .0.partial_cmp(b.1 .0).unwrap())
+        .map(|(i, _)| i)
 }
 
 impl ValidLolimotParams {
@@ -474,10 +574,23 @@ impl ValidLolimotParams {
     ) -> Result<Fitted, LolimotError> {
         // The loop runs on a pool thread, so that each of its many short parallel passes starts
         // without handing work to the pool from outside and sleeping until it is done.
-        rayon::scope(|_| self.fit_in_pool(data, validation, progress))
+        rayon::scope(|_| self.fit_in_pool(data, validation, progress, true))
     }
 
-    fn fit_in_pool(&self, data: &Dataset, validation: Option<&Dataset>, mut progress: impl FnMut(usize)) -> Result<Fitted, LolimotError> {
+    /// [`Self::fit`] with every local loss computed anew after each split, as the growth is
+    /// defined: the same tree, the reference the tests and `loli bench` hold the lazy pick
+    /// against (it also checks, split by split, the bound the lazy pick trusts).
+    pub fn fit_eager(&self, data: &Dataset) -> Result<Fitted, LolimotError> {
+        rayon::scope(|_| self.fit_in_pool(data, None, |_| {}, false))
+    }
+
+    fn fit_in_pool(
+        &self,
+        data: &Dataset,
+        validation: Option<&Dataset>,
+        mut progress: impl FnMut(usize),
+        lazy: bool,
+    ) -> Result<Fitted, LolimotError> {
         data.check()?;
         if let Some(v) = validation {
             v.check()?;
@@ -504,7 +617,7 @@ impl ValidLolimotParams {
         }
         let z = (0..d).map(|j| data.x[j].iter().map(|x| (x - lo[j]) / (hi[j] - lo[j])).collect()).collect();
         let ranges = (0..n.div_ceil(CHUNK)).map(|c| c * CHUNK..((c + 1) * CHUNK).min(n)).collect();
-        let tr = Trainer { d, n, z, y: data.y, k: p.k_sigma, ridge: p.ridge, ranges };
+        let tr = Trainer { d, n, z, y: data.y, k: p.k_sigma, ridge: p.ridge, ranges, lazy };
         let var = {
             let mean = data.y.iter().sum::<f64>() / n as f64;
             data.y.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n as f64
@@ -518,12 +631,24 @@ impl ValidLolimotParams {
         let mut leaves = vec![root];
         let mut mus = vec![mu0];
         let mut pool = Pool { n, free: Vec::new() };
-        let mut st = State { s: vec![0.0; n], num: vec![0.0; n], w: vec![0.0; n], sse: 0.0, local: Vec::new() };
+        let mut st = State { s: vec![0.0; n], num: vec![0.0; n], w: vec![0.0; n], sse: 0.0, local: Vec::new(), drift: Vec::new() };
         {
             // The sums start at zero: "replace" a zero-validity model by the root.
             let zeros = vec![0.0; n];
             let wz = vec![0.0; d + 1];
-            by_inputs!(d, apply_n(&tr, &leaves, &mus, [&mus[0], &zeros, &zeros], [&leaves[0].w, &wz, &wz], &mut st));
+            by_inputs!(
+                d,
+                apply_n(
+                    &tr,
+                    &leaves,
+                    &mus,
+                    [&mus[0], &zeros, &zeros],
+                    [&leaves[0].w, &wz, &wz],
+                    (&leaves[0].lo, &leaves[0].hi),
+                    &[0],
+                    &mut st
+                )
+            );
         }
 
         // The validation points' sums Σμ and Σμŷ, kept split by split as the training points'
@@ -549,9 +674,7 @@ impl ValidLolimotParams {
         progress(1);
 
         while leaves.len() < p.max_models {
-            let worst =
-                st.local.iter().enumerate().filter(|(_, l)| **l >= 0.0).max_by(|a, b| a.1.partial_cmp(b.1).unwrap()).map(|(i, _)| i);
-            let Some(worst) = worst else { break };
+            let Some(worst) = worst_leaf(&tr, &mus, &mut st) else { break };
             let Some(Split { leaves: [a, b], mus: [mu_a, mu_b] }) =
                 by_inputs!(d, best_split_n(&tr, &leaves[worst], &mus[worst], &st, &mut pool))
             else {
@@ -560,6 +683,11 @@ impl ValidLolimotParams {
                 continue;
             };
             let parent = std::mem::replace(&mut leaves[worst], a);
+            // the box where the split changes w: the parent's, one width wider on every side
+            let near: (Vec<f64>, Vec<f64>) = (
+                parent.lo.iter().zip(&parent.hi).map(|(l, h)| l - (h - l)).collect(),
+                parent.lo.iter().zip(&parent.hi).map(|(l, h)| h + (h - l)).collect(),
+            );
             let mu_parent = std::mem::replace(&mut mus[worst], mu_a);
             leaves.push(b);
             mus.push(mu_b);
@@ -567,7 +695,16 @@ impl ValidLolimotParams {
             // Only the parent and its two children change the per-point sums.
             by_inputs!(
                 d,
-                apply_n(&tr, &leaves, &mus, [&mus[worst], &mus[last], &mu_parent], [&leaves[worst].w, &leaves[last].w, &parent.w], &mut st)
+                apply_n(
+                    &tr,
+                    &leaves,
+                    &mus,
+                    [&mus[worst], &mus[last], &mu_parent],
+                    [&leaves[worst].w, &leaves[last].w, &parent.w],
+                    (&near.0, &near.1),
+                    &[worst, last],
+                    &mut st
+                )
             );
             pool.give(mu_parent);
             if let Some(v) = val.as_mut() {
@@ -609,7 +746,7 @@ impl<'a> ValSums<'a> {
         let z: Vec<Vec<f64>> = (0..d).map(|j| v.x[j].iter().map(|x| (x - lo[j]) / (hi[j] - lo[j])).collect()).collect();
         let zc = z.iter().map(|c| c.iter().map(|x| x.clamp(0.0, 1.0)).collect()).collect();
         let ranges = (0..n.div_ceil(CHUNK)).map(|c| c * CHUNK..((c + 1) * CHUNK).min(n)).collect();
-        let tr = Trainer { d, n, z: zc, y: v.y, k: train.k, ridge: train.ridge, ranges };
+        let tr = Trainer { d, n, z: zc, y: v.y, k: train.k, ridge: train.ridge, ranges, lazy: train.lazy };
         let mut out = ValSums { tr, z, s: vec![0.0; n], num: vec![0.0; n], mu: vec![0.0; n] };
         out.add(root, 1.0);
         out
@@ -732,6 +869,35 @@ mod tests {
         assert_eq!(cut.history(), &big.history()[..7]);
         assert_eq!(cut.model_at(5), big.model_at(5));
         assert!(cut.model_at(8).is_none() && big.truncated(31).is_none());
+    }
+
+    #[test]
+    fn recomputing_only_the_losses_that_may_be_largest_grows_the_same_tree() {
+        // a sharp kink, a smooth bump and noise, in 2, 3 and 5 inputs: deep trees with many
+        // leaves of similar loss; the eager fit also checks, leaf by leaf and split by split,
+        // that no loss moved further than the bound the lazy fit trusts
+        let n = 6000;
+        let mut s = 7u64;
+        let mut rnd = || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for d in [2usize, 3, 5] {
+            let x: Vec<Vec<f64>> =
+                (0..d).map(|j| (0..n).map(|k| (k as f64 * 0.0021 * (j + 1) as f64).sin() + 0.05 * rnd()).collect()).collect();
+            let y: Vec<f64> = (0..n)
+                .map(|k| (x[0][k] - 0.3).abs() + (-(4.0 * x[d - 1][k]).powi(2)).exp() + 0.2 * x[1][k] * x[0][k] + 0.01 * rnd())
+                .collect();
+            let names = (0..d).map(|j| format!("x{j}")).collect();
+            let ds = Dataset::new(names, x.iter().map(|c| c.as_slice()).collect(), &y);
+            let p = LolimotParams::new().max_models(90).check().unwrap();
+            let (lazy, eager) = (p.fit(&ds, None).unwrap(), p.fit_eager(&ds).unwrap());
+            assert_eq!(lazy.history().len(), 90, "d {d}");
+            assert_eq!(lazy.history(), eager.history(), "d {d}");
+            assert_eq!(lazy.model(), eager.model(), "d {d}");
+        }
     }
 
     #[test]
