@@ -44,7 +44,10 @@ pub const MEMORY_S: f64 = 0.5;
 /// A record with v and a reconstructed: everything the features need.
 #[derive(Debug, Clone)]
 pub struct Prepared {
+    /// the uniform time base the features are computed on
     pub t: Vec<f64>,
+    /// the time stamps as read (a stretch cut out of the record leaves a gap in them)
+    pub stamps: Vec<f64>,
     pub v: Vec<f64>,
     pub a: Vec<f64>,
     pub l: Vec<f64>,
@@ -91,6 +94,7 @@ impl Prepared {
             .map_err(|source| PipelineError::Differentiation { source_file: r.path.display().to_string(), source })?;
         Ok(Prepared {
             t: r.t.clone(),
+            stamps: r.raw_t.clone(),
             v,
             a,
             l: r.l.clone(),

@@ -546,6 +546,14 @@ fn inconsistent(l: &[f64], f: &[f64], fs: f64, taken: &[bool]) -> Vec<(usize, us
             dropout[k..k + w].iter_mut().for_each(|m| *m = true);
         }
     }
+    // A dropout lasts as long as the reading stays in the zero band, also where the damper
+    // turns and the length moves too little for the window test (the stretch it is judged by)
+    let zero = |k: usize| f[k].abs() <= bf.max(0.01 * f_range);
+    for (s, e) in runs(&dropout.clone()) {
+        let lo = (0..s).rev().take_while(|&k| zero(k)).last().unwrap_or(s);
+        let hi = (e..n).take_while(|&k| zero(k)).last().map_or(e, |k| k + 1);
+        dropout[lo..hi].iter_mut().for_each(|m| *m = true);
+    }
     let mut frozen = vec![false; n];
     for (s, e) in runs(&still) {
         if sweeps[s..e].contains(&true) {

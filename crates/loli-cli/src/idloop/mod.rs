@@ -175,19 +175,33 @@ impl LoopData<'_> {
     }
 }
 
+/// Where the test part of a record without a separate validation record starts: its last
+/// `fraction` in time. A stretch the screen left out at either end (a sensor broken to the end
+/// of the record) shortens the record first, as cutting it off by hand would; and the time is
+/// the stamps', not the sample count's, so a stretch cut out of the record by hand (a gap)
+/// moves the split no more than the same stretch flagged and left in does (on a record
+/// without gaps the two are the same). Stamps that miss more time than the samples cover
+/// (a logger's clock jumping ahead) measure no record's time: the samples split it then.
+pub fn training_end(data: &Prepared, fraction: f64) -> usize {
+    let n = data.len();
+    let first = (0..n).find(|&k| data.kept(k)).unwrap_or(0);
+    let end = (0..n).rev().find(|&k| data.kept(k)).map_or(n, |k| k + 1);
+    let by_samples = first + ((1.0 - fraction) * (end - first) as f64).round() as usize;
+    let t = &data.stamps;
+    let span = ((t[end - 1] - t[first]) * data.fs).round() + 1.0;
+    if !(span >= 1.0 && span <= 2.0 * (end - first) as f64) {
+        return by_samples;
+    }
+    let at = t[first] + ((1.0 - fraction) * span).round() / data.fs - 0.5 / data.fs;
+    (first..end).find(|&k| t[k] >= at).unwrap_or(end)
+}
+
 /// The loop's data split for `data` (and the optional separate validation record).
 pub fn loop_data<'a>(data: &'a Prepared, validate: Option<&'a Prepared>, opts: &LoopOptions) -> LoopData<'a> {
     let n = data.len();
-    // the validation part is the record's last fraction in time; a stretch the screen left
-    // out at either end (a sensor broken to the end of the record) shortens the record first,
-    // as cutting it off by hand would
     let split_at = match validate {
         Some(_) => n,
-        None => {
-            let first = (0..n).find(|&k| data.kept(k)).unwrap_or(0);
-            let end = (0..n).rev().find(|&k| data.kept(k)).map_or(n, |k| k + 1);
-            first + ((1.0 - opts.validation_fraction) * (end - first) as f64).round() as usize
-        }
+        None => training_end(data, opts.validation_fraction),
     };
     // the subsample indexes the training rows the data-quality screen kept
     let kept = (0..split_at).filter(|&k| data.kept(k)).count();
@@ -264,7 +278,7 @@ pub fn run_with_window<E: From<LoopError>>(
         None => {
             let ends_kept = data.kept(0) && data.kept(n - 1);
             let of = if ends_kept { "the record" } else { "the record without the stretches left out at its ends" };
-            format!("last {:.0} % of {of} in time (t ≥ {:.3} s)", opts.validation_fraction * 100.0, data.t[d.split_at.min(n - 1)])
+            format!("last {:.0} % of {of} in time (t ≥ {:.3} s)", opts.validation_fraction * 100.0, data.stamps[d.split_at.min(n - 1)])
         }
     };
     let params = LolimotParams::new().max_models(opts.models).check().map_err(LoopError::from)?;

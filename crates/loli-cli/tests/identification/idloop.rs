@@ -228,3 +228,43 @@ fn a_length_jump_to_the_end_costs_what_cutting_it_off_by_hand_costs() {
     let (ea, eb) = (a.final_stage.nrmse_test_after, b.final_stage.nrmse_test_after);
     assert!(ea.is_finite() && ea <= 1.1 * eb, "jumped {ea} against cut by hand {eb}");
 }
+
+/// The test part is the record's last 30 % in time: a stretch cut out of the record by hand
+/// (its rows deleted, a gap in the stamps) leaves the split at the time it has on the whole
+/// record, so the training part is the same whether the stretch is cut out or flagged and left
+/// in; without gaps the split is the sample count's; stamps that jump far ahead (more time
+/// missing than the samples cover: a logger's clock) leave the split to the sample count.
+#[test]
+fn the_test_part_starts_at_the_same_time_with_a_stretch_cut_out_by_hand() {
+    let out = rig::simulate(&RigConfig { seed: 6, ..Default::default() }, Excitation::Random { duration: 40.0, v_rms: 0.15 });
+    let n = out.t.len();
+    let prepared = |keep: &dyn Fn(usize) -> bool, shift: &dyn Fn(usize) -> f64| {
+        let rows: Vec<usize> = (0..n).filter(|&k| keep(k)).collect();
+        let pick = |x: &[f64]| rows.iter().map(|&k| x[k]).collect::<Vec<f64>>();
+        let mut r = Record::uniform(
+            "rig",
+            (0..rows.len()).map(|k| k as f64 / 1000.0).collect(),
+            pick(&out.l),
+            pick(&out.f),
+            1000.0,
+            vec![],
+            vec![],
+        );
+        r.raw_t = rows.iter().map(|&k| out.t[k] + shift(k)).collect();
+        (Prepared::new(&r, &Differentiator::default()).unwrap(), rows)
+    };
+    let fraction = LoopOptions::default().validation_fraction;
+    let (whole, _) = prepared(&|_| true, &|_| 0.0);
+    let at = loli_cli::idloop::training_end(&whole, fraction);
+    assert_eq!(at, (0.7 * n as f64).round() as usize);
+    // 0.8 s cut out of the test part, and out of the training part
+    for cut in [33_000..33_800, 12_000..12_800] {
+        let (p, rows) = prepared(&|k| !cut.contains(&k), &|_| 0.0);
+        assert!(p.quality.flags.iter().any(|f| f.kind == "gap"), "{:?}", p.quality.flags);
+        let s = loli_cli::idloop::training_end(&p, fraction);
+        assert_eq!(rows[s], at, "cut {cut:?}: the test part starts at sample {} of the whole record, not {at}", rows[s]);
+    }
+    // a clock that jumps 1000 s ahead at 5 s: the samples split the record
+    let (p, _) = prepared(&|_| true, &|k| if k >= 5000 { 1000.0 } else { 0.0 });
+    assert_eq!(loli_cli::idloop::training_end(&p, fraction), at);
+}

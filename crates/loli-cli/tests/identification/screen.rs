@@ -218,3 +218,45 @@ fn held_readings_are_flagged_under_sweep_and_duty_excitation() {
         }
     }
 }
+
+/// A force dropout that ends just after the damper turns: the length then moves too little
+/// for the window test that finds the dropout, and the flag still runs to the dropout's end
+/// (a reading left in at zero while the damper works spoils the fit as the rest would).
+#[test]
+fn a_force_dropout_is_flagged_to_its_end_where_the_damper_turns() {
+    for (family, cfg) in families() {
+        let clean = record(&cfg, Effects::default(), 5);
+        let fs = cfg.fs;
+        let (margin, memory) = (10, (MEMORY_S * cfg.fs).ceil() as usize);
+        // the slowest of the length's turnarounds (the velocity changes sign) in the middle of
+        // the record: the least travel over 50 ms around the turn
+        let v: Vec<f64> = clean.l.windows(2).map(|w| w[1] - w[0]).collect();
+        let smooth = |k: usize| v[k - 5..k + 5].iter().sum::<f64>();
+        let h = (0.025 * fs) as usize;
+        let travel = |k: usize| {
+            let (lo, hi) = range(&clean.l[k - h..k + h]);
+            hi - lo
+        };
+        let mut turns: Vec<usize> =
+            ((6.0 * fs) as usize..(14.0 * fs) as usize).filter(|&k| smooth(k) > 0.0 && smooth(k + 1) <= 0.0).collect();
+        assert!(turns.len() >= 20, "{family}: {} turnarounds", turns.len());
+        turns.sort_by(|&a, &b| travel(a).total_cmp(&travel(b)));
+        turns.truncate(4);
+        for &k in &turns {
+            let stretch = k - (0.3 * fs) as usize..k + (0.06 * fs) as usize;
+            let mut r = clean.clone();
+            for i in stretch.clone() {
+                r.f[i] = 0.5 * jitter(i);
+            }
+            let q = screen(&r, margin, memory);
+            let hit: Vec<_> = q.flags.iter().filter(|f| f.kind == "inconsistent" && f.column == "force_N").collect();
+            assert!(
+                hit.len() == 1 && hit[0].t_start <= r.t[stretch.start] && hit[0].t_end >= r.t[stretch.end - 1],
+                "{family}, dropout {:.3}–{:.3} s: {:?}",
+                r.t[stretch.start],
+                r.t[stretch.end - 1],
+                q.flags
+            );
+        }
+    }
+}
