@@ -602,6 +602,24 @@ fn inconsistent(l: &[f64], f: &[f64], fs: f64, taken: &[bool]) -> Vec<(usize, us
     out
 }
 
+/// Pearson's correlation of `x` and `y` over the samples `idx`.
+fn correlation(idx: &[usize], x: &[f64], y: &[f64]) -> f64 {
+    let m = idx.len() as f64;
+    let (mx, my) = (idx.iter().map(|&k| x[k]).sum::<f64>() / m, idx.iter().map(|&k| y[k]).sum::<f64>() / m);
+    let (mut sxy, mut sxx, mut syy) = (0.0, 0.0, 0.0);
+    for &k in idx {
+        let (dx, dy) = (x[k] - mx, y[k] - my);
+        sxy += dx * dy;
+        sxx += dx * dx;
+        syy += dy * dy;
+    }
+    if sxx > 0.0 && syy > 0.0 {
+        sxy / (sxx * syy).sqrt()
+    } else {
+        0.0
+    }
+}
+
 /// `inconsistent`, an offset jump of the force sensor (see the module's doc): stretches where
 /// the residual of a first F(v, a) fit steps and stays stepped by the same amount at every
 /// speed and in both directions, as an offset does and no damper physics does (a control or a
@@ -649,6 +667,17 @@ fn offset_jumps(r: &Record, taken: &[bool]) -> Vec<(usize, usize, String)> {
         return Vec::new();
     }
     let Ok(params) = lolimot::LolimotParams::new().max_models(12).check() else { return Vec::new() };
+    // F(v, a, l) and the record's other columns that move (a control signal, a temperature): a
+    // force that follows a measured control leaves a residual F(v, a, l) alone would not
+    // explain, wider than an offset; a column that echoes the force would explain the offset
+    // too, and is left out (|r| ≥ 0.9 with the force)
+    let mut inputs: Vec<&[f64]> = vec![&v, &a, &r.l];
+    for x in &r.extra {
+        let (lo, hi) = x.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(p, q), &y| (p.min(y), q.max(y)));
+        if hi > lo && (hi - lo).is_finite() && correlation(&sub, x, &r.f).abs() < 0.9 {
+            inputs.push(x);
+        }
+    }
     // out of fold: five contiguous folds, each predicted by a fit on the others, so that a
     // shifted stretch is not absorbed by the fit that judges it
     let folds = 5;
@@ -657,12 +686,15 @@ fn offset_jumps(r: &Record, taken: &[bool]) -> Vec<(usize, usize, String)> {
         let (lo, hi) = (f * sub.len() / folds, (f + 1) * sub.len() / folds);
         let train: Vec<usize> = sub[..lo].iter().chain(&sub[hi..]).copied().collect();
         let col = |x: &[f64]| train.iter().map(|&k| x[k]).collect::<Vec<f64>>();
-        let (sv, sa, sl, sf) = (col(&v), col(&a), col(&r.l), col(&r.f));
-        let names = vec!["v".into(), "a".into(), "l".into()];
-        let Ok(fit) = params.fit(&lolimot::Dataset::new(names, vec![&sv, &sa, &sl], &sf), None) else { return Vec::new() };
+        let cols: Vec<Vec<f64>> = inputs.iter().map(|x| col(x)).collect();
+        let sf = col(&r.f);
+        let names = (0..inputs.len()).map(|i| format!("x{i}")).collect();
+        let Ok(fit) = params.fit(&lolimot::Dataset::new(names, cols.iter().map(|c| c.as_slice()).collect(), &sf), None) else {
+            return Vec::new();
+        };
         let start = if f == 0 { 0 } else { sub[lo] };
         let end = if f + 1 == folds { n } else { sub[hi] };
-        let p = lolimot::predict(fit.model(), &[&v[start..end], &a[start..end], &r.l[start..end]]);
+        let p = lolimot::predict(fit.model(), &inputs.iter().map(|x| &x[start..end]).collect::<Vec<&[f64]>>());
         pred[start..end].copy_from_slice(&p);
     }
     let res: Vec<f64> = r.f.iter().zip(&pred).map(|(f, p)| f - p).collect();

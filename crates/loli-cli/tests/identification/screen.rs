@@ -260,3 +260,24 @@ fn a_force_dropout_is_flagged_to_its_end_where_the_damper_turns() {
         }
     }
 }
+
+/// A force offset jump on a semi-active damper whose control is a column of the record: the
+/// first fit takes that column, so the control's changes do not widen the residual the offset
+/// must stand out of (on F(v, a, l) alone a 10 % offset went unflagged on every family).
+#[test]
+fn a_force_offset_on_a_controlled_damper_is_flagged() {
+    for (family, cfg) in families() {
+        let clean = record(&cfg, Effects { semi_active: Some(Default::default()), ..Default::default() }, 7);
+        let (margin, memory) = (10, (MEMORY_S * cfg.fs).ceil() as usize);
+        let stretch = (12.0 * cfg.fs) as usize..(13.2 * cfg.fs) as usize;
+        let mut r = clean.clone();
+        let (lo, hi) = range(&r.f);
+        for k in stretch.clone() {
+            r.f[k] += 0.1 * (hi - lo);
+        }
+        let q = screen(&r, margin, memory);
+        let out_in = stretch.clone().filter(|&k| !q.keep[k]).count();
+        assert!(out_in * 10 >= stretch.len() * 8, "{family}: {out_in} of {} left out: {:?}", stretch.len(), q.flags);
+        assert!(q.excluded <= 3 * stretch.len(), "{family}: {} excluded: {:?}", q.excluded, q.flags);
+    }
+}
