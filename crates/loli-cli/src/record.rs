@@ -262,6 +262,17 @@ pub fn read_csv_from(reader: impl std::io::Read, path: &Path, map: &ColumnMap) -
     let time_faults = steps.iter().any(|d| *d < 0.0 || *d > jump);
     let fs = match map.fs {
         Some(fs) => fs,
+        // Gaps alone (stamps that only advance, rows missing where they jump): the span holds
+        // its samples and the missing ones, counted at the median step, so a record with a
+        // stretch cut out keeps the rate the whole record has, to the last bit.
+        None if time_faults && typical > 0.0 && coarse.is_none() && steps.iter().all(|d| *d > 0.0) => {
+            let missing: f64 = steps.iter().filter(|d| **d > jump).map(|d| (d / typical).round() - 1.0).sum();
+            let fs = (n as f64 - 1.0 + missing) / span;
+            notes.push(format!(
+                "time stamps jump ahead ({missing:.0} samples missing): using a uniform time base at the rate {fs:.4} Hz of the stamps' span; give --fs to set it"
+            ));
+            fs
+        }
         // Repeated or backward stamps make the mean step meaningless: the median step holds.
         None if time_faults && typical > 0.0 => {
             let mut pos: Vec<f64> = steps.iter().copied().filter(|d| *d > 0.0).collect();
@@ -545,5 +556,21 @@ mod tests {
         let r = read_csv_from(bad.as_bytes(), Path::new("rig.csv"), &map()).unwrap();
         assert!(r.raw_t.windows(2).any(|w| w[1] < w[0]), "the stamps as read go back");
         assert!(r.notes.iter().any(|n| n.contains("median rate")), "{:?}", r.notes);
+    }
+
+    #[test]
+    fn a_record_with_rows_cut_out_keeps_the_whole_records_rate() {
+        let csv = |skip: std::ops::Range<usize>| {
+            let mut s = String::from("t,D,F\n");
+            for k in (0..3000).filter(|k| !skip.contains(k)) {
+                s += &format!("{:.6},{},{}\n", k as f64 * 1e-3, (k as f64 * 0.01).sin(), (k as f64 * 0.013).cos());
+            }
+            s
+        };
+        let whole = read_csv_from(csv(0..0).as_bytes(), Path::new("rig.csv"), &map()).unwrap();
+        let cut = read_csv_from(csv(1200..1450).as_bytes(), Path::new("rig.csv"), &map()).unwrap();
+        // bit for bit: v and a (and every decision after them) are those of the whole record
+        assert_eq!(cut.fs.to_bits(), whole.fs.to_bits(), "{} against {}", cut.fs, whole.fs);
+        assert!(cut.notes.iter().any(|n| n.contains("250 samples missing")), "{:?}", cut.notes);
     }
 }
