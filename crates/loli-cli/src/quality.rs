@@ -280,7 +280,27 @@ fn stuck(l: &[f64], f: &[f64], fs: f64) -> Vec<bool> {
             mask[k..k + w].iter_mut().for_each(|m| *m = true);
         }
     }
+    // a stuck reading lasts as long as it stays within those two steps, also where the force
+    // is calm at its ends (the windows that find it need the force to move)
+    for (s, e) in runs(&mask.clone()) {
+        let (mut lo, mut hi) = range_of(&l[s..e]);
+        let mut a = s;
+        while a > 0 && l[a - 1].max(hi) - l[a - 1].min(lo) <= 2.0 * resolution {
+            a -= 1;
+            (lo, hi) = (lo.min(l[a]), hi.max(l[a]));
+        }
+        let mut b = e;
+        while b < n && l[b].max(hi) - l[b].min(lo) <= 2.0 * resolution {
+            (lo, hi) = (lo.min(l[b]), hi.max(l[b]));
+            b += 1;
+        }
+        mask[a..b].iter_mut().for_each(|m| *m = true);
+    }
     mask
+}
+
+fn range_of(x: &[f64]) -> (f64, f64) {
+    x.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)))
 }
 
 fn outliers(x: &[f64]) -> Vec<bool> {
@@ -869,7 +889,13 @@ fn jumps(x: &[f64], force: &[f64], fs: f64, taken: &[bool]) -> Vec<(usize, usize
             let (lo, hi) = force[s - held..s].iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
             hi - lo > 0.1 * f_range
         };
-        if held >= 2 * w50 && taken[s - held..s].iter().filter(|t| **t).count() * 2 < held && works() {
+        let held_flagged = taken[s - held..s].iter().filter(|t| **t).count() * 2 >= held;
+        if held >= 2 * w50 && held_flagged {
+            // the release of a held reading flagged already (stuck, frozen): that stretch's
+            i += 1;
+            continue;
+        }
+        if held >= 2 * w50 && works() {
             out.push((
                 s - held,
                 s,

@@ -281,3 +281,37 @@ fn a_force_offset_on_a_controlled_damper_is_flagged() {
         assert!(q.excluded <= 3 * stretch.len(), "{family}: {} excluded: {:?}", q.excluded, q.flags);
     }
 }
+
+/// A length that drops out to zero and comes back where the force is calm: the stuck reading
+/// is flagged to its end, and the step back out of it is that stretch's, not a shift that
+/// lasts to the end of the record (which had left out everything after the dropout).
+#[test]
+fn a_length_dropout_ending_where_the_force_is_calm_stays_a_stretch() {
+    for (family, cfg) in families() {
+        let clean = record(&cfg, Effects::default(), 8);
+        let fs = cfg.fs;
+        let (margin, memory) = (10, (MEMORY_S * cfg.fs).ceil() as usize);
+        let w = (0.05 * fs) as usize;
+        let calm = |k: usize| {
+            let (lo, hi) = range(&clean.f[k - w..k]);
+            hi - lo
+        };
+        let mut ends: Vec<usize> = ((6.0 * fs) as usize..(14.0 * fs) as usize).step_by(w / 5).collect();
+        ends.sort_by(|&a, &b| calm(a).total_cmp(&calm(b)));
+        for &e in ends.iter().take(4) {
+            let stretch = e - (0.12 * fs) as usize..e;
+            let mut r = clean.clone();
+            r.l[stretch.clone()].iter_mut().for_each(|x| *x = 0.0);
+            let q = screen(&r, margin, memory);
+            let out_in = stretch.clone().filter(|&k| !q.keep[k]).count();
+            assert_eq!(out_in, stretch.len(), "{family}, dropout to {:.3} s: {:?}", r.t[e], q.flags);
+            assert!(
+                q.excluded <= stretch.len() + 2 * margin + memory + w,
+                "{family}, dropout to {:.3} s: {} excluded: {:?}",
+                r.t[e],
+                q.excluded,
+                q.flags
+            );
+        }
+    }
+}
