@@ -14,6 +14,15 @@ LOLI = ROOT / "target" / "release" / "loli"
 DEFAULT_PARAMS = ROOT / "resources" / "damper.json"
 
 
+@pytest.fixture(autouse=True)
+def _in_the_repo():
+    """Every test starts in the repository: a master that changes the working directory to
+    load a binary and is interrupted there (fmpy's loader) leaves a worker in a folder that a
+    later clean-up removes, and every later test on that worker then fails on getcwd."""
+    os.chdir(ROOT)
+    yield
+
+
 def pack(params: Path, out: Path) -> dict:
     """Packs damper.fmu and quarter_car.fmu with `params` as the default parameter file."""
     if not LOLI.exists():
