@@ -14,8 +14,10 @@ import itertools
 import json
 import math
 import os
+import signal
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -382,7 +384,12 @@ def main(argv=None):
     batches = [todo[i:i + size] for i in range(0, len(todo), size)]
     next_part = max([int(p.stem.split("-")[1]) for p in parts.glob("batch-*.parquet")], default=-1) + 1
     t0 = time.time()
-    from dask.distributed import Client, LocalCluster, as_completed
+    from dask.distributed import Client, LocalCluster, wait
+    # Ctrl-C only asks to stop: the loop below looks at it between tasks. Raised as an
+    # exception wherever the main thread happens to be, it can land inside Dask's own code,
+    # which may take it (seen once in a loaded CI run: the sweep ran on to the end).
+    stop = threading.Event()
+    previous = signal.signal(signal.SIGINT, lambda *_: stop.set())
     cluster = None
     if a.scheduler:
         client = Client(a.scheduler)
@@ -393,17 +400,26 @@ def main(argv=None):
     done = skipped
     progress(done, len(runs), t0, skipped)
     try:
-        futures = [client.submit(run_batch, fmu, b, pure=False) for b in batches]
-        for fut in as_completed(futures):
-            rows = fut.result()
-            write_parquet_atomic(rows, parts / f"batch-{next_part:05d}.parquet")
-            next_part += 1
-            done += len(rows)
-            progress(done, len(runs), t0, skipped)
-    except KeyboardInterrupt:
-        print(f"\nsweep: stopped; {done} of {len(runs)} runs are in {parts}, run the same command again to finish", file=sys.stderr)
-        return 130
+        pending = [client.submit(run_batch, fmu, b, pure=False) for b in batches]
+        while pending and not stop.is_set():
+            try:
+                ready, left = wait(pending, timeout=0.25, return_when="FIRST_COMPLETED")
+            except TimeoutError:
+                continue
+            # in submission order, as they finished together
+            now = [f for f in pending if f in ready]
+            pending = [f for f in pending if f in left]
+            for fut in now:
+                rows = fut.result()
+                write_parquet_atomic(rows, parts / f"batch-{next_part:05d}.parquet")
+                next_part += 1
+                done += len(rows)
+                progress(done, len(runs), t0, skipped)
+        if stop.is_set():
+            print(f"\nsweep: stopped; {done} of {len(runs)} runs are in {parts}, run the same command again to finish", file=sys.stderr)
+            return 130
     finally:
+        signal.signal(signal.SIGINT, previous)
         client.close()
         if cluster is not None:
             cluster.close()
