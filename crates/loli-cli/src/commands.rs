@@ -146,8 +146,14 @@ impl DataArgs {
             None => {
                 let s = window::choose(&r, &self.prepare(&r, &Differentiator::default())?)?;
                 let scan: Vec<String> = s.scan.iter().map(|p| format!("{}: {}", p.window_ms, short(p.nrmse_cv))).collect();
+                let flat = s.near_best().map_or(String::new(), |(lo, hi)| {
+                    format!(
+                        "; {lo}-{hi} ms are within {:.0} % of it: the scan is flat there, the pick between them follows the CV's noise, and the loop's decisions may follow the pick (or give --window-ms)",
+                        window::NEAR * 100.0
+                    )
+                });
                 eprintln!(
-                    "window: {}: {} ms, chosen by {}-fold blocked cross-validation of F(v, a) (window ms: NRMSE) [{}]",
+                    "window: {}: {} ms, chosen by {}-fold blocked cross-validation of F(v, a) (window ms: NRMSE) [{}]{flat}",
                     path.display(),
                     s.window_ms,
                     s.folds,

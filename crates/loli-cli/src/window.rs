@@ -36,6 +36,22 @@ pub struct WindowScan {
     pub folds: usize,
 }
 
+/// Windows whose CV error is within this fraction of the best one's are said to be near-equal:
+/// a third of the loop's effect floor (`idloop::DEFAULT_MIN_GAIN`), a difference the loop would
+/// not count as an effect. It decides nothing; it tells the user where the scan is flat, for the
+/// pick between such windows follows the CV's noise, and the loop's decisions may follow the pick.
+pub const NEAR: f64 = 0.01;
+
+impl WindowScan {
+    /// The windows within [`NEAR`] of the chosen one, from the smallest to the largest, when
+    /// there is more than the chosen one.
+    pub fn near_best(&self) -> Option<(f64, f64)> {
+        let best = self.scan.iter().find(|p| p.window_ms == self.window_ms)?.nrmse_cv;
+        let near: Vec<f64> = self.scan.iter().filter(|p| p.nrmse_cv <= best * (1.0 + NEAR)).map(|p| p.window_ms).collect();
+        (near.len() > 1).then(|| (near[0], near[near.len() - 1]))
+    }
+}
+
 /// Pooled blocked-CV NRMSE of F(v, a) with the kinematics of `p`.
 fn cv_nrmse(p: &Prepared, models: usize) -> f64 {
     let features = [Feature::raw(Base::V), Feature::raw(Base::A)];
@@ -77,4 +93,25 @@ pub fn choose(r: &Record, base: &Prepared) -> Result<WindowScan, PipelineError> 
         .min_by(|a, b| a.nrmse_cv.total_cmp(&b.nrmse_cv))
         .map_or(Differentiator::default().window_s * 1e3, |s| s.window_ms);
     Ok(WindowScan { window_ms: best, scan, folds: FOLDS })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn scan(values: &[(f64, f64)], chosen: f64) -> WindowScan {
+        WindowScan { window_ms: chosen, scan: values.iter().map(|&(w, e)| ScanPoint { window_ms: w, nrmse_cv: e }).collect(), folds: FOLDS }
+    }
+
+    #[test]
+    fn a_flat_scan_names_its_near_equal_windows_and_a_sharp_one_none() {
+        // the measured MR record's scan: 7-20 ms within 1 % of 10 ms, 5 ms just outside
+        let mr = [(5.0, 0.39067), (7.0, 0.38701), (10.0, 0.38674), (14.0, 0.38887), (20.0, 0.38839), (28.0, 0.41361), (40.0, 0.49922)];
+        assert_eq!(scan(&mr, 10.0).near_best(), Some((7.0, 20.0)));
+        let sharp =
+            [(5.0, 0.078), (7.0, 0.054), (10.0, 0.0345), (14.0, 0.0292), (20.0, 0.0274), (28.0, 0.0268), (40.0, 0.0263), (56.0, 0.0304)];
+        assert_eq!(scan(&sharp, 40.0).near_best(), None);
+        // NaN points (too little data at that window) are never near
+        assert_eq!(scan(&[(5.0, f64::NAN), (7.0, 0.3)], 7.0).near_best(), None);
+    }
 }
