@@ -235,7 +235,7 @@ impl Screen<'_> {
 fn clipped(x: &[f64]) -> Vec<bool> {
     let n = x.len();
     let mut mask = vec![false; n];
-    let (lo, hi) = x.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+    let (lo, hi) = range_of(x);
     if !(hi > lo) {
         return mask;
     }
@@ -512,7 +512,7 @@ fn saturated(x: &[f64], other: &[f64], taken: &[bool]) -> Vec<(usize, usize, Str
         for (s, e) in bridged(&inside) {
             let len = e - s;
             let already = taken[s..e].iter().filter(|t| **t).count();
-            let (omin, omax) = other[s..e].iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+            let (omin, omax) = range_of(&other[s..e]);
             // A smooth turnaround that dwells D samples within the band enters it at a slope of
             // at most about 4·band/D; a reading cut off by a range limit arrives much faster.
             let m = (len / 4).clamp(3, 50);
@@ -597,8 +597,8 @@ fn inconsistent(l: &[f64], f: &[f64], fs: f64, taken: &[bool]) -> Vec<(usize, us
                     continue;
                 }
             }
-            let lr = l[s..e].iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
-            let fr = f[s..e].iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+            let lr = range_of(&l[s..e]);
+            let fr = range_of(&f[s..e]);
             // elsewhere: the force sweep that goes with so little motion, or the motion with so flat a force
             let outside = |k: usize| k + w <= s || k >= e;
             let evidence = if column == "length" {
@@ -693,7 +693,7 @@ fn offset_jumps(r: &Record, taken: &[bool]) -> Vec<(usize, usize, String)> {
     // too, and is left out (|r| ≥ 0.9 with the force)
     let mut inputs: Vec<&[f64]> = vec![&v, &a, &r.l];
     for x in &r.extra {
-        let (lo, hi) = x.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(p, q), &y| (p.min(y), q.max(y)));
+        let (lo, hi) = range_of(x);
         if hi > lo && (hi - lo).is_finite() && correlation(&sub, x, &r.f).abs() < 0.9 {
             inputs.push(x);
         }
@@ -886,7 +886,7 @@ fn jumps(x: &[f64], force: &[f64], fs: f64, taken: &[bool]) -> Vec<(usize, usize
         // too) is a frozen sensor let go: the held stretch is the broken one, not what follows
         let held = (0..s).rev().take_while(|&k| (x[k] - x[s - 1]).abs() <= still_band).count();
         let works = || {
-            let (lo, hi) = force[s - held..s].iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+            let (lo, hi) = range_of(&force[s - held..s]);
             hi - lo > 0.1 * f_range
         };
         let held_flagged = taken[s - held..s].iter().filter(|t| **t).count() * 2 >= held;
