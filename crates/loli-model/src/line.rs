@@ -866,9 +866,11 @@ pub(crate) fn normalized_bounds(lo: &[f64], hi: &[f64], rest: f64) -> (Vec<f64>,
 
 /// The smallest mean Σ w·t over weights w ∈ [w_lo, w_hi] that sum to one, for items (t, w_lo,
 /// w_hi): the lower bounds at their t, the rest of the unit mass onto the lowest t first (a
-/// fractional knapsack). Reorders `items`: the lowest are selected a few at a time, since the
-/// lower bounds usually leave little mass and a few items take it all (a full sort of a
-/// proof's pairs was a fifth of a hard line's certificate).
+/// fractional knapsack). Reorders `items`. No sort: the mass is placed by selection, the few
+/// lowest first (the lower bounds usually leave little mass and a few items take it all), then
+/// by halves — a part whose room the mass fills is taken whole, otherwise it is halved again —
+/// so a wide box, where hundreds of pairs share the mass, costs O(n) and not the rounds of a
+/// fixed few that made the selection quadratic (71 % of a car-safe proof's time).
 pub(crate) fn lowest_mean(items: &mut [(f64, f64, f64)]) -> f64 {
     const FEW: usize = 8;
     let mut base = 0.0;
@@ -877,28 +879,40 @@ pub(crate) fn lowest_mean(items: &mut [(f64, f64, f64)]) -> f64 {
         base += wl * t;
         left -= wl;
     }
+    // where the upper bounds cannot hold the mass, the rest goes at the lowest t
+    let lowest = items.iter().map(|x| x.0).min_by(f64::total_cmp).unwrap_or(f64::NAN);
     let by_t = |x: &(f64, f64, f64), y: &(f64, f64, f64)| x.0.total_cmp(&y.0);
-    let mut lowest = f64::NAN;
     let mut rest = &mut items[..];
+    let mut k = FEW;
     while left > 0.0 && !rest.is_empty() {
-        let k = FEW.min(rest.len());
-        if k < rest.len() {
-            rest.select_nth_unstable_by(k - 1, by_t);
-        }
-        let (head, tail) = rest.split_at_mut(k);
-        head.sort_unstable_by(by_t);
-        if lowest.is_nan() {
-            lowest = head[0].0;
-        }
-        for &(t, wl, wh) in head.iter() {
-            if left <= 0.0 {
-                break;
+        if rest.len() <= FEW {
+            rest.sort_unstable_by(by_t);
+            for &(t, wl, wh) in rest.iter() {
+                if left <= 0.0 {
+                    break;
+                }
+                let take = (wh - wl).min(left);
+                base += take * t;
+                left -= take;
             }
-            let take = (wh - wl).min(left);
-            base += take * t;
-            left -= take;
+            break;
         }
-        rest = tail;
+        let r = std::mem::take(&mut rest);
+        let k_now = k.min(r.len() - 1);
+        r.select_nth_unstable_by(k_now - 1, by_t);
+        let (head, tail) = r.split_at_mut(k_now);
+        let room: f64 = head.iter().map(|&(_, wl, wh)| wh - wl).sum();
+        if room < left {
+            for &(t, wl, wh) in head.iter() {
+                base += (wh - wl) * t;
+            }
+            left -= room;
+            rest = tail;
+            k = rest.len().div_ceil(2);
+        } else {
+            k = head.len().div_ceil(2);
+            rest = head;
+        }
     }
     if left > 0.0 {
         base += left * lowest;
@@ -1073,7 +1087,8 @@ mod tests {
         }
     }
 
-    /// The selection a few at a time against the fractional knapsack over a full sort.
+    /// The selection by parts against the fractional knapsack over a full sort, on item counts
+    /// a proof's boxes have (up to 64 models' 2080 pairs) and masses a few or most items take.
     #[test]
     fn the_lowest_mean_is_the_knapsack_over_all_items() {
         let mut seed = 11u64;
@@ -1081,13 +1096,15 @@ mod tests {
             seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
             (seed >> 11) as f64 / (1u64 << 53) as f64
         };
-        for n in [1, 3, 8, 9, 40, 200] {
-            for spare in [0.0, 0.05, 0.6, 1.0] {
+        for n in [1, 3, 8, 9, 17, 40, 200, 2080] {
+            // rooms that a few items fill, and rooms so small that about a third of the items
+            // or all of them are needed (a wide box)
+            for (spare, room) in [0.0, 0.05, 0.6, 0.95, 1.0].into_iter().flat_map(|s| [(s, 0.3), (s, 3.0 / n as f64)]) {
                 // lower bounds that leave `spare` of the mass, upper bounds above them
                 let wl: Vec<f64> = (0..n).map(|_| r()).collect();
                 let sum: f64 = wl.iter().sum();
                 let mut items: Vec<(f64, f64, f64)> =
-                    wl.iter().map(|w| (2.0 * r() - 0.5, w / sum * (1.0 - spare), w / sum * (1.0 - spare) + 0.3 * r())).collect();
+                    wl.iter().map(|w| (2.0 * r() - 0.5, w / sum * (1.0 - spare), w / sum * (1.0 - spare) + room * r())).collect();
                 let mut sorted = items.clone();
                 sorted.sort_by(|x, y| x.0.total_cmp(&y.0));
                 let (mut base, mut left) = (0.0, 1.0);
@@ -1104,7 +1121,7 @@ mod tests {
                     base += left * sorted[0].0;
                 }
                 let got = lowest_mean(&mut items);
-                assert!((got - base).abs() <= 1e-12, "n = {n}, spare = {spare}: {got} against {base}");
+                assert!((got - base).abs() <= 1e-12, "n = {n}, spare = {spare}, room = {room}: {got} against {base}");
             }
         }
     }
