@@ -261,16 +261,24 @@ impl Problem {
         // the box where the local models are evaluated
         let yl: Vec<f64> = zl.iter().zip(shift).map(|(z, s)| z + s).collect();
         let yh: Vec<f64> = zh.iter().zip(shift).map(|(z, s)| z + s).collect();
+        // per model, the terms of g's slope and offset (the pairs' loop then divides nothing)
+        let g_terms: Vec<(f64, f64)> = act
+            .iter()
+            .map(|&(i, _, _)| {
+                let (c, s) = (locals[i].centre[a], locals[i].sigma[a].powi(2));
+                (1.0 / s, c / s)
+            })
+            .collect();
         for p in 0..n {
-            let (ip, wp) = (act[p].0, &locals[act[p].0].weights);
+            let wp = &locals[act[p].0].weights;
             items.push((1.0 + self.kappa * wp[a + 1], phi_lo[p] * phi_lo[p], phi_hi[p] * phi_hi[p]));
+            let (inv_p, cs_p) = g_terms[p];
             for q in p + 1..n {
                 let wq = &locals[act[q].0].weights;
                 // g_p − g_q is affine in z_a; y_p − y_q is affine in z.
-                let (cp, sp) = (locals[ip].centre[a], locals[ip].sigma[a].powi(2));
-                let (cq, sq) = (locals[act[q].0].centre[a], locals[act[q].0].sigma[a].powi(2));
-                let slope = 1.0 / sq - 1.0 / sp;
-                let off = cp / sp - cq / sq;
+                let (inv_q, cs_q) = g_terms[q];
+                let slope = inv_q - inv_p;
+                let off = cs_p - cs_q;
                 let dg = {
                     let (u, v) = (slope * zl[a] + off, slope * zh[a] + off);
                     (u.min(v), u.max(v))
