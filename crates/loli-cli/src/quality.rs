@@ -47,7 +47,9 @@
 //!   median speed), the force itself stepping from one sample to the next by at least half
 //!   that shift within half a window of it (a sensor's zero jumps; a control, a temperature or
 //!   an end stop changes the force no faster than the motion and the valve let it), and stays
-//!   so until it steps back. The flag carries its evidence.
+//!   so until it steps back. The flag runs from that one-sample step to the one back (each the
+//!   largest of its sign within half a window of the windows' edge), to the sample. The flag
+//!   carries its evidence.
 //! - `jump`: the length steps within one or two samples, where no motion can (its step less
 //!   the local slope — the median step of the 2·`w` samples around, `w` the ±5 ms on either
 //!   side, at least 5 and at most 50 — exceeds 8 robust spreads of that quantity and 4 times its 99.9th
@@ -792,7 +794,23 @@ fn offset_jumps(r: &Record, taken: &[bool]) -> Vec<(usize, usize, String)> {
             (None, Some(b)) => (b, k0),
             (None, None) => (k0, n),
         };
-        used_until = end + 1;
+        // The edges to the sample: the windows place them to a stride of w/8, and a stretch
+        // flagged some samples late leaves shifted samples in, which weigh like the rest of
+        // a test part's error together. A zero jumps from one sample to the next, so each edge
+        // is the force's largest step of the stretch's sign (into it, then out) within half a
+        // window, where that step is at least half the shift; elsewhere the windows' edge stays.
+        let inside = if before.is_some() && after.is_none() { -d.signum() } else { d.signum() };
+        let edge = |k: usize, sign: f64| -> usize {
+            let near = k.saturating_sub(w / 2)..(k + w / 2).min(fexcess.len());
+            near.max_by(|&x, &y| (fexcess[x] * sign).total_cmp(&(fexcess[y] * sign)))
+                .filter(|&j| fexcess[j] * sign >= 0.5 * d.abs())
+                .map_or(k, |j| j + 1)
+        };
+        let start = edge(k0, inside);
+        let stop = if end < n { edge(end, -inside) } else { n };
+        // the windows' steps up to their edge are this stretch's, whichever edge is kept
+        used_until = end.max(stop) + 1;
+        let (k0, end) = if start < stop { (start, stop) } else { (k0, end) };
         let parts: Vec<String> = groups.iter().zip(&shifts).map(|((name, _), s)| format!("{s:+.3e} ({name})")).collect();
         out.push((
             k0,

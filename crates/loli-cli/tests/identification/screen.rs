@@ -282,6 +282,50 @@ fn a_force_offset_on_a_controlled_damper_is_flagged() {
     }
 }
 
+/// A force offset is flagged from its first shifted sample to its last: the residual's windows
+/// place its edges only to a stride of tens of milliseconds, and the shifted samples a late
+/// edge leaves in the test part weigh there like the whole rest of its error (a campaign's 12 %
+/// offset, flagged 24 ms late, moved a semi-active record's final test NRMSE by 12 %). Edges at
+/// odd samples, on a plain and a semi-active damper of each family, but the semi-active damper
+/// on the soft mount: there the first fit's residual spreads widely (±150 N on seed 9, where a
+/// 10 % offset steps it by 534 N, below the rule's floor of four spreads, 602 N), and the
+/// offset is not flagged at all (a limit of the rule the README names, not of its edges).
+#[test]
+fn a_force_offset_is_flagged_from_its_first_shifted_sample_to_its_last() {
+    let mut wrong = Vec::new();
+    let semi = Effects { semi_active: Some(Default::default()), ..Default::default() };
+    for (family, cfg) in families() {
+        for (damper, effects) in [("plain", Effects::default()), ("semi-active", semi)] {
+            if (family, damper) == ("soft", "semi-active") {
+                continue;
+            }
+            let clean = record(&cfg, effects, 7);
+            let (margin, memory) = (10, (MEMORY_S * cfg.fs).ceil() as usize);
+            let stretch = (11.0 * cfg.fs) as usize + 37..(12.1 * cfg.fs) as usize + 11;
+            let mut r = clean.clone();
+            let (lo, hi) = range(&r.f);
+            for k in stretch.clone() {
+                r.f[k] += 0.1 * (hi - lo);
+            }
+            let q = screen(&r, margin, memory);
+            let Some(f) = q.flags.iter().find(|f| f.kind == "inconsistent" && f.column == "force_N") else {
+                wrong.push(format!("{family}, {damper}: not flagged: {:?}", q.flags));
+                continue;
+            };
+            let first = r.t.iter().position(|&t| t == f.t_start).expect("a sample's time");
+            let last = first + f.samples - 1;
+            if first.abs_diff(stretch.start) > 1 || last.abs_diff(stretch.end - 1) > 1 {
+                wrong.push(format!(
+                    "{family}, {damper}: flagged samples {first}..={last}, shifted {}..={}",
+                    stretch.start,
+                    stretch.end - 1
+                ));
+            }
+        }
+    }
+    assert!(wrong.is_empty(), "{}", wrong.join("\n"));
+}
+
 /// A length that drops out to zero and comes back where the force is calm: the stuck reading
 /// is flagged to its end, and the step back out of it is that stretch's, not a shift that
 /// lasts to the end of the record (which had left out everything after the dropout).
