@@ -749,6 +749,10 @@ fn offset_jumps(r: &Record, taken: &[bool]) -> Vec<(usize, usize, String)> {
         return Vec::new();
     }
     let fexcess = step_excess(&r.f, slope_window(r.fs));
+    // the force's largest step of `sign` within half a window of k (fexcess[j]: from j to j + 1)
+    let largest_step = |k: usize, sign: f64| -> Option<usize> {
+        (k.saturating_sub(w / 2)..(k + w / 2).min(fexcess.len())).max_by(|&x, &y| (fexcess[x] * sign).total_cmp(&(fexcess[y] * sign)))
+    };
     let mut out = Vec::new();
     let mut used_until = 0;
     for &(k0, d) in &jumps {
@@ -767,8 +771,7 @@ fn offset_jumps(r: &Record, taken: &[bool]) -> Vec<(usize, usize, String)> {
         // a sensor's zero jumps from one sample to the next: the force itself steps by at
         // least half the shift near k0 (a control, a temperature or an end stop changes the
         // force as fast as the motion and the valve let it, and no faster)
-        let near = k0.saturating_sub(w / 2)..(k0 + w / 2).min(fexcess.len());
-        let Some(j) = near.max_by(|&x, &y| (fexcess[x] * d.signum()).total_cmp(&(fexcess[y] * d.signum()))) else { continue };
+        let Some(j) = largest_step(k0, d.signum()) else { continue };
         if !(fexcess[j] * d.signum() >= 0.5 * d.abs()) {
             continue;
         }
@@ -800,12 +803,7 @@ fn offset_jumps(r: &Record, taken: &[bool]) -> Vec<(usize, usize, String)> {
         // is the force's largest step of the stretch's sign (into it, then out) within half a
         // window, where that step is at least half the shift; elsewhere the windows' edge stays.
         let inside = if before.is_some() && after.is_none() { -d.signum() } else { d.signum() };
-        let edge = |k: usize, sign: f64| -> usize {
-            let near = k.saturating_sub(w / 2)..(k + w / 2).min(fexcess.len());
-            near.max_by(|&x, &y| (fexcess[x] * sign).total_cmp(&(fexcess[y] * sign)))
-                .filter(|&j| fexcess[j] * sign >= 0.5 * d.abs())
-                .map_or(k, |j| j + 1)
-        };
+        let edge = |k: usize, sign: f64| largest_step(k, sign).filter(|&j| fexcess[j] * sign >= 0.5 * d.abs()).map_or(k, |j| j + 1);
         let start = edge(k0, inside);
         let stop = if end < n { edge(end, -inside) } else { n };
         // the windows' steps up to their edge are this stretch's, whichever edge is kept
