@@ -353,6 +353,10 @@ pub struct LoopArgs {
     /// K-fold CV over the training part with the one-standard-error rule; 0 keeps --models
     #[arg(long, default_value_t = 240)]
     pub final_models_max: usize,
+    /// the most effects the loop adds; the report says when it stopped at this cap rather than
+    /// for want of a significant effect
+    #[arg(long, default_value_t = idloop::DEFAULT_MAX_EFFECTS)]
+    pub max_effects: usize,
     /// offer only candidates the quarter car can close: no lagged or delayed accelerations,
     /// no jerk (without it, the loop selects again this way when the car refuses its model)
     #[arg(long)]
@@ -514,6 +518,7 @@ pub fn run_loop(a: LoopArgs) -> Result<()> {
         folds: a.folds,
         final_models_max: (a.final_models_max > 0).then_some(a.final_models_max),
         car_closable: a.car_closable,
+        max_effects: a.max_effects,
         ..Default::default()
     };
     // A chosen window was chosen for F(v, a): the loop chooses it again for its final inputs.

@@ -11,6 +11,7 @@ pub mod coverage;
 pub mod eval;
 pub mod idloop;
 pub mod licenses;
+pub mod misses;
 pub mod pack;
 pub mod pipeline;
 pub mod quality;

@@ -334,7 +334,7 @@ fn outliers(x: &[f64]) -> Vec<bool> {
 
 /// Sample-to-sample noise: the robust spread of the second difference over √6 (white noise
 /// of σ gives a second difference of σ√6; a smooth signal adds almost nothing to it).
-fn noise(x: &[f64]) -> f64 {
+pub(crate) fn noise(x: &[f64]) -> f64 {
     if x.len() < 3 {
         return 0.0;
     }

@@ -23,7 +23,7 @@ pub(crate) mod stats;
 pub use candidates::kind_of;
 pub use car::run_for_car;
 pub use final_stage::{FinalWindow, ModelSize};
-pub use outcome::{Candidate, Competitor, Effect, FinalStage, Kind, LoopOutcome, ModelSummary, Reselection, Round, Seconds};
+pub use outcome::{Candidate, Competitor, Effect, FinalStage, Kind, LoopOutcome, ModelSummary, Reselection, Round, Seconds, Stop};
 
 use crate::pipeline::{train, Prepared, Split};
 use candidates::Grids;
@@ -49,6 +49,8 @@ pub enum LoopError {
 pub const DEFAULT_MIN_GAIN: f64 = 0.03;
 /// Family-wise error rate of the acceptance test.
 pub const DEFAULT_ALPHA: f64 = 0.05;
+/// The most effects a loop adds (each round costs a ranking of every candidate).
+pub const DEFAULT_MAX_EFFECTS: usize = 6;
 
 #[derive(Debug, Clone)]
 pub struct LoopOptions {
@@ -91,7 +93,7 @@ impl Default for LoopOptions {
             alpha: DEFAULT_ALPHA,
             folds: 5,
             validation_fraction: 0.3,
-            max_effects: 6,
+            max_effects: DEFAULT_MAX_EFFECTS,
             duplicate_r2: 0.9,
             screen_samples: 20_000,
             taus: vec![0.001, 0.002, 0.005, 0.01, 0.02, 0.05, 0.1],
@@ -373,6 +375,7 @@ pub fn run_with_window<E: From<LoopError>>(
         current = refit;
         seconds.acceptance += t0.elapsed().as_secs_f64();
     }
+    let stop = outcome::Stop::of(effects.len(), opts.max_effects, &rounds, opts.alpha, opts.min_gain);
     let t0 = Instant::now();
     let fin = final_stage::run(&d, opts, &cur.features, &current, &cur.cv, !effects.is_empty(), window)?;
     seconds.final_stage = t0.elapsed().as_secs_f64();
@@ -385,6 +388,7 @@ pub fn run_with_window<E: From<LoopError>>(
         effects,
         final_model: ModelSummary::of(&fin.trained),
         rounds,
+        stop,
         final_stage: fin.row,
         model_size: fin.size,
         final_window: fin.window,

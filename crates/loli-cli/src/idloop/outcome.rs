@@ -143,6 +143,45 @@ pub struct Round {
     pub candidates: Vec<Candidate>,
 }
 
+/// Why the loop took no further effect: a user reads what the model may still miss from it.
+#[derive(Debug, Clone, Serialize)]
+pub struct Stop {
+    /// `max_effects` (it reached its cap: more may be found with a higher `--max-effects`),
+    /// `not_significant` (the last round's tries failed the test) or `no_candidates`
+    pub reason: &'static str,
+    /// the sentence the report gives
+    pub text: String,
+}
+
+impl Stop {
+    /// From the loop's end: the effects it took, its cap, and its rounds (each try one).
+    pub(crate) fn of(effects: usize, max_effects: usize, rounds: &[Round], alpha: f64, min_gain: f64) -> Stop {
+        if effects >= max_effects {
+            return Stop {
+                reason: "max_effects",
+                text: format!("the loop stopped at its cap of {max_effects} effects, not for want of a significant one: a higher --max-effects may find more"),
+            };
+        }
+        let last = rounds.iter().rposition(|r| r.accepted).map_or(0, |i| i + 1);
+        let tries = &rounds[last..];
+        let Some(best) = tries.iter().min_by(|a, b| a.p_value.total_cmp(&b.p_value)) else {
+            return Stop { reason: "no_candidates", text: "the loop stopped with no candidate left to try".into() };
+        };
+        let names: Vec<String> = tries.iter().map(|r| format!("`{}`", r.best)).collect();
+        Stop {
+            reason: "not_significant",
+            text: format!(
+                "the loop stopped when none of its last round's tries ({}) passed the test: the closest, `{}`, changed the cross-validated NRMSE by {:+.1} % at corrected p = {:.2} (p < {alpha} and a gain of at least {:.0} % needed)",
+                names.join(", "),
+                best.best,
+                -100.0 * best.gain,
+                best.p_value,
+                100.0 * min_gain
+            ),
+        }
+    }
+}
+
 /// Wall-clock seconds of the loop's phases.
 #[derive(Debug, Clone, Copy, Default, Serialize)]
 pub struct Seconds {
@@ -186,6 +225,8 @@ pub struct LoopOutcome {
     #[serde(rename = "final")]
     pub final_model: ModelSummary,
     pub rounds: Vec<Round>,
+    /// why no further effect was taken
+    pub stop: Stop,
     /// the final stage's decision
     pub final_stage: FinalStage,
     /// the final size's cross-validation (when the final stage may grow the model)
@@ -328,6 +369,14 @@ impl LoopOutcome {
     /// The final model, as its parameter file holds it.
     pub fn final_trained(&self) -> &Trained {
         &self.final_trained
+    }
+    pub fn baseline_trained(&self) -> &Trained {
+        &self.baseline_trained
+    }
+    /// What `t` still misses on the test part of `d` (the records it was fitted on).
+    pub fn misses(t: &Trained, d: &super::LoopData) -> Option<crate::misses::Misses> {
+        let signals = crate::coverage::Coverage::signals(&t.features);
+        crate::misses::Misses::of_split(t.fitted.model(), &signals, &d.split(&signals), d.train.fs)
     }
 
     /// Makes the final model well-posed in the quarter car for wheels ≥ `m1` and bodies ≥ `m2`

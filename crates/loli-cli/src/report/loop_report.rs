@@ -4,6 +4,7 @@
 use super::plot::{panels, thin, PlotError, Series};
 use super::{write_atomic, ReportError};
 use crate::idloop::{loop_data, Effect, LoopData, LoopOptions, LoopOutcome};
+use crate::misses::Misses;
 use crate::pipeline::{Prepared, Trained};
 use loli_model::model::LoliModel;
 use loli_model::params::Provenance;
@@ -58,11 +59,16 @@ pub fn write(
     let mut md = markdown(&json);
     md.push_str(&format!("\n## In the quarter car\n\n{coupling}.\n"));
     let texts = [o.car_fallback.as_ref().map(|fb| fb.describe()), o.reselection.as_ref().map(|r| r.describe())];
-    for mut text in texts.into_iter().flatten() {
-        if let Some(c) = text.get_mut(..1) {
-            c.make_ascii_uppercase();
-        }
-        md.push_str(&format!("\n{text}.\n"));
+    for text in texts.into_iter().flatten() {
+        md.push_str(&format!("\n{}.\n", capitalized(&text)));
+    }
+    // what the final model still misses, beside what the baseline missed, region by region
+    let misses = (LoopOutcome::misses(&o.final_trained, df.as_ref().unwrap_or(&d)), LoopOutcome::misses(&o.baseline_trained, &d));
+    if let (Some(fin), Some(base)) = &misses {
+        json["misses"] = serde_json::json!({"final": fin, "baseline": base});
+        md.push_str(&misses_section(fin, base, &o.stop.text));
+    } else {
+        md.push_str(&format!("\n## What the final model still misses\n\n{}.\n", capitalized(&o.stop.text)));
     }
     if let Some(c) = &o.test_coverage {
         let lead = if c.decides_the_test() { "**The test figure is decided where the model extrapolates.** " } else { "" };
@@ -74,6 +80,33 @@ pub fn write(
     }
     write_atomic(&dir.join("report.md"), md.as_bytes())?;
     Ok(json)
+}
+
+fn capitalized(s: &str) -> String {
+    let mut s = s.to_string();
+    if let Some(c) = s.get_mut(..1) {
+        c.make_ascii_uppercase();
+    }
+    s
+}
+
+/// The final model's test residual against the sensor's noise and region by region, beside
+/// the baseline's.
+fn misses_section(fin: &Misses, base: &Misses, stop: &str) -> String {
+    let mut md = format!("\n## What the final model still misses\n\n{}.\n\n{}.\n\n", capitalized(stop), capitalized(&fin.to_string()));
+    md.push_str(
+        "| region of the test part | samples | baseline F(v, a): RMS error, share of the squared error (× the share of the samples) | final model |\n|---|---|---|---|\n",
+    );
+    let cell = |r: &crate::misses::Region| format!("{:.3e} N, {:.0} % ({:.1}×)", r.rms, 100.0 * r.error_share, r.concentration);
+    for f in &fin.regions {
+        let b = base.regions.iter().find(|b| b.name == f.name).map_or("–".into(), cell);
+        md.push_str(&format!("| {} | {:.0} % | {b} | {} |\n", f.name.replace('|', "\\|"), 100.0 * f.sample_share, cell(f)));
+    }
+    md.push_str(&format!(
+        "\nTest residual RMS: baseline {:.3e} N, final {:.3e} N; the force sensor's sample-to-sample noise {:.3e} N.\n",
+        base.residual_rms, fin.residual_rms, fin.noise
+    ));
+    md
 }
 
 fn predict_cols(model: &LoliModel, cols: &[Vec<f64>]) -> Vec<f64> {

@@ -47,8 +47,21 @@ fn test_errors(o: &LoopOutcome, p: &Prepared) -> (f64, f64) {
     (err(o.final_trained()), err(o.effects.last().unwrap().after()))
 }
 
-/// Runs the loop on a rig record with `effects`; returns the first effect's description.
-fn check(effects: Effects, expect: &[(Base, Kind)]) -> String {
+/// A region of what the `which` model ("baseline", "final") still misses, by its name's start.
+fn region<'j>(json: &'j serde_json::Value, which: &str, name: &str) -> &'j serde_json::Value {
+    let rs = json["misses"][which]["regions"].as_array().unwrap();
+    rs.iter().find(|r| r["name"].as_str().unwrap().starts_with(name)).unwrap_or_else(|| panic!("{which}: no {name} in {rs:?}"))
+}
+
+/// The region where the `which` model's test error gathers most.
+fn most<'j>(json: &'j serde_json::Value, which: &str) -> &'j str {
+    let m = &json["misses"][which];
+    m["regions"][m["most"].as_u64().unwrap() as usize]["name"].as_str().unwrap()
+}
+
+/// Runs the loop on a rig record with `effects`; returns the first effect's description and
+/// the loop's JSON.
+fn check(effects: Effects, expect: &[(Base, Kind)]) -> (String, serde_json::Value) {
     let dir = tempfile::tempdir().unwrap();
     let p = record(effects, 3);
     let (rep, json) = run_loop(&p, dir.path());
@@ -72,6 +85,22 @@ fn check(effects: Effects, expect: &[(Base, Kind)]) -> String {
     assert!((json["final"]["nrmse_test"].as_f64().unwrap() - final_test).abs() < 1e-9, "{final_test}");
     let last = rep.effects.last().unwrap();
     assert!((last.nrmse_test_after - after_last).abs() < 1e-9, "{after_last}");
+    // What the final model still misses is its test residual: its RMS is the test NRMSE times
+    // the test force's spread, and its regions' squared errors add up to it.
+    let d = loli_cli::idloop::loop_data(&p, None, &LoopOptions::default());
+    let y = d.split(&[]).val_y;
+    let spread = (y.iter().map(|v| v * v).sum::<f64>() / y.len() as f64 - (y.iter().sum::<f64>() / y.len() as f64).powi(2)).sqrt();
+    let fin = &json["misses"]["final"];
+    let rms = fin["residual_rms"].as_f64().unwrap();
+    assert!((rms - final_test * spread).abs() < 1e-6 * rms, "{rms} against {}", final_test * spread);
+    let in_time: f64 = fin["regions"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|r| r["group"] == "time")
+        .map(|r| r["rms"].as_f64().unwrap().powi(2) * r["samples"].as_f64().unwrap())
+        .sum();
+    assert!((in_time / y.len() as f64 - rms * rms).abs() < 1e-6 * rms * rms, "{fin}");
     assert!(
         rep.final_model.nrmse_validation <= 0.5 * rep.baseline.nrmse_validation,
         "{} -> {}",
@@ -120,7 +149,7 @@ fn check(effects: Effects, expect: &[(Base, Kind)]) -> String {
     // The final parameter file is a valid damper with the found input.
     let d = loli_model::params::Damper::load(std::path::Path::new(j["params"].as_str().unwrap())).unwrap();
     assert!(d.features.iter().any(|f| f.base == expect_base));
-    rep.effects[0].description.clone()
+    (rep.effects[0].description.clone(), json)
 }
 
 #[test]
@@ -133,6 +162,12 @@ fn effect_free_data_yields_no_physical_effect_but_at_most_its_own_relaxation() {
         for e in &rep.effects {
             assert!(e.kind == Kind::Compliance, "seed {seed}: {} is {}", e.signal, e.kind);
         }
+        // it stopped for want of a significant effect, and names the tries that failed
+        assert_eq!(json["stop"]["reason"], "not_significant", "{}", json["stop"]);
+        let text = json["stop"]["text"].as_str().unwrap();
+        let rounds = json["rounds"].as_array().unwrap();
+        let failed: Vec<&str> = rounds.iter().rev().take_while(|r| r["accepted"] == false).map(|r| r["best"].as_str().unwrap()).collect();
+        assert!(!failed.is_empty() && failed.iter().all(|b| text.contains(&format!("`{b}`"))), "{text}");
         if let Some(e) = rep.effects.iter().find(|e| e.signal.starts_with("vsign")) {
             assert!(e.description.contains("not friction"), "{}", e.description);
             assert_eq!(json["effects"][0]["competitor"]["kind"], "friction");
@@ -142,19 +177,28 @@ fn effect_free_data_yields_no_physical_effect_but_at_most_its_own_relaxation() {
 
 #[test]
 fn gas_spring_is_traced_to_the_length() {
-    let d = check(Effects { gas: Some(Default::default()), ..Default::default() }, &[(Base::L, Kind::Position)]);
+    let (d, _) = check(Effects { gas: Some(Default::default()), ..Default::default() }, &[(Base::L, Kind::Position)]);
     assert!(d.contains("gas spring (smooth in l)"), "{d}");
 }
 
 #[test]
 fn end_stop_is_traced_to_the_length() {
-    let d = check(Effects { end_stop: Some(Default::default()), ..Default::default() }, &[(Base::L, Kind::Position)]);
+    let (d, j) = check(Effects { end_stop: Some(Default::default()), ..Default::default() }, &[(Base::L, Kind::Position)]);
     assert!(d.contains("end stop (threshold-like in l)"), "{d}");
+    // what F(v, a) missed gathered at the ends of the stroke, and the loop cut it there by
+    // more than half
+    assert!(most(&j, "baseline").starts_with("ends of the stroke"), "{}", j["misses"]["baseline"]);
+    let (b, f) = (region(&j, "baseline", "ends")["rms"].as_f64().unwrap(), region(&j, "final", "ends")["rms"].as_f64().unwrap());
+    assert!(f <= 0.5 * b, "ends of the stroke: {b} -> {f} N");
 }
 
 #[test]
 fn thermal_fade_without_temperature_is_traced_to_the_dissipated_energy() {
-    check(Effects { thermal: Some(Default::default()), ..Default::default() }, &[(Base::Energy, Kind::Thermal)]);
+    let (_, j) = check(Effects { thermal: Some(Default::default()), ..Default::default() }, &[(Base::Energy, Kind::Thermal)]);
+    // the fade grows through the record: F(v, a) misses more late in the test part than early
+    let (first, last) =
+        (region(&j, "baseline", "first third")["rms"].as_f64().unwrap(), region(&j, "baseline", "last third")["rms"].as_f64().unwrap());
+    assert!(last > first, "baseline: first third {first} N, last third {last} N");
 }
 
 #[test]
@@ -170,7 +214,7 @@ fn thermal_fade_with_a_temperature_column_is_traced_to_that_column() {
 /// a drift, not thermal, though the dissipated heat grows through the record as time does.
 #[test]
 fn force_sensor_drift_is_a_drift_not_thermal_fade() {
-    let d = check(Effects { sensor_drift: Some(5.0), ..Default::default() }, &[(Base::Time, Kind::Drift)]);
+    let (d, _) = check(Effects { sensor_drift: Some(5.0), ..Default::default() }, &[(Base::Time, Kind::Drift)]);
     assert!(d.contains("time fits significantly better than energy") || d.contains("is an offset"), "{d}");
 }
 
