@@ -170,6 +170,26 @@ def test_a_clock_coarser_than_the_sampling_is_accepted_and_said_once(loli, tmp_p
         assert json.loads(out.read_text())["local_models"] == json.loads((tmp_path / "fine.json").read_text())["local_models"]
 
 
+def test_the_loop_says_what_its_model_still_misses_and_why_it_stopped(loli, tmp_path):
+    """An end-stop damper with the loop held at no effect (--max-effects 0): the report names the
+    cap as the reason it stopped, and finds F(v, a)'s error gathered at the ends of the stroke."""
+    csv = tmp_path / "rig.csv"
+    assert run(loli, "rig", "--excitation", "random", "--duration", "20", "--effects", "endstop", "-o", str(csv)).returncode == 0
+    r = run(loli, "loop", "--data", str(csv), "--max-effects", "0", "--final-models-max", "0",
+            "--json", str(tmp_path / "l.json"), "--report", str(tmp_path / "rep"))
+    assert r.returncode == 0, r.stderr
+    rep = json.loads((tmp_path / "l.json").read_text())
+    assert rep["effects"] == [] and rep["stop"]["reason"] == "max_effects", rep["stop"]
+    m = rep["misses"]["final"]
+    ends = next(x for x in m["regions"] if x["name"].startswith("ends of the stroke"))
+    assert m["regions"][m["most"]] == ends and ends["concentration"] > 3.0, m["regions"]
+    md = (tmp_path / "rep" / "report.md").read_text()
+    assert "## What the final model still misses" in md and "cap of 0 effects" in md
+    assert "an end stop or a gas spring" in md and "\\|v\\|" in md, "the table's pipes are escaped"
+    r = run(loli, "loop", "--data", str(csv), "--max-effects", "x", "--json", str(tmp_path / "l.json"), "--report", str(tmp_path / "rep"))
+    assert r.returncode != 0 and "--max-effects" in r.stderr
+
+
 def test_a_flagged_spike_steers_neither_the_window_scan_nor_the_loop(loli, tmp_path):
     """A 0.1 m length spike, flagged as an outlier, entered the scan's fits for windows of 20 ms
     and up (it picked 14 ms, against 40 ms without the spike); one 1e308 cell gave the loop an

@@ -48,6 +48,16 @@ def test_the_loop_finds_the_coil_voltage_through_a_lag_then_the_fluid_yield(mr_l
     assert final_test <= 0.095 and final_test < after_last, (final_test, after_last)
     assert fs["nrmse_test_after"] == final_test and fs["nrmse_test_before"] == after_last
     assert all(rep["seconds"][k] > 0 for k in ["ranking", "acceptance", "final_stage", "total"]), rep["seconds"]
+    # six effects is the loop's cap, and the report says it stopped there, not for want of one
+    assert len(rep["effects"]) == 6 and rep["stop"]["reason"] == "max_effects", rep["stop"]
+    assert "--max-effects" in rep["stop"]["text"]
+    # what the final model still misses: its residual is the test NRMSE's, and the loop cut the
+    # baseline's error in every region of the test part
+    m = rep["misses"]
+    assert m["final"]["residual_rms"] < 0.3 * m["baseline"]["residual_rms"], m
+    base = {r["name"]: r for r in m["baseline"]["regions"]}
+    assert all(r["rms"] < base[r["name"]]["rms"] for r in m["final"]["regions"]), m["final"]["regions"]
+    assert m["final"]["rms_over_noise"] > 1.0, "a residual below the sensor's own noise is no residual"
 
 
 def test_the_measured_dampers_loop_model_runs_in_the_quarter_car(mr_loop, tmp_path):
