@@ -186,6 +186,11 @@ def test_the_loop_says_what_its_model_still_misses_and_why_it_stopped(loli, tmp_
     md = (tmp_path / "rep" / "report.md").read_text()
     assert "## What the final model still misses" in md and "cap of 0 effects" in md
     assert "an end stop or a gas spring" in md and "\\|v\\|" in md, "the table's pipes are escaped"
+    # loli eval says the same of the parameter file on the record
+    r = run(loli, "eval", "--params", rep["params"], "--data", str(csv), "--json", str(tmp_path / "e.json"))
+    assert r.returncode == 0 and "what it misses:" in r.stdout and "an end stop or a gas spring" in r.stdout, r.stdout
+    e = json.loads((tmp_path / "e.json").read_text())["misses"]
+    assert e["regions"][e["most"]]["name"].startswith("ends of the stroke"), e["regions"]
     r = run(loli, "loop", "--data", str(csv), "--max-effects", "x", "--json", str(tmp_path / "l.json"), "--report", str(tmp_path / "rep"))
     assert r.returncode != 0 and "--max-effects" in r.stderr
 

@@ -968,5 +968,8 @@ pub fn eval(a: EvalArgs) -> Result<()> {
         o.nrmse_clean,
         o.segments.len()
     );
+    if let Some(m) = &o.misses {
+        println!("what it misses: {m}");
+    }
     Ok(())
 }

@@ -2,6 +2,7 @@
 //! the FMUs compute, so the number a user sees is the number the FMU would give.
 
 use crate::pipeline::{PipelineError, Prepared};
+use loli_model::features::{Base, Feature};
 use loli_model::params::Damper;
 use lolimot::nrmse;
 use serde::Serialize;
@@ -21,6 +22,9 @@ pub struct EvalOutcome {
     /// each stretch the screen kept (at least 100 samples), with its own NRMSE
     pub segments: Vec<Segment>,
     pub data_quality: Vec<crate::quality::Flag>,
+    /// where the error gathers over the clean samples (the stroke's ends: the model's box
+    /// in l when it takes l, else the record's stroke)
+    pub misses: Option<crate::misses::Misses>,
     #[serde(skip)]
     pub predicted: Vec<f64>,
 }
@@ -62,7 +66,21 @@ pub fn run(damper: &Damper, data: &Prepared) -> Result<EvalOutcome, PipelineErro
         }
         s = e;
     }
+    let stroke = match damper.features.iter().position(|f| *f == Feature::raw(Base::L)) {
+        Some(j) => vec![damper.model.lo()[j], damper.model.hi()[j]],
+        None => pick(&kept, &data.l),
+    };
+    let misses = crate::misses::Misses::of(
+        &pick(&kept, &data.f),
+        &pick(&kept, &predicted),
+        &pick(&kept, &data.l),
+        &pick(&kept, &data.v),
+        &pick(&kept, &data.a),
+        &stroke,
+        data.fs,
+    );
     Ok(EvalOutcome {
+        misses,
         nrmse_clean,
         segments,
         data_quality: data.quality.flags.clone(),

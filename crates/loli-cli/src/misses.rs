@@ -58,8 +58,8 @@ fn quantile(x: &[f64], p: f64) -> f64 {
 
 impl Misses {
     /// Over the test part's columns: force `y`, prediction `yhat`, length `l`, velocity `v`,
-    /// acceleration `a`, with `l_train` the training part's length, at `fs` Hz. None without
-    /// test samples.
+    /// acceleration `a`, at `fs` Hz; the stroke whose ends count is the span of `l_train` (the
+    /// training part's length). None without test samples.
     pub fn of(y: &[f64], yhat: &[f64], l: &[f64], v: &[f64], a: &[f64], l_train: &[f64], fs: f64) -> Option<Misses> {
         let n = y.len();
         if n < 3 || l_train.is_empty() {
@@ -80,7 +80,7 @@ impl Misses {
             ("speed", "slow (|v| from its 10th to its 50th percentile)", "the valve's low-speed (bleed) branch", Box::new(|k| speed[k] >= s10 && speed[k] < s50)),
             ("speed", "fast (|v| from its 50th to its 90th percentile)", "the valve's high-speed (blow-off) branch, or an effect that scales the force (heating, a control signal)", Box::new(|k| speed[k] >= s50 && speed[k] < s90)),
             ("speed", "fastest (|v| above its 90th percentile)", "a force that grows with speed unlike the fit's: the valve's blow-off, an effect that scales the force (heating, a control signal), or speeds the training part rarely ran", Box::new(|k| speed[k] >= s90)),
-            ("position", "ends of the stroke (the outer tenth of the training stroke at either end)", "a force that depends on the length: an end stop or a gas spring", Box::new(|k| l[k] < lo + end || l[k] > hi - end)),
+            ("position", "ends of the stroke (its outer tenth at either end)", "a force that depends on the length: an end stop or a gas spring", Box::new(|k| l[k] < lo + end || l[k] > hi - end)),
             ("position", "middle of the stroke", "a force that depends on the length", Box::new(|k| l[k] >= lo + end && l[k] <= hi - end)),
             ("acceleration", "large |a| (above its 90th percentile)", "inertia, or the force lagging the motion (a series compliance)", Box::new(|k| accel[k] >= a90)),
             ("time", "first third of the test part", "a slow change: heating (thermal fade) or a drifting sensor zero", Box::new(|k| 3 * k < n)),
@@ -151,13 +151,13 @@ impl fmt::Display for Misses {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(
             f,
-            "the test residual's RMS is {:.3e} N, {:.1}× the force sensor's sample-to-sample noise ({:.3e} N); it decorrelates after {:.1} ms ({} samples; white noise would after one)",
+            "the residual's RMS is {:.3e} N, {:.1}× the force sensor's sample-to-sample noise ({:.3e} N); it decorrelates after {:.1} ms ({} samples; white noise would after one)",
             self.residual_rms, self.rms_over_noise, self.noise, self.decorrelation_ms, self.decorrelation_samples
         )?;
         if let Some(r) = self.most.map(|i| &self.regions[i]) {
             write!(
                 f,
-                ". It gathers most at the {}: {:.0} % of the test part's squared error in {:.0} % of its samples ({:.1}× their share), which points at {}",
+                ". It gathers most at the {}: {:.0} % of the squared error in {:.0} % of the samples ({:.1}× their share), which points at {}",
                 r.name,
                 100.0 * r.error_share,
                 100.0 * r.sample_share,
