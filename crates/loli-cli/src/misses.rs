@@ -103,7 +103,8 @@ impl Misses {
         let r: Vec<f64> = y.iter().zip(yhat).map(|(y, p)| y - p).collect();
         let rms = (total / n as f64).sqrt();
         let noise = crate::quality::noise(y);
-        let lag = decorrelation(&r);
+        // a residual of zero is as white as can be; one that never decorrelates, as long as it is
+        let lag = if rms > 0.0 { crate::idloop::stats::decorrelation(&r, n).unwrap_or(n) } else { 1 };
         Some(Misses {
             test_samples: n,
             residual_rms: rms,
@@ -133,18 +134,6 @@ impl Misses {
     pub fn group<'a>(&'a self, group: &'a str) -> impl Iterator<Item = &'a Region> {
         self.regions.iter().filter(move |r| r.group == group)
     }
-}
-
-/// The first lag where the autocorrelation of `r` falls below 1/e (the residual's length
-/// otherwise).
-fn decorrelation(r: &[f64]) -> usize {
-    let n = r.len();
-    let m = r.iter().sum::<f64>() / n as f64;
-    let var: f64 = r.iter().map(|x| (x - m).powi(2)).sum();
-    if !(var > 0.0) {
-        return 1;
-    }
-    (1..n).find(|&lag| (0..n - lag).map(|i| (r[i] - m) * (r[i + lag] - m)).sum::<f64>() / var < (-1.0f64).exp()).unwrap_or(n)
 }
 
 impl fmt::Display for Misses {

@@ -127,19 +127,20 @@ pub(crate) fn blocked_cv(
 pub(crate) fn block_length(cv: &Cv) -> usize {
     let r = cv.residual();
     let n = r.len();
-    let m = mean(&r);
-    let var: f64 = r.iter().map(|x| (x - m).powi(2)).sum();
-    let mut tau = n;
-    if var > 0.0 {
-        for lag in 1..n / 20 {
-            let c: f64 = (0..n - lag).map(|i| (r[i] - m) * (r[i + lag] - m)).sum();
-            if c / var < (-1.0f64).exp() {
-                tau = lag;
-                break;
-            }
-        }
-    }
+    let tau = decorrelation(&r, n / 20).unwrap_or(n);
     (10 * tau).clamp(50, (n / 20).max(50))
+}
+
+/// The first lag below `max` where the autocorrelation of `r` falls below 1/e (None for a
+/// constant `r`, or when it stays above up to `max`).
+pub(crate) fn decorrelation(r: &[f64], max: usize) -> Option<usize> {
+    let n = r.len();
+    let m = mean(r);
+    let var: f64 = r.iter().map(|x| (x - m).powi(2)).sum();
+    if !(var > 0.0) {
+        return None;
+    }
+    (1..max.min(n)).find(|&lag| (0..n - lag).map(|i| (r[i] - m) * (r[i + lag] - m)).sum::<f64>() / var < (-1.0f64).exp())
 }
 
 /// One-sided paired t-test that `after` predicts better than `before`, block by block (the
