@@ -77,6 +77,14 @@ def main():
               f"![force-velocity before and after]({d}/force_velocity.png)", ""]
         for p in j["plots"]["residuals"]:
             L += [f"![residual]({d}/{Path(p).name})", ""]
+        m = j.get("misses")
+        if m:
+            fin, base = m["final"], m["baseline"]
+            r = fin["regions"][fin["most"]]
+            L += [f"What the final model still misses: {j['stop']['text']}. Test residual RMS {base['residual_rms']:.1f} N (baseline) → "
+                  f"{fin['residual_rms']:.1f} N, {fin['rms_over_noise']:.1f}× the force sensor's sample-to-sample noise; it gathers most at the "
+                  f"{r['name']}: {100 * r['error_share']:.0f} % of the squared error in {100 * r['sample_share']:.0f} % of the samples, "
+                  f"which points at {r['suggests']}.", "", f"![what the model still misses]({d}/misses.png)", ""]
     ql = load(out / "quarter_car_loop.json")
     if ql:
         L += ["## The loop's dampers in the quarter car (seed Figs. 7 and 8 for each)", "",

@@ -186,6 +186,8 @@ def test_the_loop_says_what_its_model_still_misses_and_why_it_stopped(loli, tmp_
     md = (tmp_path / "rep" / "report.md").read_text()
     assert "## What the final model still misses" in md and "cap of 0 effects" in md
     assert "an end stop or a gas spring" in md and "\\|v\\|" in md, "the table's pipes are escaped"
+    assert "![what the model still misses](misses.png)" in md and (tmp_path / "rep" / "misses.png").stat().st_size > 5000
+    assert rep["plots"]["misses"] == str(tmp_path / "rep" / "misses.png")
     # loli eval says the same of the parameter file on the record
     r = run(loli, "eval", "--params", rep["params"], "--data", str(csv), "--json", str(tmp_path / "e.json"))
     assert r.returncode == 0 and "what it misses:" in r.stdout and "an end stop or a gas spring" in r.stdout, r.stdout

@@ -66,6 +66,9 @@ pub fn write(
     let misses = (LoopOutcome::misses(&o.final_trained, df.as_ref().unwrap_or(&d)), LoopOutcome::misses(&o.baseline_trained, &d));
     if let (Some(fin), Some(base)) = &misses {
         json["misses"] = serde_json::json!({"final": fin, "baseline": base});
+        let plot = dir.join("misses.png");
+        plot_misses(fin, base, &plot)?;
+        json["plots"]["misses"] = serde_json::json!(plot);
         md.push_str(&misses_section(fin, base, &o.stop.text));
     } else {
         md.push_str(&format!("\n## What the final model still misses\n\n{}.\n", capitalized(&o.stop.text)));
@@ -93,7 +96,11 @@ fn capitalized(s: &str) -> String {
 /// The final model's test residual against the sensor's noise and region by region, beside
 /// the baseline's.
 fn misses_section(fin: &Misses, base: &Misses, stop: &str) -> String {
-    let mut md = format!("\n## What the final model still misses\n\n{}.\n\n{}.\n\n", capitalized(stop), capitalized(&fin.to_string()));
+    let mut md = format!(
+        "\n## What the final model still misses\n\n{}.\n\n{}.\n\n![what the model still misses](misses.png)\n\n",
+        capitalized(stop),
+        capitalized(&fin.to_string())
+    );
     md.push_str(
         "| region of the test part | samples | baseline F(v, a): RMS error, share of the squared error (× the share of the samples) | final model |\n|---|---|---|---|\n",
     );
@@ -107,6 +114,19 @@ fn misses_section(fin: &Misses, base: &Misses, stop: &str) -> String {
         base.residual_rms, fin.residual_rms, fin.noise
     ));
     md
+}
+
+/// The RMS error region by region, baseline against final.
+fn plot_misses(fin: &Misses, base: &Misses, path: &Path) -> Result<(), PlotError> {
+    let labels: Vec<String> = fin.regions.iter().map(|r| r.name.split(" (").next().unwrap_or(r.name).to_string()).collect();
+    let of = |m: &Misses| fin.regions.iter().map(|f| m.regions.iter().find(|r| r.name == f.name).map_or(f64::NAN, |r| r.rms)).collect();
+    super::plot::bars(
+        path,
+        "What the model still misses: test RMS error by region",
+        "RMS error [N]",
+        &labels,
+        &[("baseline F(v, a)".into(), of(base)), ("final model".into(), of(fin))],
+    )
 }
 
 fn predict_cols(model: &LoliModel, cols: &[Vec<f64>]) -> Vec<f64> {

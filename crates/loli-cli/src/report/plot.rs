@@ -1,4 +1,4 @@
-//! PNG charts for the reports (plotters): lines and scatter points, nothing more.
+//! PNG charts for the reports (plotters): lines, scatter points and grouped bars, nothing more.
 
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
@@ -97,6 +97,65 @@ fn draw(tmp: &Path, width: u32, panels: &[(&str, &str, &str, Vec<Series>)]) -> R
                 .draw()
                 .map_err(|e| e.to_string())?;
         }
+        root.present().map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}
+
+/// Horizontal bars, one row per label and one bar per series in it (`(name, values)`, a
+/// value per label), written atomically.
+pub fn bars(path: &Path, title: &str, x_label: &str, labels: &[String], series: &[(String, Vec<f64>)]) -> Result<(), PlotError> {
+    let fail = |msg: String| PlotError { path: path.to_path_buf(), msg };
+    let tmp = path.with_extension("tmp.png");
+    draw_bars(&tmp, title, x_label, labels, series).map_err(fail)?;
+    std::fs::rename(&tmp, path).map_err(|e| fail(e.to_string()))
+}
+
+fn draw_bars(tmp: &Path, title: &str, x_label: &str, labels: &[String], series: &[(String, Vec<f64>)]) -> Result<(), String> {
+    let rows = labels.len().max(1);
+    let top = series.iter().flat_map(|s| s.1.iter()).copied().filter(|v| v.is_finite()).fold(0.0, f64::max);
+    let top = if top > 0.0 { 1.05 * top } else { 1.0 };
+    {
+        let root = BitMapBackend::new(tmp, (900, 80 + 34 * rows as u32)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(title, ("sans-serif", 18))
+            .margin(10)
+            .x_label_area_size(36)
+            .y_label_area_size(300)
+            .build_cartesian_2d(0.0..top, 0.0..rows as f64)
+            .map_err(|e| e.to_string())?;
+        let name = |y: &f64| {
+            let i = rows - 1 - (y.floor() as usize).min(rows - 1);
+            labels.get(i).cloned().unwrap_or_default()
+        };
+        chart
+            .configure_mesh()
+            .x_desc(x_label)
+            .y_labels(2 * rows + 1)
+            .y_label_formatter(&|y| if (y.fract() - 0.5).abs() < 1e-9 { name(y) } else { String::new() })
+            .light_line_style(WHITE.mix(0.0))
+            .draw()
+            .map_err(|e| e.to_string())?;
+        let h = 0.8 / series.len().max(1) as f64;
+        for (j, (sname, values)) in series.iter().enumerate() {
+            let c = COLORS[j % COLORS.len()];
+            chart
+                .draw_series(values.iter().enumerate().filter(|(_, v)| v.is_finite()).map(|(i, &v)| {
+                    let y0 = (rows - 1 - i) as f64 + 0.1 + j as f64 * h;
+                    Rectangle::new([(0.0, y0), (v, y0 + h)], c.filled())
+                }))
+                .map_err(|e| e.to_string())?
+                .label(sname.clone())
+                .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 16, y + 5)], c.filled()));
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .position(SeriesLabelPosition::LowerRight)
+            .draw()
+            .map_err(|e| e.to_string())?;
         root.present().map_err(|e| e.to_string())?;
     }
     Ok(())
