@@ -48,9 +48,10 @@ def test_the_loop_finds_the_coil_voltage_through_a_lag_then_the_fluid_yield(mr_l
     assert final_test <= 0.095 and final_test < after_last, (final_test, after_last)
     assert fs["nrmse_test_after"] == final_test and fs["nrmse_test_before"] == after_last
     assert all(rep["seconds"][k] > 0 for k in ["ranking", "acceptance", "final_stage", "total"]), rep["seconds"]
-    # six effects is the loop's cap, and the report says it stopped there, not for want of one
-    assert len(rep["effects"]) == 6 and rep["stop"]["reason"] == "max_effects", rep["stop"]
-    assert "--max-effects" in rep["stop"]["text"]
+    # v, a and six effects fill the eight inputs a model holds, and the report says it stopped
+    # there, not for want of a significant effect
+    assert len(rep["effects"]) == 6 and rep["stop"]["reason"] == "max_inputs", rep["stop"]
+    assert "filled the 8 inputs a model holds" in rep["stop"]["text"], rep["stop"]
     # what the final model still misses: its residual is the test NRMSE's, and the loop cut the
     # baseline's error in every region of the test part
     m = rep["misses"]

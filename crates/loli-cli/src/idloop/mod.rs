@@ -296,7 +296,9 @@ pub fn run_with_window<E: From<LoopError>>(
     let mut first_round: Vec<Candidate> = Vec::new();
     let mut rounds = Vec::new();
     let mut ext_used: Vec<(String, &str)> = Vec::new();
-    while effects.len() < opts.max_effects {
+    let mut last_scored: Vec<Candidate> = Vec::new();
+    // a model holds at most MAX_INPUTS inputs: beyond them no candidate can be fitted
+    while effects.len() < opts.max_effects && cur.features.len() < loli_model::model::MAX_INPUTS {
         let t0 = Instant::now();
         let screen = Screen::new(opts, &d, &cur.features);
         let mut cands = candidates::all(data, &grids, &cur.features, &ext_used);
@@ -307,6 +309,7 @@ pub fn run_with_window<E: From<LoopError>>(
         if first_round.is_empty() {
             first_round = scored.clone();
         }
+        last_scored.clone_from(&scored);
         // The best-ranked candidate of each signal, best first: a rejected one hands over to
         // the next signal, up to `tries` per round (all of them count in the correction).
         let mut tops: Vec<&Candidate> = Vec::new();
@@ -375,7 +378,7 @@ pub fn run_with_window<E: From<LoopError>>(
         current = refit;
         seconds.acceptance += t0.elapsed().as_secs_f64();
     }
-    let stop = outcome::Stop::of(effects.len(), opts.max_effects, &rounds, opts.alpha, opts.min_gain);
+    let stop = outcome::Stop::of(effects.len(), opts, cur.features.len(), &rounds, &last_scored);
     let t0 = Instant::now();
     let fin = final_stage::run(&d, opts, &cur.features, &current, &cur.cv, !effects.is_empty(), window)?;
     seconds.final_stage = t0.elapsed().as_secs_f64();

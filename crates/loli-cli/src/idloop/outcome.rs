@@ -146,37 +146,58 @@ pub struct Round {
 /// Why the loop took no further effect: a user reads what the model may still miss from it.
 #[derive(Debug, Clone, Serialize)]
 pub struct Stop {
-    /// `max_effects` (it reached its cap: more may be found with a higher `--max-effects`),
-    /// `not_significant` (the last round's tries failed the test) or `no_candidates`
+    /// `max_inputs` (v, a and the effects fill the inputs a model holds), `max_effects` (its
+    /// cap: a higher `--max-effects` may find more), `not_significant` (the last round's tries
+    /// failed the test) or `no_candidates` (every candidate was left out)
     pub reason: &'static str,
     /// the sentence the report gives
     pub text: String,
 }
 
 impl Stop {
-    /// From the loop's end: the effects it took, its cap, and its rounds (each try one).
-    pub(crate) fn of(effects: usize, max_effects: usize, rounds: &[Round], alpha: f64, min_gain: f64) -> Stop {
-        if effects >= max_effects {
-            return Stop {
-                reason: "max_effects",
-                text: format!("the loop stopped at its cap of {max_effects} effects, not for want of a significant one: a higher --max-effects may find more"),
-            };
+    /// From the loop's end: the effects it took and its cap, the inputs of its model, its
+    /// rounds (each try one) and the last round's ranked candidates.
+    pub(crate) fn of(effects: usize, opts: &super::LoopOptions, inputs: usize, rounds: &[Round], last: &[Candidate]) -> Stop {
+        use loli_model::model::MAX_INPUTS;
+        if inputs >= MAX_INPUTS {
+            let text = format!("the loop stopped when v, a and its {effects} effects filled the {MAX_INPUTS} inputs a model holds: no further effect fits, whatever --max-effects says");
+            return Stop { reason: "max_inputs", text };
         }
-        let last = rounds.iter().rposition(|r| r.accepted).map_or(0, |i| i + 1);
-        let tries = &rounds[last..];
+        if effects >= opts.max_effects {
+            let text = format!(
+                "the loop stopped at its cap of {} effects, not for want of a significant one: a higher --max-effects may find more (up to {} effects, the {MAX_INPUTS} inputs a model holds)",
+                opts.max_effects,
+                MAX_INPUTS - 2
+            );
+            return Stop { reason: "max_effects", text };
+        }
+        let first = rounds.iter().rposition(|r| r.accepted).map_or(0, |i| i + 1);
+        let tries = &rounds[first..];
         let Some(best) = tries.iter().min_by(|a, b| a.p_value.total_cmp(&b.p_value)) else {
-            return Stop { reason: "no_candidates", text: "the loop stopped with no candidate left to try".into() };
+            // why each was left out, by the reason's words before its figures
+            let mut why: Vec<(String, usize)> = Vec::new();
+            for c in last.iter().filter_map(|c| c.excluded.as_deref()) {
+                let key = c.split(" (").next().unwrap_or(c).to_string();
+                match why.iter_mut().find(|w| w.0 == key) {
+                    Some(w) => w.1 += 1,
+                    None => why.push((key, 1)),
+                }
+            }
+            let why: Vec<String> = why.iter().map(|(w, n)| format!("{n} {w}")).collect();
+            let text = format!("the loop stopped with no candidate left to try: of the last round's {}, {}", last.len(), why.join(", "));
+            return Stop { reason: "no_candidates", text };
         };
         let names: Vec<String> = tries.iter().map(|r| format!("`{}`", r.best)).collect();
         Stop {
             reason: "not_significant",
             text: format!(
-                "the loop stopped when none of its last round's tries ({}) passed the test: the closest, `{}`, changed the cross-validated NRMSE by {:+.1} % at corrected p = {:.2} (p < {alpha} and a gain of at least {:.0} % needed)",
+                "the loop stopped when none of its last round's tries ({}) passed the test: the closest, `{}`, changed the cross-validated NRMSE by {:+.1} % at corrected p = {:.2} (p < {} and a gain of at least {:.0} % needed)",
                 names.join(", "),
                 best.best,
                 -100.0 * best.gain,
                 best.p_value,
-                100.0 * min_gain
+                opts.alpha,
+                100.0 * opts.min_gain
             ),
         }
     }
@@ -494,5 +515,60 @@ impl LoopOutcome {
         }
         self.car_fallback = Some(fb);
         Ok(self.car_fallback.as_ref())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use loli_model::features::{Base, Feature};
+
+    fn round(best: &str, p_value: f64, gain: f64, accepted: bool) -> Round {
+        Round {
+            inputs: vec!["v".into(), "a".into()],
+            best: best.into(),
+            kind: Kind::Position,
+            screen_nrmse: 0.1,
+            nrmse_cv_before: 0.2,
+            nrmse_cv_after: 0.2 * (1.0 - gain),
+            gain,
+            p_value,
+            folds_improved: "3/5".into(),
+            blocks: 40,
+            tried: 100,
+            accepted,
+            candidates: Vec::new(),
+        }
+    }
+
+    fn left_out(why: &str) -> Candidate {
+        Candidate { feature: Feature::raw(Base::L), nrmse_validation: 0.1, gain: 0.0, excluded: Some(why.into()) }
+    }
+
+    #[test]
+    fn the_stop_names_the_reason_that_held() {
+        let opts = crate::idloop::LoopOptions::default();
+        // full inputs come first: no cap could let another effect in
+        assert_eq!(Stop::of(6, &opts, 8, &[], &[]).reason, "max_inputs");
+        assert_eq!(Stop::of(2, &options_with(2), 4, &[], &[]).reason, "max_effects");
+        // the last round's failed tries, after the last accepted one, and the closest of them
+        let rounds = [round("l", 1e-9, 0.3, true), round("jerk", 0.9, 0.01, false), round("vsign", 0.2, 0.05, false)];
+        let s = Stop::of(1, &opts, 3, &rounds, &[]);
+        assert_eq!(s.reason, "not_significant");
+        assert!(s.text.contains("(`jerk`, `vsign`)") && s.text.contains("the closest, `vsign`") && s.text.contains("-5.0 %"), "{}", s.text);
+        assert!(!s.text.contains("`l`"), "{}", s.text);
+        // no try at all: every candidate left out, counted by reason
+        let last = [
+            left_out("echoes the current inputs (R² = 0.953)"),
+            left_out("echoes the current inputs (R² = 0.91)"),
+            left_out("constant over the training data"),
+        ];
+        let s = Stop::of(1, &opts, 3, &rounds[..1], &last);
+        assert_eq!(s.reason, "no_candidates");
+        assert!(s.text.contains("of the last round's 3, 2 echoes the current inputs, 1 constant over the training data"), "{}", s.text);
+    }
+
+    fn options_with(max_effects: usize) -> crate::idloop::LoopOptions {
+        crate::idloop::LoopOptions { max_effects, ..Default::default() }
     }
 }
