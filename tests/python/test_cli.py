@@ -245,7 +245,8 @@ def test_a_test_part_beyond_the_training_stroke_is_named_with_its_share_of_the_e
     cut = next(k for k, tk in enumerate(t) if tk >= 0.7 * t[-1])
     lr = next(r for r in c["signals"] if r["signal"] == "l")
     assert lr["train"][1] == pytest.approx(max(l[:cut]), abs=1e-9) and lr["test"][1] == pytest.approx(max(l[cut:]), abs=1e-9), lr
-    beyond = sum(1 for x in l[cut:] if x > max(l[:cut]) or x < min(l[:cut]))
+    lo, hi = min(l[:cut]), max(l[:cut])
+    beyond = sum(1 for x in l[cut:] if x > hi or x < lo)
     assert abs(lr["test_samples_outside"] - beyond) <= 2, (lr, beyond)
     assert c["test_samples_outside"] >= lr["test_samples_outside"] > 0
     # those few samples carry most of the error, and the figures add up to the test NRMSE
