@@ -180,6 +180,7 @@ def test_the_loop_says_what_its_model_still_misses_and_why_it_stopped(loli, tmp_
     assert r.returncode == 0, r.stderr
     rep = json.loads((tmp_path / "l.json").read_text())
     assert rep["effects"] == [] and rep["stop"]["reason"] == "max_effects", rep["stop"]
+    assert f"stop: {rep['stop']['text']}" in r.stderr and "what the final model still misses: " in r.stderr, r.stderr
     m = rep["misses"]["final"]
     ends = next(x for x in m["regions"] if x["name"].startswith("ends of the stroke"))
     assert m["regions"][m["most"]] == ends and ends["concentration"] > 3.0, m["regions"]

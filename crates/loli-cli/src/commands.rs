@@ -577,6 +577,10 @@ pub fn run_loop(a: LoopArgs) -> Result<()> {
     if let Some(c) = &o.test_coverage {
         eprintln!("test coverage: {c}");
     }
+    eprintln!("stop: {}", o.stop.text);
+    if let Some(m) = idloop::LoopOutcome::misses(o.final_trained(), &d) {
+        eprintln!("what the final model still misses: {m}");
+    }
     let final_ms = if refit.is_some() { o.final_window.as_ref().map_or(window_ms, |w| w.window_ms) } else { window_ms };
     o.window_ms = Some(final_ms);
     o.window_scan = scan.as_ref().map(|s| s.scan.clone());
