@@ -173,7 +173,8 @@ impl Stop {
         }
         let first = rounds.iter().rposition(|r| r.accepted).map_or(0, |i| i + 1);
         let tries = &rounds[first..];
-        let Some(best) = tries.iter().min_by(|a, b| a.p_value.total_cmp(&b.p_value)) else {
+        // the closest: the lowest p, and among equal ones (a correction caps p at 1) the largest gain
+        let Some(best) = tries.iter().min_by(|a, b| a.p_value.total_cmp(&b.p_value).then(b.gain.total_cmp(&a.gain))) else {
             // why each was left out, by the reason's words before its figures
             let mut why: Vec<(String, usize)> = Vec::new();
             for c in last.iter().filter_map(|c| c.excluded.as_deref()) {
@@ -553,6 +554,8 @@ mod tests {
         assert_eq!(Stop::of(2, &options_with(2), 4, &[], &[]).reason, "max_effects");
         // the last round's failed tries, after the last accepted one, and the closest of them
         let rounds = [round("l", 1e-9, 0.3, true), round("jerk", 0.9, 0.01, false), round("vsign", 0.2, 0.05, false)];
+        let capped = [round("jerk", 1.0, -0.2, false), round("time", 1.0, 0.01, false)];
+        assert!(Stop::of(0, &opts, 2, &capped, &[]).text.contains("the closest, `time`"));
         let s = Stop::of(1, &opts, 3, &rounds, &[]);
         assert_eq!(s.reason, "not_significant");
         assert!(s.text.contains("(`jerk`, `vsign`)") && s.text.contains("the closest, `vsign`") && s.text.contains("-5.0 %"), "{}", s.text);
