@@ -194,6 +194,12 @@ def test_the_loop_says_what_its_model_still_misses_and_why_it_stopped(loli, tmp_
     assert r.returncode == 0 and "what it misses:" in r.stdout and "an end stop or a gas spring" in r.stdout, r.stdout
     e = json.loads((tmp_path / "e.json").read_text())["misses"]
     assert e["regions"][e["most"]]["name"].startswith("ends of the stroke"), e["regions"]
+    # and loli train of its validation record
+    r = run(loli, "train", "--data", str(csv), "--validate", str(csv), "--inputs", "v,a", "--models", "8",
+            "-o", str(tmp_path / "d.json"), "--json", str(tmp_path / "t.json"))
+    assert r.returncode == 0 and "what it misses on the validation record:" in r.stdout, r.stdout
+    t = json.loads((tmp_path / "t.json").read_text())["validation_misses"]
+    assert t["regions"][t["most"]]["name"].startswith("ends of the stroke"), t["regions"]
     r = run(loli, "loop", "--data", str(csv), "--max-effects", "x", "--json", str(tmp_path / "l.json"), "--report", str(tmp_path / "rep"))
     assert r.returncode != 0 and "--max-effects" in r.stderr
 

@@ -785,6 +785,9 @@ pub struct TrainSummary<'a> {
     /// where the validation record leaves the training record's ranges (see [`crate::coverage`])
     #[serde(skip_serializing_if = "Option::is_none")]
     pub validation_coverage: Option<crate::coverage::Coverage>,
+    /// where the error gathers on the validation record (see [`crate::misses`])
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub validation_misses: Option<crate::misses::Misses>,
 }
 
 /// `loli train`
@@ -855,6 +858,13 @@ pub fn train(a: TrainArgs) -> Result<()> {
     if let Some(c) = &coverage {
         println!("validation coverage: {}", c.describe("validation", "the validation record"));
     }
+    let misses = validation.as_ref().and_then(|v| {
+        let signals = crate::coverage::Coverage::signals(&features);
+        crate::misses::Misses::of_split(&damper.model, &signals, &Split::two(&data, v, &signals), v.fs)
+    });
+    if let Some(m) = &misses {
+        println!("what it misses on the validation record: {m}");
+    }
     if let Some(j) = a.json {
         let summary = TrainSummary {
             inputs: names,
@@ -870,6 +880,7 @@ pub fn train(a: TrainArgs) -> Result<()> {
             coupling,
             car_safe,
             validation_coverage: coverage,
+            validation_misses: misses,
         };
         write_json(&j, &summary)?;
         if let Some(s) = &scan {
