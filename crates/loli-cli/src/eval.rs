@@ -51,7 +51,8 @@ pub fn run(damper: &Damper, data: &Prepared) -> Result<EvalOutcome, PipelineErro
         .count();
     let kept: Vec<usize> = (0..data.len()).filter(|&k| data.kept(k)).collect();
     let pick = |idx: &[usize], x: &[f64]| idx.iter().map(|&k| x[k]).collect::<Vec<f64>>();
-    let nrmse_clean = nrmse(&pick(&kept, &data.f), &pick(&kept, &predicted));
+    let (f_kept, predicted_kept) = (pick(&kept, &data.f), pick(&kept, &predicted));
+    let nrmse_clean = nrmse(&f_kept, &predicted_kept);
     let mut segments = Vec::new();
     let mut s = 0;
     while s < kept.len() {
@@ -71,8 +72,8 @@ pub fn run(damper: &Damper, data: &Prepared) -> Result<EvalOutcome, PipelineErro
         None => pick(&kept, &data.l),
     };
     let misses = crate::misses::Misses::of(
-        &pick(&kept, &data.f),
-        &pick(&kept, &predicted),
+        &f_kept,
+        &predicted_kept,
         &pick(&kept, &data.l),
         &pick(&kept, &data.v),
         &pick(&kept, &data.a),

@@ -49,11 +49,11 @@ pub struct Misses {
     pub most: Option<usize>,
 }
 
-/// The value at quantile `p` of `x` (nearest rank).
+/// The value at quantile `p` of `x` (nearest rank, as the screen takes its percentiles).
 fn quantile(x: &[f64], p: f64) -> f64 {
     let mut s = x.to_vec();
     s.sort_unstable_by(f64::total_cmp);
-    s[((s.len() - 1) as f64 * p).round() as usize]
+    crate::quality::percentile(&s, p)
 }
 
 impl Misses {

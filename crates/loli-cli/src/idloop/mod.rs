@@ -23,7 +23,9 @@ pub(crate) mod stats;
 pub use candidates::kind_of;
 pub use car::run_for_car;
 pub use final_stage::{FinalWindow, ModelSize};
-pub use outcome::{Candidate, Competitor, Effect, FinalStage, Kind, LoopOutcome, ModelSummary, Reselection, Round, Seconds, Stop};
+pub use outcome::{
+    Candidate, Competitor, Effect, FinalStage, Kind, LoopOutcome, ModelSummary, Reselection, Round, Seconds, Stop, StopReason,
+};
 
 use crate::pipeline::{train, Prepared, Split};
 use candidates::Grids;

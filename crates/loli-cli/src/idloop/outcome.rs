@@ -143,13 +143,24 @@ pub struct Round {
     pub candidates: Vec<Candidate>,
 }
 
+/// Why the loop took no further effect.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StopReason {
+    /// v, a and the effects fill the inputs a model holds
+    MaxInputs,
+    /// its cap: a higher `--max-effects` may find more
+    MaxEffects,
+    /// the last round's tries failed the test
+    NotSignificant,
+    /// every candidate was left out
+    NoCandidates,
+}
+
 /// Why the loop took no further effect: a user reads what the model may still miss from it.
 #[derive(Debug, Clone, Serialize)]
 pub struct Stop {
-    /// `max_inputs` (v, a and the effects fill the inputs a model holds), `max_effects` (its
-    /// cap: a higher `--max-effects` may find more), `not_significant` (the last round's tries
-    /// failed the test) or `no_candidates` (every candidate was left out)
-    pub reason: &'static str,
+    pub reason: StopReason,
     /// the sentence the report gives
     pub text: String,
 }
@@ -161,7 +172,7 @@ impl Stop {
         use loli_model::model::MAX_INPUTS;
         if inputs >= MAX_INPUTS {
             let text = format!("the loop stopped when v, a and its {effects} effects filled the {MAX_INPUTS} inputs a model holds: no further effect fits, whatever --max-effects says");
-            return Stop { reason: "max_inputs", text };
+            return Stop { reason: StopReason::MaxInputs, text };
         }
         if effects >= opts.max_effects {
             let text = format!(
@@ -169,7 +180,7 @@ impl Stop {
                 opts.max_effects,
                 MAX_INPUTS - 2
             );
-            return Stop { reason: "max_effects", text };
+            return Stop { reason: StopReason::MaxEffects, text };
         }
         let first = rounds.iter().rposition(|r| r.accepted).map_or(0, |i| i + 1);
         let tries = &rounds[first..];
@@ -186,11 +197,11 @@ impl Stop {
             }
             let why: Vec<String> = why.iter().map(|(w, n)| format!("{n} {w}")).collect();
             let text = format!("the loop stopped with no candidate left to try: of the last round's {}, {}", last.len(), why.join(", "));
-            return Stop { reason: "no_candidates", text };
+            return Stop { reason: StopReason::NoCandidates, text };
         };
         let names: Vec<String> = tries.iter().map(|r| format!("`{}`", r.best)).collect();
         Stop {
-            reason: "not_significant",
+            reason: StopReason::NotSignificant,
             text: format!(
                 "the loop stopped when none of its last round's tries ({}) passed the test: the closest, `{}`, changed the cross-validated NRMSE by {:+.1} % at corrected p = {:.2} (p < {} and a gain of at least {:.0} % needed)",
                 names.join(", "),
@@ -550,14 +561,14 @@ mod tests {
     fn the_stop_names_the_reason_that_held() {
         let opts = crate::idloop::LoopOptions::default();
         // full inputs come first: no cap could let another effect in
-        assert_eq!(Stop::of(6, &opts, 8, &[], &[]).reason, "max_inputs");
-        assert_eq!(Stop::of(2, &options_with(2), 4, &[], &[]).reason, "max_effects");
+        assert_eq!(Stop::of(6, &opts, 8, &[], &[]).reason, StopReason::MaxInputs);
+        assert_eq!(Stop::of(2, &options_with(2), 4, &[], &[]).reason, StopReason::MaxEffects);
         // the last round's failed tries, after the last accepted one, and the closest of them
         let rounds = [round("l", 1e-9, 0.3, true), round("jerk", 0.9, 0.01, false), round("vsign", 0.2, 0.05, false)];
         let capped = [round("jerk", 1.0, -0.2, false), round("time", 1.0, 0.01, false)];
         assert!(Stop::of(0, &opts, 2, &capped, &[]).text.contains("the closest, `time`"));
         let s = Stop::of(1, &opts, 3, &rounds, &[]);
-        assert_eq!(s.reason, "not_significant");
+        assert_eq!(s.reason, StopReason::NotSignificant);
         assert!(s.text.contains("(`jerk`, `vsign`)") && s.text.contains("the closest, `vsign`") && s.text.contains("-5.0 %"), "{}", s.text);
         assert!(!s.text.contains("`l`"), "{}", s.text);
         // no try at all: every candidate left out, counted by reason
@@ -567,7 +578,7 @@ mod tests {
             left_out("constant over the training data"),
         ];
         let s = Stop::of(1, &opts, 3, &rounds[..1], &last);
-        assert_eq!(s.reason, "no_candidates");
+        assert_eq!(s.reason, StopReason::NoCandidates);
         assert!(s.text.contains("of the last round's 3, 2 echoes the current inputs, 1 constant over the training data"), "{}", s.text);
     }
 

@@ -51,9 +51,14 @@ fn bounds(series: &[Series]) -> (f64, f64, f64, f64) {
 
 /// One chart per panel, stacked vertically, written atomically.
 pub fn panels(path: &Path, width: u32, panels: &[(&str, &str, &str, Vec<Series>)]) -> Result<(), PlotError> {
+    atomic(path, |tmp| draw(tmp, width, panels))
+}
+
+/// Draws into a temporary file beside `path` and renames it there.
+fn atomic(path: &Path, draw: impl FnOnce(&Path) -> Result<(), String>) -> Result<(), PlotError> {
     let fail = |msg: String| PlotError { path: path.to_path_buf(), msg };
     let tmp = path.with_extension("tmp.png");
-    draw(&tmp, width, panels).map_err(fail)?;
+    draw(&tmp).map_err(fail)?;
     std::fs::rename(&tmp, path).map_err(|e| fail(e.to_string()))
 }
 
@@ -105,10 +110,7 @@ fn draw(tmp: &Path, width: u32, panels: &[(&str, &str, &str, Vec<Series>)]) -> R
 /// Horizontal bars, one row per label and one bar per series in it (`(name, values)`, a
 /// value per label), written atomically.
 pub fn bars(path: &Path, title: &str, x_label: &str, labels: &[String], series: &[(String, Vec<f64>)]) -> Result<(), PlotError> {
-    let fail = |msg: String| PlotError { path: path.to_path_buf(), msg };
-    let tmp = path.with_extension("tmp.png");
-    draw_bars(&tmp, title, x_label, labels, series).map_err(fail)?;
-    std::fs::rename(&tmp, path).map_err(|e| fail(e.to_string()))
+    atomic(path, |tmp| draw_bars(tmp, title, x_label, labels, series))
 }
 
 fn draw_bars(tmp: &Path, title: &str, x_label: &str, labels: &[String], series: &[(String, Vec<f64>)]) -> Result<(), String> {
