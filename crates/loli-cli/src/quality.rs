@@ -492,13 +492,39 @@ fn level_wander(x: &[f64]) -> f64 {
     hi - lo
 }
 
+/// Whether the stretch [s, e) in the saturation band holds one level flat: the samples within
+/// the still band of its median span a run of which two thirds or more lie in that band (a
+/// turnaround crosses the level on its two flanks, so its span is mostly off it), entered and
+/// left three times faster than a parabola that stays as long within the still band (4·still
+/// over the span). Returns the span and that factor. Only where the still band is a quarter of
+/// the saturation band or less: else the two bands cannot tell a level from a turnaround.
+fn held_flat(x: &[f64], s: usize, e: usize, still: f64, band: f64) -> Option<(usize, f64)> {
+    if !(4.0 * still <= band) {
+        return None;
+    }
+    let level = median(x[s..e].to_vec());
+    let on = |k: usize| (x[k] - level).abs() <= still;
+    let a = (s..e).find(|&k| on(k))?;
+    let b = (s..e).rev().find(|&k| on(k))? + 1;
+    let span = b - a;
+    let held = (a..b).filter(|&k| on(k)).count();
+    let m = (span / 4).clamp(2, 20);
+    if span < 11 || 3 * held < 2 * span || a < m || b + m > x.len() {
+        return None;
+    }
+    let slope_in = (x[a] - x[a - m]).abs() / m as f64;
+    let slope_out = (x[b - 1] - x[b - 1 + m]).abs() / m as f64;
+    let abrupt = slope_in.min(slope_out) * span as f64 / (4.0 * still);
+    (abrupt > 3.0).then_some((span, abrupt))
+}
+
 /// `saturated` (see the module's doc): stretches of `x` held at an extreme while `other` moves.
 fn saturated(x: &[f64], other: &[f64], taken: &[bool]) -> Vec<(usize, usize, String)> {
     let n = x.len();
     if n < 20 {
         return Vec::new();
     }
-    let Bands { saturation: band, top, bottom, .. } = Bands::of(x);
+    let Bands { saturation: band, top, bottom, still } = Bands::of(x);
     if !(band > 0.0) {
         return Vec::new();
     }
@@ -526,11 +552,24 @@ fn saturated(x: &[f64], other: &[f64], taken: &[bool]) -> Vec<(usize, usize, Str
             // the two margins together at least six and the reading flat: its running median
             // stays within half the band, as a held level does and a motion that turns around
             // within the band (and comes back) does not.
+            // Or held flat, for however short: a sensor at its range limit reads one level plus
+            // its noise, so two thirds of the stretch or more lie within the still band of its
+            // median, where a turnaround that dwells in the band (a parabola) puts under half
+            // there while that band is a quarter of the saturation band or less. A range limit
+            // bites at every peak that would pass it, so a record may hold many such stretches,
+            // each shorter than the longest dwell of its smooth turnarounds.
+            let flat = held_flat(x, s, e, still, band);
             let margins = (len > 2 * dwell && abrupt > 3.0)
                 || (len > dwell && abrupt > 3.0 && len as f64 * abrupt > 6.0 * dwell as f64 && level_wander(&x[s..e]) <= 0.5 * band);
-            if margins && len >= 11 && !sides.is_empty() && already * 2 < len && omax - omin > 0.1 * other_range {
+            if (margins || flat.is_some()) && len >= 11 && !sides.is_empty() && already * 2 < len && omax - omin > 0.1 * other_range {
+                let held = match (margins, flat) {
+                    (false, Some((h, ab))) => format!(
+                        "{h} of them held within {still:.3e} (its still band) of one level, entered and left {ab:.0}× faster than a turnaround that stays so long within that band, as a reading cut off by a range limit is"
+                    ),
+                    _ => format!("elsewhere it stays within such a band for at most {dwell} samples"),
+                };
                 let evidence = format!(
-                    "held within {band:.3e} of its {} for {len} samples, entered and left {abrupt:.0}× faster than a smooth turnaround that dwells so long; elsewhere it stays within such a band for at most {dwell} samples; the other column moved {:.3e} meanwhile",
+                    "held within {band:.3e} of its {} for {len} samples, entered and left {abrupt:.0}× faster than a smooth turnaround that dwells so long; {held}; the other column moved {:.3e} meanwhile",
                     if at_top { "maximum" } else { "minimum" },
                     omax - omin
                 );

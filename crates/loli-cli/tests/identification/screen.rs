@@ -359,3 +359,37 @@ fn a_length_dropout_ending_where_the_force_is_calm_stays_a_stretch() {
         }
     }
 }
+
+/// A length sensor at its range limit: every peak that would pass it reads the limit plus the
+/// sensor's noise, so the record holds many short held stretches, each shorter than the
+/// longest dwell of the motion's own turnarounds. Each is flagged `saturated` where it was put
+/// (nothing elsewhere), and most clipped samples are left out, on three rig families.
+#[test]
+fn a_length_cut_off_by_its_range_limit_at_every_peak_is_flagged() {
+    for (family, cfg) in families() {
+        let mut r = record_with(&cfg, Effects::default(), 6, Excitation::Random { duration: 40.0, v_rms: 0.15 });
+        let (lo, hi) = range(&r.l);
+        let limit = lo + 0.8 * (hi - lo);
+        let clipped: Vec<bool> = r.l.iter().map(|&l| l >= limit).collect();
+        for (k, l) in r.l.iter_mut().enumerate() {
+            if clipped[k] {
+                *l = limit + cfg.noise_length * jitter(k);
+            }
+        }
+        let episodes = clipped.windows(2).filter(|w| !w[0] && w[1]).count();
+        assert!(episodes >= 4, "{family}: the limit bites at {episodes} peaks");
+        let q = screen(&r, 10, (MEMORY_S * cfg.fs).ceil() as usize);
+        // every flag on the length lies on a clipped stretch
+        for f in q.flags.iter().filter(|f| f.column == "length_m") {
+            assert_eq!(f.kind, "saturated", "{family}: {f:?}");
+            let on = (0..r.len()).any(|k| clipped[k] && r.t[k] >= f.t_start && r.t[k] <= f.t_end);
+            assert!(on, "{family}: a flag off the clipped stretches: {f:?}");
+        }
+        let n_clipped = clipped.iter().filter(|c| **c).count();
+        let out = (0..r.len()).filter(|&k| clipped[k] && !q.keep[k]).count();
+        // one flag per clipped peak (a peak the limit barely cuts may merge with its neighbour)
+        let flagged = q.flags.iter().filter(|f| f.kind == "saturated").count();
+        assert!(flagged * 4 >= episodes * 3, "{family}: {flagged} flags for {episodes} clipped peaks");
+        assert!(out * 100 >= n_clipped * 95, "{family}: {out} of {n_clipped} clipped samples left out: {:?}", q.flags);
+    }
+}
