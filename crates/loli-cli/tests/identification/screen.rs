@@ -363,11 +363,18 @@ fn a_length_dropout_ending_where_the_force_is_calm_stays_a_stretch() {
 /// A length sensor at its range limit: every peak that would pass it reads the limit plus the
 /// sensor's noise, so the record holds many short held stretches, each shorter than the
 /// longest dwell of the motion's own turnarounds. Each is flagged `saturated` where it was put
-/// (nothing elsewhere), and most clipped samples are left out, on three rig families.
+/// (nothing elsewhere), and most clipped samples are left out, on three rig families under the
+/// random excitation, the seed's sweep and the duty cycle.
 #[test]
 fn a_length_cut_off_by_its_range_limit_at_every_peak_is_flagged() {
-    for (family, cfg) in families() {
-        let mut r = record_with(&cfg, Effects::default(), 6, Excitation::Random { duration: 40.0, v_rms: 0.15 });
+    let excitations = [
+        ("random", Excitation::Random { duration: 40.0, v_rms: 0.15 }),
+        ("sweep", Excitation::Training),
+        ("duty", Excitation::Duty { duration: 30.0 }),
+    ];
+    for ((family, cfg), (ex, excitation)) in families().into_iter().flat_map(|f| excitations.map(|e| (f.clone(), e))) {
+        let family = format!("{family}, {ex}");
+        let mut r = record_with(&cfg, Effects::default(), 6, excitation);
         let (lo, hi) = range(&r.l);
         let limit = lo + 0.8 * (hi - lo);
         let clipped: Vec<bool> = r.l.iter().map(|&l| l >= limit).collect();
