@@ -519,7 +519,8 @@ fn held_flat(x: &[f64], s: usize, e: usize, still: f64, band: f64) -> Option<(us
 }
 
 /// `saturated` (see the module's doc): stretches of `x` held at an extreme while `other` moves.
-fn saturated(x: &[f64], other: &[f64], taken: &[bool]) -> Vec<(usize, usize, String)> {
+/// With `levels`, also a level held flat however short ([`held_flat`]).
+fn saturated(x: &[f64], other: &[f64], taken: &[bool], levels: bool) -> Vec<(usize, usize, String)> {
     let n = x.len();
     if n < 20 {
         return Vec::new();
@@ -558,21 +559,20 @@ fn saturated(x: &[f64], other: &[f64], taken: &[bool]) -> Vec<(usize, usize, Str
             // there while that band is a quarter of the saturation band or less. A range limit
             // bites at every peak that would pass it, so a record may hold many such stretches,
             // each shorter than the longest dwell of its smooth turnarounds.
-            let flat = held_flat(x, s, e, still, band);
+            let flat = if levels { held_flat(x, s, e, still, band) } else { None };
             let margins = (len > 2 * dwell && abrupt > 3.0)
                 || (len > dwell && abrupt > 3.0 && len as f64 * abrupt > 6.0 * dwell as f64 && level_wander(&x[s..e]) <= 0.5 * band);
             if (margins || flat.is_some()) && len >= 11 && !sides.is_empty() && already * 2 < len && omax - omin > 0.1 * other_range {
+                let end = if at_top { "maximum" } else { "minimum" };
                 let held = match (margins, flat) {
                     (false, Some((h, ab))) => format!(
-                        "{h} of them held within {still:.3e} (its still band) of one level, entered and left {ab:.0}× faster than a turnaround that stays so long within that band, as a reading cut off by a range limit is"
+                        "held within {band:.3e} of its {end} for {len} samples, {h} of them within {still:.3e} (its still band) of one level, entered and left {ab:.0}× faster than a turnaround that stays so long within that band, as a reading cut off by a range limit is"
                     ),
-                    _ => format!("elsewhere it stays within such a band for at most {dwell} samples"),
+                    _ => format!(
+                        "held within {band:.3e} of its {end} for {len} samples, entered and left {abrupt:.0}× faster than a smooth turnaround that dwells so long; elsewhere it stays within such a band for at most {dwell} samples"
+                    ),
                 };
-                let evidence = format!(
-                    "held within {band:.3e} of its {} for {len} samples, entered and left {abrupt:.0}× faster than a smooth turnaround that dwells so long; {held}; the other column moved {:.3e} meanwhile",
-                    if at_top { "maximum" } else { "minimum" },
-                    omax - omin
-                );
+                let evidence = format!("{held}; the other column moved {:.3e} meanwhile", omax - omin);
                 out.push((s, e, evidence));
             }
         }
@@ -1061,8 +1061,11 @@ pub fn screen(r: &Record, margin: usize, memory: usize) -> Quality {
     s.flag("clipped", &r.force_column, &clipped(&r.f));
     s.flag("clipped", &r.length_column, &clipped(&r.l));
     s.flag("stuck", &r.length_column, &stuck(&r.l, &r.f, r.fs));
-    for (x, other, column) in [(&r.l, &r.f, &r.length_column), (&r.f, &r.l, &r.force_column)] {
-        for (a, b, evidence) in saturated(x, other, &s.bad.clone()) {
+    // a held level is a range limit's only in the length, which the rig imposes: a valve may
+    // hold the force (the default rig's digressive valve keeps it within its still band for
+    // 67–96 samples at its peaks)
+    for (x, other, column, levels) in [(&r.l, &r.f, &r.length_column, true), (&r.f, &r.l, &r.force_column, false)] {
+        for (a, b, evidence) in saturated(x, other, &s.bad.clone(), levels) {
             s.flag_run("saturated", column, a, b, Some(evidence), false);
         }
     }

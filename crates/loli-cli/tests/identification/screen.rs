@@ -397,6 +397,11 @@ fn a_length_cut_off_by_its_range_limit_at_every_peak_is_flagged() {
         // one flag per clipped peak (a peak the limit barely cuts may merge with its neighbour)
         let flagged = q.flags.iter().filter(|f| f.kind == "saturated").count();
         assert!(flagged * 4 >= episodes * 3, "{family}: {flagged} flags for {episodes} clipped peaks");
+        // a valve holds the force at its peaks within a quiet sensor's still band, and that is
+        // no range limit (with the force held to the same rule, the soft mount's sweep is flagged)
+        let quiet = RigConfig { noise_force: 1.0, ..cfg.clone() };
+        let q_quiet = screen(&record_with(&quiet, Effects::default(), 6, excitation), 10, (MEMORY_S * cfg.fs).ceil() as usize);
+        assert!(q_quiet.flags.iter().all(|f| f.kind != "saturated"), "{family}, a 1 N force sensor: {:?}", q_quiet.flags);
         assert!(out * 100 >= n_clipped * 95, "{family}: {out} of {n_clipped} clipped samples left out: {:?}", q.flags);
     }
 }
