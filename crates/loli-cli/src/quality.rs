@@ -31,7 +31,10 @@
 //!   turning around within the band does not. The band is the column's own: eight times its sample-to-sample noise
 //!   (the robust spread of the second difference over √6) or two per cent of its robust
 //!   range, whichever is wider, and the reading may leave it for up to a tenth of the time
-//!   held so far (a noisy saturated sensor dips out briefly);
+//!   held so far (a noisy saturated sensor dips out briefly). Or, in the length, however
+//!   short, a level held flat there: a sensor at its range limit reads the limit plus its noise
+//!   at every peak that would pass it, each such stretch shorter than the motion's own longest
+//!   dwell ([`held_flat`]);
 //! - `inconsistent`: over a sustained stretch (at least two 50 ms windows) force and
 //!   kinematics disagree physically: the force sweeps more than a quarter of its robust range
 //!   while the length stays within its noise band (six times its noise, at least two
