@@ -495,7 +495,7 @@ fn level_wander(x: &[f64]) -> f64 {
     hi - lo
 }
 
-/// Whether the stretch [s, e) in the saturation band holds one level flat: the samples within
+/// Whether the stretch `s..e` in the saturation band holds one level flat: the samples within
 /// the still band of its median span a run of which two thirds or more lie in that band (a
 /// turnaround crosses the level on its two flanks, so its span is mostly off it), entered and
 /// left three times faster than a parabola that stays as long within the still band (4·still
