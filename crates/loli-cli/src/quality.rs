@@ -556,15 +556,11 @@ fn saturated(x: &[f64], other: &[f64], taken: &[bool], levels: bool) -> Vec<(usi
             // the two margins together at least six and the reading flat: its running median
             // stays within half the band, as a held level does and a motion that turns around
             // within the band (and comes back) does not.
-            // Or held flat, for however short: a sensor at its range limit reads one level plus
-            // its noise, so two thirds of the stretch or more lie within the still band of its
-            // median, where a turnaround that dwells in the band (a parabola) puts under half
-            // there while that band is a quarter of the saturation band or less. A range limit
-            // bites at every peak that would pass it, so a record may hold many such stretches,
-            // each shorter than the longest dwell of its smooth turnarounds.
-            let flat = if levels { held_flat(x, s, e, still, band) } else { None };
             let margins = (len > 2 * dwell && abrupt > 3.0)
                 || (len > dwell && abrupt > 3.0 && len as f64 * abrupt > 6.0 * dwell as f64 && level_wander(&x[s..e]) <= 0.5 * band);
+            // Or held flat, for however short: a range limit bites at every peak that would pass
+            // it, each stretch shorter than the longest dwell of the smooth turnarounds
+            let flat = if levels && !margins { held_flat(x, s, e, still, band) } else { None };
             if (margins || flat.is_some()) && len >= 11 && !sides.is_empty() && already * 2 < len && omax - omin > 0.1 * other_range {
                 let end = if at_top { "maximum" } else { "minimum" };
                 let held = match (margins, flat) {
