@@ -8,8 +8,11 @@ phase() {
   local name=$1 t0=$SECONDS
   shift
   "$@"
-  echo "phase: $name $((SECONDS - t0)) s"
+  echo "phase: $name $((SECONDS - t0)) s, $(df -Pm . | awk 'NR == 2 {print $4}') MB free"
 }
 phase set-up bash scripts/setup.sh test
 phase "cargo test" cargo test --release --workspace --quiet
-phase pytest .venv/bin/python -m pytest -q -n auto --dist loadgroup --durations=15 tests/python
+# A passed test's temporary folder is removed as it ends (a failed one's is kept to look at):
+# the run needs a few hundred MB of disk beside the build, not the GB of every test's FMUs.
+phase pytest .venv/bin/python -m pytest -q -n auto --dist loadgroup --durations=15 \
+  -o tmp_path_retention_policy=failed tests/python

@@ -100,6 +100,19 @@ def test_every_binary_exports_the_fmi_functions_only(fmus, tmp_path):
     assert seen >= 2
 
 
+@pytest.fixture(scope="module")
+def wine_prefix(tmp_path_factory):
+    """One Wine prefix for the module's Wine tests, removed after them: each prefix is 700 MB
+    of DLLs wineboot copies, and a prefix per test filled a CI machine's disk. The tests stay
+    on one xdist worker (the `wine` group), so the prefix is made once."""
+    prefix = tmp_path_factory.mktemp("wineprefix")
+    yield prefix
+    if shutil.which("wineserver"):
+        subprocess.run(["wineserver", "-k"], env={"WINEPREFIX": str(prefix), "PATH": "/usr/bin:/bin"},
+                       capture_output=True, timeout=60)
+    shutil.rmtree(prefix, ignore_errors=True)
+
+
 def wine_master(tmp_path):
     """The small C master of tests/wine, built by mingw, with Wine-8's missing DLL beside it."""
     exe = tmp_path / "master.exe"
@@ -114,8 +127,9 @@ def z_path(p: Path) -> str:
     return "Z:" + str(p).replace("/", "\\")
 
 
+@pytest.mark.xdist_group(name="wine")
 @pytest.mark.parametrize("model, outputs", [("quarter_car", ["z2", "F_d", "l_ddot"]), ("damper", ["F", "dF_da"])])
-def test_win64_under_wine_with_the_standard_uri_matches_linux64(fmus, tmp_path, model, outputs):
+def test_win64_under_wine_with_the_standard_uri_matches_linux64(fmus, tmp_path, wine_prefix, model, outputs):
     if shutil.which("wine") is None or shutil.which("x86_64-w64-mingw32-gcc") is None:
         pytest.skip("needs Wine and mingw-w64 (scripts/setup.sh installs them where the registries allow)")
     if f"binaries/win64/{model}.dll" not in members(fmus[model]):
@@ -129,7 +143,7 @@ def test_win64_under_wine_with_the_standard_uri_matches_linux64(fmus, tmp_path, 
     uri = "file:///" + z_path(unzipped / "resources").replace("\\", "/")
     assert uri.startswith("file:///Z:/")
     stop, h = 1.0, 1e-3
-    env = {"WINEDEBUG": "-all", "WINEPREFIX": str(tmp_path / "wineprefix"), "PATH": "/usr/bin:/bin"}
+    env = {"WINEDEBUG": "-all", "WINEPREFIX": str(wine_prefix), "PATH": "/usr/bin:/bin"}
     r = subprocess.run(["wine", str(exe), z_path(unzipped / f"binaries/win64/{model}.dll"), md.guid, uri, str(stop), str(h)]
                        + [str(vr[o]) for o in outputs], capture_output=True, text=True, env=env, timeout=600)
     assert r.returncode == 0, r.stderr[-2000:]
@@ -213,7 +227,8 @@ def test_aarch64_linux_runs_under_qemu_as_x86_64_does(fmus3, tmp_path):
     assert np.max(np.abs(ref["z2"] - x[:, 1])) <= 1e-12 * max(1.0, np.max(np.abs(x[:, 1])))
 
 
-def test_win64_fmi3_under_wine_matches_linux64(fmus3, tmp_path):
+@pytest.mark.xdist_group(name="wine")
+def test_win64_fmi3_under_wine_matches_linux64(fmus3, tmp_path, wine_prefix):
     """The FMI 3.0 API of the win64 DLL, driven by the same C master as the QEMU test (built by
     mingw), with the native Windows resource path FMI 3.0 passes."""
     if shutil.which("wine") is None or shutil.which("x86_64-w64-mingw32-gcc") is None:
@@ -230,7 +245,7 @@ def test_win64_fmi3_under_wine_matches_linux64(fmus3, tmp_path):
     md = read_model_description(fmus3["quarter_car"])
     vr = {v.name: v.valueReference for v in md.modelVariables}
     outputs = ["z2", "F_d"]
-    env = {"WINEDEBUG": "-all", "WINEPREFIX": str(tmp_path / "wineprefix"), "PATH": "/usr/bin:/bin"}
+    env = {"WINEDEBUG": "-all", "WINEPREFIX": str(wine_prefix), "PATH": "/usr/bin:/bin"}
     r = subprocess.run(["wine", str(exe), z_path(src / "binaries/x86_64-windows/quarter_car.dll"), md.instantiationToken,
                         z_path(src / "resources") + "\\", "1.0", "0.001"] + [str(vr[o]) for o in outputs],
                        capture_output=True, text=True, env=env, timeout=600)
