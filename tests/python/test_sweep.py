@@ -210,19 +210,25 @@ def test_a_real_dask_cluster_survives_a_lost_worker(fmus, tmp_path):
     nothing; each worker process made one FMU instance for all its runs."""
     import os
     import signal
-    import socket
     import sys
     import time
+    import json
     dask_cli = Path(sys.executable).parent / "dask"
-    with socket.socket() as s_:
-        s_.bind(("127.0.0.1", 0))
-        port = s_.getsockname()[1]
-    address = f"tcp://127.0.0.1:{port}"
     env = {**os.environ, "DASK_DISTRIBUTED__WORKER__DAEMON": "False"}
-    procs = [subprocess.Popen([str(dask_cli), "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env, start_new_session=True)]
+    # The scheduler picks its own port and writes its address once it listens: no port taken
+    # meanwhile by another process, and no connection before it is up.
+    info, log = tmp_path / "scheduler.json", tmp_path / "scheduler.log"
+    procs = [subprocess.Popen([str(dask_cli), "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+                               "--scheduler-file", str(info)],
+                              stdout=subprocess.DEVNULL, stderr=log.open("w"), env=env, start_new_session=True)]
     try:
-        time.sleep(2.0)
+        deadline, address = time.time() + 120, None
+        while address is None and time.time() < deadline and procs[0].poll() is None:
+            try:
+                address = json.loads(info.read_text())["address"]
+            except (FileNotFoundError, json.JSONDecodeError, KeyError):
+                time.sleep(0.1)  # not up yet, or its file half written
+        assert address, f"the dask scheduler did not start: {log.read_text()[-2000:]}"
         workers = [subprocess.Popen([str(dask_cli), "worker", address, "--nworkers", "1", "--nthreads", "1", "--no-dashboard"],
                                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env, start_new_session=True)
                    for _ in range(2)]
