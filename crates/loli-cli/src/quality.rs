@@ -48,7 +48,8 @@
 //!   residual between two windows of two motion cycles each, by the same sign and within a
 //!   factor three in the four groups of the motion (each stroke; slower and faster than the
 //!   median speed), the force itself stepping from one sample to the next by at least half
-//!   that shift within half a window of it (a sensor's zero jumps; a control, a temperature or
+//!   that shift, and by five robust spreads of its own steps (no noise steps so far), within
+//!   half a window of it (a sensor's zero jumps; a control, a temperature or
 //!   an end stop changes the force no faster than the motion and the valve let it), and stays
 //!   so until it steps back. The flag runs from that one-sample step to the one back (each the
 //!   largest of its sign within half a window of the windows' edge), to the sample. The flag
@@ -499,9 +500,13 @@ fn level_wander(x: &[f64]) -> f64 {
 /// the still band of its median span a run of which two thirds or more lie in that band (a
 /// turnaround crosses the level on its two flanks, so its span is mostly off it), entered and
 /// left three times faster than a parabola that stays as long within the still band (4·still
-/// over the span). Returns the span and that factor. Only where the still band is a quarter of
-/// the saturation band or less: else the two bands cannot tell a level from a turnaround.
-fn held_flat(x: &[f64], s: usize, e: usize, still: f64, band: f64) -> Option<(usize, f64)> {
+/// over the span), and what moves within the band is the sensor's noise: spread about the
+/// level by at most twice the noise `sigma`, or as white as noise (the median squared step at
+/// least the median squared deviation, half what white noise gives; a motion that hovers
+/// within the band, turning twice, moves far less per sample than it spans: a quarter). Returns the span and that factor. Only where the
+/// still band is a quarter of the saturation band or less: else the two bands cannot tell a
+/// level from a turnaround.
+fn held_flat(x: &[f64], s: usize, e: usize, still: f64, band: f64, sigma: f64) -> Option<(usize, f64)> {
     if !(4.0 * still <= band) {
         return None;
     }
@@ -518,7 +523,13 @@ fn held_flat(x: &[f64], s: usize, e: usize, still: f64, band: f64) -> Option<(us
     let slope_in = (x[a] - x[a - m]).abs() / m as f64;
     let slope_out = (x[b - 1] - x[b - 1 + m]).abs() / m as f64;
     let abrupt = slope_in.min(slope_out) * span as f64 / (4.0 * still);
-    (abrupt > 3.0).then_some((span, abrupt))
+    // medians, so that the few samples of the way in and out, inside the band, do not count
+    let dev2 = median((a..b).filter(|&k| on(k)).map(|k| (x[k] - level).powi(2)).collect());
+    let steps: Vec<f64> = (a..b - 1).filter(|&k| on(k) && on(k + 1)).map(|k| (x[k + 1] - x[k]).powi(2)).collect();
+    let step2 = if steps.is_empty() { 0.0 } else { median(steps) };
+    // (a Gaussian's median square is 0.455 of its variance)
+    let noise_only = dev2 <= 0.455 * 4.0 * sigma * sigma || step2 >= dev2;
+    (abrupt > 3.0 && noise_only).then_some((span, abrupt))
 }
 
 /// `saturated` (see the module's doc): stretches of `x` held at an extreme while `other` moves.
@@ -533,6 +544,7 @@ fn saturated(x: &[f64], other: &[f64], taken: &[bool], levels: bool) -> Vec<(usi
         return Vec::new();
     }
     let (hi_band, lo_band) = (top - band, bottom + band);
+    let sigma = if levels { noise(x) } else { 0.0 };
     let other_range = robust_range(other);
     let dwell = longest_dwell(x, other, 0.1 * other_range, band, lo_band, hi_band).max(1);
     // the mean slope over `m` samples beside the stretch, going in and coming out
@@ -560,7 +572,7 @@ fn saturated(x: &[f64], other: &[f64], taken: &[bool], levels: bool) -> Vec<(usi
                 || (len > dwell && abrupt > 3.0 && len as f64 * abrupt > 6.0 * dwell as f64 && level_wander(&x[s..e]) <= 0.5 * band);
             // Or held flat, for however short: a range limit bites at every peak that would pass
             // it, each stretch shorter than the longest dwell of the smooth turnarounds
-            let flat = if levels && !margins { held_flat(x, s, e, still, band) } else { None };
+            let flat = if levels && !margins { held_flat(x, s, e, still, band, sigma) } else { None };
             if (margins || flat.is_some()) && len >= 11 && !sides.is_empty() && already * 2 < len && omax - omin > 0.1 * other_range {
                 let end = if at_top { "maximum" } else { "minimum" };
                 let held = match (margins, flat) {
@@ -787,6 +799,10 @@ fn offset_jumps(r: &Record, taken: &[bool]) -> Vec<(usize, usize, String)> {
         return Vec::new();
     }
     let fexcess = step_excess(&r.f, slope_window(r.fs));
+    // and a step no noise of the record makes: five robust spreads of the force's own step
+    // excess (Gaussian noise passes 5σ once in 3.5 million samples; at 15 N of noise and 2 kHz
+    // half of a 120 N shift is a step the noise makes within any half window)
+    let floor = 5.0 * 1.4826 * median(fexcess.iter().map(|x| x.abs()).collect());
     // the force's largest step of `sign` within half a window of k (fexcess[j]: from j to j + 1)
     let largest_step = |k: usize, sign: f64| -> Option<usize> {
         (k.saturating_sub(w / 2)..(k + w / 2).min(fexcess.len())).max_by(|&x, &y| (fexcess[x] * sign).total_cmp(&(fexcess[y] * sign)))
@@ -810,7 +826,7 @@ fn offset_jumps(r: &Record, taken: &[bool]) -> Vec<(usize, usize, String)> {
         // least half the shift near k0 (a control, a temperature or an end stop changes the
         // force as fast as the motion and the valve let it, and no faster)
         let Some(j) = largest_step(k0, d.signum()) else { continue };
-        if !(fexcess[j] * d.signum() >= 0.5 * d.abs()) {
+        if !(fexcess[j] * d.signum() >= (0.5 * d.abs()).max(floor)) {
             continue;
         }
         let (lo, hi) = shifts.iter().fold((f64::INFINITY, 0.0f64), |(l, h), s| (l.min(s.abs()), h.max(s.abs())));
@@ -841,7 +857,8 @@ fn offset_jumps(r: &Record, taken: &[bool]) -> Vec<(usize, usize, String)> {
         // is the force's largest step of the stretch's sign (into it, then out) within half a
         // window, where that step is at least half the shift; elsewhere the windows' edge stays.
         let inside = if before.is_some() && after.is_none() { -d.signum() } else { d.signum() };
-        let edge = |k: usize, sign: f64| largest_step(k, sign).filter(|&j| fexcess[j] * sign >= 0.5 * d.abs()).map_or(k, |j| j + 1);
+        let edge =
+            |k: usize, sign: f64| largest_step(k, sign).filter(|&j| fexcess[j] * sign >= (0.5 * d.abs()).max(floor)).map_or(k, |j| j + 1);
         let start = edge(k0, inside);
         let stop = if end < n { edge(end, -inside) } else { n };
         // the windows' steps up to their edge are this stretch's, whichever edge is kept

@@ -405,3 +405,44 @@ fn a_length_cut_off_by_its_range_limit_at_every_peak_is_flagged() {
         assert!(out * 100 >= n_clipped * 95, "{family}: {out} of {n_clipped} clipped samples left out: {:?}", q.flags);
     }
 }
+
+/// A family none of the others is (2 kHz, a digressive valve, 15 N and 20 µm of noise), with an
+/// end stop, soft-mounted and stiff: on the clean 60 s records nothing is flagged but isolated
+/// spikes. The soft record's stroke hovers at its bottom for 70 ms, turning twice within the
+/// still band: motion, not a range limit (the held-level rule had taken it for one; what moves
+/// there moves far less per sample than it spans, unlike a noisy reading). The stiff record's
+/// force noise steps by half of a first fit's passing residual shift within any window: no
+/// offset jump (the offset rule had flagged 0.3 s). Cut at 85 % of its stroke, the soft
+/// record's length is still flagged at every clipped peak.
+#[test]
+fn an_unseen_family_clean_is_not_flagged_and_clipped_is() {
+    for (family, k_series) in [("soft", 0.4e6), ("stiff", 1e6)] {
+        let cfg = RigConfig { k_series, fs: 2000.0, noise_length: 20e-6, noise_force: 15.0, ..Default::default() };
+        let end_stop = Effects { end_stop: Some(Default::default()), ..Default::default() };
+        let clean = record_with(&cfg, end_stop, 23, Excitation::Random { duration: 60.0, v_rms: 0.15 });
+        let memory = (MEMORY_S * cfg.fs).ceil() as usize;
+        let q = screen(&clean, 10, memory);
+        assert!(q.flags.iter().all(|f| f.kind == "outlier"), "{family}, clean: {:?}", q.flags);
+        if family != "soft" {
+            continue;
+        }
+        let mut r = clean.clone();
+        let (lo, hi) = range(&r.l);
+        let (mid, half) = (0.5 * (lo + hi), 0.5 * (hi - lo));
+        let (top, bottom) = (mid + 0.85 * half, mid - 0.85 * half);
+        let clipped: Vec<bool> = r.l.iter().map(|&l| l > top || l < bottom).collect();
+        for (k, l) in r.l.iter_mut().enumerate() {
+            if clipped[k] {
+                *l = if *l > top { top } else { bottom } + cfg.noise_length * jitter(k);
+            }
+        }
+        let q = screen(&r, 10, memory);
+        for f in q.flags.iter().filter(|f| f.column == "length_m") {
+            assert_eq!(f.kind, "saturated", "{family}: {f:?}");
+            assert!((0..r.len()).any(|k| clipped[k] && r.t[k] >= f.t_start && r.t[k] <= f.t_end), "{family}: {f:?}");
+        }
+        let n_clipped = clipped.iter().filter(|c| **c).count();
+        let out = (0..r.len()).filter(|&k| clipped[k] && !q.keep[k]).count();
+        assert!(n_clipped > 500 && out * 100 >= n_clipped * 95, "{family}: {out} of {n_clipped} clipped samples left out: {:?}", q.flags);
+    }
+}
