@@ -52,8 +52,11 @@
 //!   half a window of it (a sensor's zero jumps; a control, a temperature or
 //!   an end stop changes the force no faster than the motion and the valve let it), and stays
 //!   so until it steps back. The flag runs from that one-sample step to the one back (each the
-//!   largest of its sign within half a window of the windows' edge), to the sample. The flag
-//!   carries its evidence.
+//!   largest of its sign within half a window of the windows' edge), to the sample; or, from a
+//!   start found to the sample, to the first one-sample step back after which the residual is
+//!   where it was before the start (up to the next such step of either sign) and before which
+//!   it stayed shifted: an offset shorter than the windows mixes with what lies beyond it in
+//!   their medians. The flag carries its evidence.
 //! - `jump`: the length steps within one or two samples, where no motion can (its step less
 //!   the local slope — the median step of the 2·`w` samples around, `w` the ±5 ms on either
 //!   side, at least 5 and at most 50 — exceeds 8 robust spreads of that quantity and 4 times its 99.9th
@@ -860,9 +863,30 @@ fn offset_jumps(r: &Record, taken: &[bool]) -> Vec<(usize, usize, String)> {
         let edge =
             |k: usize, sign: f64| largest_step(k, sign).filter(|&j| fexcess[j] * sign >= (0.5 * d.abs()).max(floor)).map_or(k, |j| j + 1);
         let start = edge(k0, inside);
-        let stop = if end < n { edge(end, -inside) } else { n };
-        // the windows' steps up to their edge are this stretch's, whichever edge is kept
-        used_until = end.max(stop) + 1;
+        // An offset held for less than the windows (two motion cycles) mixes in their medians
+        // with what lies beyond it, and they place its end wrongly. From a sample-exact start,
+        // the step back is the first one-sample step of the other sign after which the
+        // residual is back where it was before the start, up to the next such step of either
+        // sign (a control's), while it stayed shifted from the start to that step.
+        let thr = (0.5 * d.abs()).max(floor);
+        let back = if inside == d.signum() && start != k0 && start >= w {
+            let pre = med_of(start - w, start, &|_| true);
+            let steps: Vec<usize> = (start + 1..fexcess.len()).filter(|&j| fexcess[j].abs() >= thr).collect();
+            steps.iter().enumerate().filter(|(_, &j)| -fexcess[j] * inside >= thr).find_map(|(i, &j)| {
+                let next = steps.get(i + 1).map_or(n, |&x| x + 1).clamp(j + 11, (j + 1 + w).min(n));
+                let (pre, held, then) = (pre?, med_of(start, j + 1, &|_| true)?, med_of(j + 1, next, &|_| true)?);
+                ((held - then) * inside >= 0.5 * d.abs() && (then - pre).abs() <= 0.5 * d.abs()).then_some(j + 1)
+            })
+        } else {
+            None
+        };
+        let (end, stop) = match back {
+            Some(j) => (j, j),
+            None => (end, if end < n { edge(end, -inside) } else { n }),
+        };
+        // the windows' steps up to their edge are this stretch's, whichever edge is kept (up to
+        // a window past a step back found to the sample: the windows see it that far)
+        used_until = if back.is_some() { end + w } else { end.max(stop) + 1 };
         let (k0, end) = if start < stop { (start, stop) } else { (k0, end) };
         let parts: Vec<String> = groups.iter().zip(&shifts).map(|((name, _), s)| format!("{s:+.3e} ({name})")).collect();
         out.push((

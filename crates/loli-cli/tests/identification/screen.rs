@@ -412,8 +412,10 @@ fn a_length_cut_off_by_its_range_limit_at_every_peak_is_flagged() {
 /// still band: motion, not a range limit (the held-level rule had taken it for one; what moves
 /// there moves far less per sample than it spans, unlike a noisy reading). The stiff record's
 /// force noise steps by half of a first fit's passing residual shift within any window: no
-/// offset jump (the offset rule had flagged 0.3 s). Cut at 85 % of its stroke, the soft
-/// record's length is still flagged at every clipped peak.
+/// offset jump (the offset rule had flagged 0.3 s). On the soft record a 2 s force offset is
+/// flagged to its end (it had been cut at 0.7 s, and its step back taken for a shift to the
+/// end of the record), and cut at 85 % of its stroke the length is still flagged at every
+/// clipped peak.
 #[test]
 fn an_unseen_family_clean_is_not_flagged_and_clipped_is() {
     for (family, k_series) in [("soft", 0.4e6), ("stiff", 1e6)] {
@@ -426,6 +428,16 @@ fn an_unseen_family_clean_is_not_flagged_and_clipped_is() {
         if family != "soft" {
             continue;
         }
+        // a force offset of 15 % of the range held 2 s, shorter than the offset rule's windows
+        // (two of this record's slow motion cycles): flagged to its step back, no further
+        let stretch = (40.0 * cfg.fs) as usize..(42.0 * cfg.fs) as usize;
+        let mut r = clean.clone();
+        let (flo, fhi) = range(&r.f);
+        r.f[stretch.clone()].iter_mut().for_each(|f| *f += 0.15 * (fhi - flo));
+        let q = screen(&r, 10, memory);
+        let out_in = stretch.clone().filter(|&k| !q.keep[k]).count();
+        assert!(out_in * 100 >= stretch.len() * 99, "{family}, offset: {out_in} of {} left out: {:?}", stretch.len(), q.flags);
+        assert!(q.excluded <= stretch.len() + 2 * 10 + memory + 4, "{family}, offset: {} excluded: {:?}", q.excluded, q.flags);
         let mut r = clean.clone();
         let (lo, hi) = range(&r.l);
         let (mid, half) = (0.5 * (lo + hi), 0.5 * (hi - lo));
