@@ -209,18 +209,19 @@ def test_a_real_dask_cluster_survives_a_lost_worker(fmus, tmp_path):
     local default's; a worker killed in the middle of a sweep loses nothing and duplicates
     nothing; each worker process made one FMU instance for all its runs."""
     import os
+    import json
     import signal
     import sys
     import time
-    import json
     dask_cli = Path(sys.executable).parent / "dask"
     env = {**os.environ, "DASK_DISTRIBUTED__WORKER__DAEMON": "False"}
     # The scheduler picks its own port and writes its address once it listens: no port taken
     # meanwhile by another process, and no connection before it is up.
     info, log = tmp_path / "scheduler.json", tmp_path / "scheduler.log"
+    log_file = log.open("w")
     procs = [subprocess.Popen([str(dask_cli), "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
                                "--scheduler-file", str(info)],
-                              stdout=subprocess.DEVNULL, stderr=log.open("w"), env=env, start_new_session=True)]
+                              stdout=subprocess.DEVNULL, stderr=log_file, env=env, start_new_session=True)]
     try:
         deadline, address = time.time() + 120, None
         while address is None and time.time() < deadline and procs[0].poll() is None:
@@ -263,6 +264,7 @@ def test_a_real_dask_cluster_survives_a_lost_worker(fmus, tmp_path):
                 os.killpg(q.pid, signal.SIGKILL)
             except ProcessLookupError:
                 pass
+        log_file.close()
     local = tmp_path / "local"
     r = sweep(study, local, fmus["quarter_car"])
     assert r.returncode == 0, r.stderr[-2000:]

@@ -459,6 +459,8 @@ fn bridged(inside: &[bool]) -> Vec<(usize, usize)> {
 /// two resolution steps and 0.2 % of its robust range), `saturation` (eight times its noise or
 /// 2 % of its robust range) and the levels of its top and bottom 0.1 %.
 struct Bands {
+    /// the sample-to-sample noise ([`noise`]) the bands are made of
+    noise: f64,
     still: f64,
     saturation: f64,
     top: f64,
@@ -472,6 +474,7 @@ impl Bands {
         let range = percentile(&sorted, 0.99) - percentile(&sorted, 0.01);
         let noise = noise(x);
         Bands {
+            noise,
             still: (6.0 * noise).max(2.0 * resolution(x)).max(0.002 * range),
             saturation: (8.0 * noise).max(0.02 * range),
             top: percentile(&sorted, 0.999),
@@ -506,9 +509,9 @@ fn level_wander(x: &[f64]) -> f64 {
 /// over the span), and what moves within the band is the sensor's noise: spread about the
 /// level by at most twice the noise `sigma`, or as white as noise (the median squared step at
 /// least the median squared deviation, half what white noise gives; a motion that hovers
-/// within the band, turning twice, moves far less per sample than it spans: a quarter). Returns the span and that factor. Only where the
-/// still band is a quarter of the saturation band or less: else the two bands cannot tell a
-/// level from a turnaround.
+/// within the band, turning twice, moves far less per sample than it spans: a quarter).
+/// Returns the span and that factor. Only where the still band is a quarter of the saturation
+/// band or less: else the two bands cannot tell a level from a turnaround.
 fn held_flat(x: &[f64], s: usize, e: usize, still: f64, band: f64, sigma: f64) -> Option<(usize, f64)> {
     if !(4.0 * still <= band) {
         return None;
@@ -542,12 +545,11 @@ fn saturated(x: &[f64], other: &[f64], taken: &[bool], levels: bool) -> Vec<(usi
     if n < 20 {
         return Vec::new();
     }
-    let Bands { saturation: band, top, bottom, still } = Bands::of(x);
+    let Bands { noise: sigma, saturation: band, top, bottom, still } = Bands::of(x);
     if !(band > 0.0) {
         return Vec::new();
     }
     let (hi_band, lo_band) = (top - band, bottom + band);
-    let sigma = if levels { noise(x) } else { 0.0 };
     let other_range = robust_range(other);
     let dwell = longest_dwell(x, other, 0.1 * other_range, band, lo_band, hi_band).max(1);
     // the mean slope over `m` samples beside the stretch, going in and coming out
@@ -829,7 +831,8 @@ fn offset_jumps(r: &Record, taken: &[bool]) -> Vec<(usize, usize, String)> {
         // least half the shift near k0 (a control, a temperature or an end stop changes the
         // force as fast as the motion and the valve let it, and no faster)
         let Some(j) = largest_step(k0, d.signum()) else { continue };
-        if !(fexcess[j] * d.signum() >= (0.5 * d.abs()).max(floor)) {
+        let thr = (0.5 * d.abs()).max(floor);
+        if !(fexcess[j] * d.signum() >= thr) {
             continue;
         }
         let (lo, hi) = shifts.iter().fold((f64::INFINITY, 0.0f64), |(l, h), s| (l.min(s.abs()), h.max(s.abs())));
@@ -860,26 +863,22 @@ fn offset_jumps(r: &Record, taken: &[bool]) -> Vec<(usize, usize, String)> {
         // is the force's largest step of the stretch's sign (into it, then out) within half a
         // window, where that step is at least half the shift; elsewhere the windows' edge stays.
         let inside = if before.is_some() && after.is_none() { -d.signum() } else { d.signum() };
-        let edge =
-            |k: usize, sign: f64| largest_step(k, sign).filter(|&j| fexcess[j] * sign >= (0.5 * d.abs()).max(floor)).map_or(k, |j| j + 1);
+        let edge = |k: usize, sign: f64| largest_step(k, sign).filter(|&j| fexcess[j] * sign >= thr).map_or(k, |j| j + 1);
         let start = edge(k0, inside);
         // An offset held for less than the windows (two motion cycles) mixes in their medians
         // with what lies beyond it, and they place its end wrongly. From a sample-exact start,
         // the step back is the first one-sample step of the other sign after which the
         // residual is back where it was before the start, up to the next such step of either
         // sign (a control's), while it stayed shifted from the start to that step.
-        let thr = (0.5 * d.abs()).max(floor);
-        let back = if inside == d.signum() && start != k0 && start >= w {
-            let pre = med_of(start - w, start, &|_| true);
+        let pre = (inside == d.signum() && start != k0 && start >= w).then(|| med_of(start - w, start, &|_| true)).flatten();
+        let back = pre.and_then(|pre| {
             let steps: Vec<usize> = (start + 1..fexcess.len()).filter(|&j| fexcess[j].abs() >= thr).collect();
             steps.iter().enumerate().filter(|(_, &j)| -fexcess[j] * inside >= thr).find_map(|(i, &j)| {
                 let next = steps.get(i + 1).map_or(n, |&x| x + 1).clamp(j + 11, (j + 1 + w).min(n));
-                let (pre, held, then) = (pre?, med_of(start, j + 1, &|_| true)?, med_of(j + 1, next, &|_| true)?);
+                let (held, then) = (med_of(start, j + 1, &|_| true)?, med_of(j + 1, next, &|_| true)?);
                 ((held - then) * inside >= 0.5 * d.abs() && (then - pre).abs() <= 0.5 * d.abs()).then_some(j + 1)
             })
-        } else {
-            None
-        };
+        });
         let (end, stop) = match back {
             Some(j) => (j, j),
             None => (end, if end < n { edge(end, -inside) } else { n }),
@@ -969,7 +968,7 @@ fn jumps(x: &[f64], force: &[f64], fs: f64, taken: &[bool]) -> Vec<(usize, usize
     }
     // the bands of a still and a saturated reading (as for `inconsistent` and `saturated`), and
     // the 50 ms window
-    let Bands { still: still_band, saturation: sat_band, top, bottom } = Bands::of(x);
+    let Bands { still: still_band, saturation: sat_band, top, bottom, .. } = Bands::of(x);
     let w50 = ((0.05 * fs).round() as usize).max(11);
     let f_range = robust_range(force);
     let mut out = Vec::new();

@@ -422,8 +422,8 @@ fn an_unseen_family_clean_is_not_flagged_and_clipped_is() {
         let cfg = RigConfig { k_series, fs: 2000.0, noise_length: 20e-6, noise_force: 15.0, ..Default::default() };
         let end_stop = Effects { end_stop: Some(Default::default()), ..Default::default() };
         let clean = record_with(&cfg, end_stop, 23, Excitation::Random { duration: 60.0, v_rms: 0.15 });
-        let memory = (MEMORY_S * cfg.fs).ceil() as usize;
-        let q = screen(&clean, 10, memory);
+        let (margin, memory) = (10, (MEMORY_S * cfg.fs).ceil() as usize);
+        let q = screen(&clean, margin, memory);
         assert!(q.flags.iter().all(|f| f.kind == "outlier"), "{family}, clean: {:?}", q.flags);
         if family != "soft" {
             continue;
@@ -434,10 +434,10 @@ fn an_unseen_family_clean_is_not_flagged_and_clipped_is() {
         let mut r = clean.clone();
         let (flo, fhi) = range(&r.f);
         r.f[stretch.clone()].iter_mut().for_each(|f| *f += 0.15 * (fhi - flo));
-        let q = screen(&r, 10, memory);
+        let q = screen(&r, margin, memory);
         let out_in = stretch.clone().filter(|&k| !q.keep[k]).count();
         assert!(out_in * 100 >= stretch.len() * 99, "{family}, offset: {out_in} of {} left out: {:?}", stretch.len(), q.flags);
-        assert!(q.excluded <= stretch.len() + 2 * 10 + memory + 4, "{family}, offset: {} excluded: {:?}", q.excluded, q.flags);
+        assert!(q.excluded <= stretch.len() + 2 * margin + memory + 4, "{family}, offset: {} excluded: {:?}", q.excluded, q.flags);
         let mut r = clean.clone();
         let (lo, hi) = range(&r.l);
         let (mid, half) = (0.5 * (lo + hi), 0.5 * (hi - lo));
@@ -448,7 +448,7 @@ fn an_unseen_family_clean_is_not_flagged_and_clipped_is() {
                 *l = if *l > top { top } else { bottom } + cfg.noise_length * jitter(k);
             }
         }
-        let q = screen(&r, 10, memory);
+        let q = screen(&r, margin, memory);
         for f in q.flags.iter().filter(|f| f.column == "length_m") {
             assert_eq!(f.kind, "saturated", "{family}: {f:?}");
             assert!((0..r.len()).any(|k| clipped[k] && r.t[k] >= f.t_start && r.t[k] <= f.t_end), "{family}: {f:?}");
