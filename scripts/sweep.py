@@ -420,9 +420,13 @@ def main(argv=None):
             return 130
     finally:
         signal.signal(signal.SIGINT, previous)
-        client.close()
-        if cluster is not None:
-            cluster.close()
+        # Bounded: a Ctrl-C to the whole process group reaches the workers too, and a close
+        # that waits for them without end kept a stopped sweep alive (seen once in a CI run).
+        for close in [client.close] + ([cluster.close] if cluster is not None else []):
+            try:
+                close(timeout=30)
+            except TimeoutError as e:
+                print(f"sweep: the Dask cluster did not close within 30 s ({e!r}); its parts are kept", file=sys.stderr)
     sys.stderr.write("\n")
     rows = [r for r in read_parts(parts) if r["run_id"] in {x["run_id"] for x in runs}]
     write_parquet_atomic(rows, out / "results.parquet")
