@@ -41,7 +41,12 @@
 //!   resolution steps and 0.2 % of its robust range: a length sensor frozen with noise on it), or the force reads zero within
 //!   its noise band while the length moves by more than ten noise bands and stays there (its
 //!   halves' means within four standard errors of the noise: a force that crosses zero slowly
-//!   moves through the band) (a force dropout).
+//!   moves through the band) and does not follow the motion (a force dropout): a sample stays
+//!   flagged only where, over the 50 ms around it, the force's slope on the length's rate
+//!   (through zero, the sign the whole record has) is within four standard errors of none —
+//!   a damper moving slowly under a noisy force sensor reads a force within the band that
+//!   still follows its motion — in stretches of two windows at least, with half a window
+//!   beside them.
 //!   Or an offset jump of the force sensor: the out-of-fold residual of a first F(v, a, l) fit
 //!   (12 local models, five contiguous folds)
 //!   steps by more than 5 % of the force's robust range and four robust spreads of that
@@ -637,6 +642,26 @@ fn inconsistent(l: &[f64], f: &[f64], fs: f64, taken: &[bool]) -> Vec<(usize, us
             frozen[s..e].iter_mut().for_each(|m| *m = true);
         }
     }
+    // A damper moving slowly under a noisy force sensor reads a force within the band that
+    // still follows its motion, as the force does over the record; a dropout reads noise
+    // whatever the damper does. Only the stretches the motion does not explain stay (as long
+    // as a dropout must be), and the half window beside them (a window centred there reaches
+    // across the dropout's edge).
+    let zero_runs = runs(&dropout);
+    if !zero_runs.is_empty() {
+        let (rate, whole) = motion(l, f, w);
+        for (s, e) in zero_runs {
+            let mut unexplained = vec![true; e - s];
+            for k in followed(&f[s..e], &rate[s..e], whole, w) {
+                unexplained[k] = false;
+            }
+            let mut keep = vec![false; e - s];
+            for (a, b) in runs(&unexplained).into_iter().filter(|(a, b)| b - a >= 2 * w) {
+                keep[a.saturating_sub(w / 2)..(b + w / 2).min(e - s)].iter_mut().for_each(|m| *m = true);
+            }
+            dropout[s..e].iter_mut().zip(&keep).for_each(|(d, k)| *d = *k);
+        }
+    }
     let mut out = Vec::new();
     for (mask, column) in [(&frozen, "length"), (&dropout, "force")] {
         for (s, e) in runs(mask) {
@@ -677,6 +702,47 @@ fn inconsistent(l: &[f64], f: &[f64], fs: f64, taken: &[bool]) -> Vec<(usize, us
         }
     }
     out
+}
+
+/// The length's rate over ±`w`/4 samples (so that the length's noise barely moves it), and the
+/// force's correlation with it over the whole record.
+fn motion(l: &[f64], f: &[f64], w: usize) -> (Vec<f64>, f64) {
+    let n = l.len();
+    let h = (w / 4).max(1);
+    let rate: Vec<f64> = (0..n).map(|k| l[(k + h).min(n - 1)] - l[k.saturating_sub(h)]).collect();
+    let all: Vec<usize> = (0..n).collect();
+    let whole = correlation(&all, f, &rate);
+    (rate, whole)
+}
+
+/// The samples of a stretch where the force follows the length's `rate` as it does over the
+/// whole record (correlation `whole`): over the window of `w` samples centred on the sample
+/// (within the stretch), the force's least-squares slope on the rate through zero has that
+/// sign and more than four standard errors (a steady slow motion reads a steady force, a
+/// varying one a varying force; a dropout reads noise about zero, whatever the damper does).
+fn followed(f: &[f64], rate: &[f64], whole: f64, w: usize) -> Vec<usize> {
+    let n = f.len();
+    // prefix sums of f², r², f·r: every window's slope in constant time
+    let mut p = vec![[0.0f64; 3]; n + 1];
+    for k in 0..n {
+        let (a, b) = (f[k], rate[k]);
+        let q = p[k];
+        p[k + 1] = [q[0] + a * a, q[1] + b * b, q[2] + a * b];
+    }
+    (0..n)
+        .filter(|&k| {
+            let (lo, hi) = (k.saturating_sub(w / 2), (k + w / 2 + 1).min(n));
+            let m = (hi - lo) as f64;
+            let (ff, rr, fr) = (p[hi][0] - p[lo][0], p[hi][1] - p[lo][1], p[hi][2] - p[lo][2]);
+            if !(rr > 0.0) || m < 3.0 {
+                return false;
+            }
+            let beta = fr / rr;
+            let sigma2 = (ff - beta * fr).max(0.0) / (m - 1.0);
+            let se = (sigma2 / rr).sqrt();
+            whole * beta > 0.0 && beta.abs() > 4.0 * se
+        })
+        .collect()
 }
 
 /// Pearson's correlation of `x` and `y` over the samples `idx`.

@@ -458,3 +458,29 @@ fn an_unseen_family_clean_is_not_flagged_and_clipped_is() {
         assert!(n_clipped > 500 && out * 100 >= n_clipped * 95, "{family}: {out} of {n_clipped} clipped samples left out: {:?}", q.flags);
     }
 }
+
+/// Another family no rule was made on: a duty cycle at 2.5 kHz with a thermal fade and an end
+/// stop, a soft mount and a noisy force sensor (25 N). Where the duty cycle is calm the damper
+/// moves a few centimetres a second and its force stays within the sensor's zero band: the
+/// dropout rule had flagged five such stretches of the clean record (0.1–0.4 s each). The
+/// force there still follows the motion, a dropout's reading does not: the clean record gives
+/// nothing, and a dropout put beside such a calm stretch is flagged over all of it.
+#[test]
+fn a_slow_damper_under_a_noisy_force_sensor_is_no_dropout() {
+    let cfg = RigConfig { k_series: 6e5, fs: 2500.0, noise_length: 30e-6, noise_force: 25.0, ..Default::default() };
+    let effects = Effects { thermal: Some(Default::default()), end_stop: Some(Default::default()), ..Default::default() };
+    let clean = record_with(&cfg, effects, 77, Excitation::Duty { duration: 80.0 });
+    let (margin, memory) = (10, (MEMORY_S * cfg.fs).ceil() as usize);
+    let q = screen(&clean, margin, memory);
+    assert!(q.flags.iter().all(|f| f.kind == "outlier"), "clean: {:?}", q.flags);
+    let stretch = (40.0 * cfg.fs) as usize..(40.267 * cfg.fs) as usize;
+    let mut r = clean.clone();
+    for k in stretch.clone() {
+        r.f[k] = 0.5 * jitter(k);
+    }
+    let q = screen(&r, margin, memory);
+    let hit: Vec<_> = q.flags.iter().filter(|f| f.kind == "inconsistent" && f.column == "force_N").collect();
+    assert!(hit.len() == 1 && hit[0].t_start <= r.t[stretch.start] && hit[0].t_end >= r.t[stretch.end - 1], "{:?}", q.flags);
+    // beyond it, no more than the calm motion next to it, where the force is as near zero
+    assert!(hit[0].t_end - hit[0].t_start <= r.t[stretch.end - 1] - r.t[stretch.start] + 0.15, "{:?}", hit[0]);
+}
