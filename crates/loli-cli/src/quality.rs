@@ -41,12 +41,14 @@
 //!   resolution steps and 0.2 % of its robust range: a length sensor frozen with noise on it), or the force reads zero within
 //!   its noise band while the length moves by more than ten noise bands and stays there (its
 //!   halves' means within four standard errors of the noise: a force that crosses zero slowly
-//!   moves through the band) and does not follow the motion (a force dropout): a sample stays
-//!   flagged only where, over the 50 ms around it, the force's slope on the length's rate
-//!   (through zero, the sign the whole record has) is within four standard errors of none —
-//!   a damper moving slowly under a noisy force sensor reads a force within the band that
-//!   still follows its motion — in stretches of two windows at least, with half a window
-//!   beside them.
+//!   moves through the band) and falls short of the force the motion makes (a force
+//!   dropout): a sample stays flagged only where, over the 50 ms around it, the force carries
+//!   less than half of what the motion makes over the record, and less than all of it by four
+//!   standard errors of the noise, both by the median force in its cell of the length and its
+//!   rate (16 × 16 cells at their quantiles) and by the force's slope on the rate — a slow
+//!   damper under a noisy force sensor reads its force within the band — in stretches of two
+//!   windows at least, on through where the motion makes too little force to tell (a damper
+//!   at rest, or turning) up to where the force follows it, and half a window beside.
 //!   Or an offset jump of the force sensor: the out-of-fold residual of a first F(v, a, l) fit
 //!   (12 local models, five contiguous folds)
 //!   steps by more than 5 % of the force's robust range and four robust spreads of that
@@ -643,20 +645,28 @@ fn inconsistent(l: &[f64], f: &[f64], fs: f64, taken: &[bool]) -> Vec<(usize, us
         }
     }
     // A damper moving slowly under a noisy force sensor reads a force within the band that
-    // still follows its motion, as the force does over the record; a dropout reads noise
-    // whatever the damper does. Only the stretches the motion does not explain stay (as long
-    // as a dropout must be), and the half window beside them (a window centred there reaches
-    // across the dropout's edge).
+    // still follows its motion, and one at rest reads zero as a dropout does: a reading is a
+    // dropout's only where it falls short of the force the motion makes elsewhere in the
+    // record. Only such stretches stay (as long as a dropout must be), on through where the
+    // motion is too slow to tell, with the half window beside them (a window centred there
+    // reaches across the dropout's edge).
     let zero_runs = runs(&dropout);
     if !zero_runs.is_empty() {
-        let (rate, whole) = motion(l, f, w);
+        let (cells, linear) = motion_force(l, f, w);
+        let sigma = noise(f);
         for (s, e) in zero_runs {
-            let mut unexplained = vec![true; e - s];
-            for k in followed(&f[s..e], &rate[s..e], whole, w) {
-                unexplained[k] = false;
-            }
+            let (a, b) = (against_motion(&f[s..e], &cells[s..e], sigma, w), against_motion(&f[s..e], &linear[s..e], sigma, w));
+            let short: Vec<bool> = a.iter().zip(&b).map(|(a, b)| *a == Some(false) && *b == Some(false)).collect();
+            let followed: Vec<bool> = a.iter().zip(&b).map(|(a, b)| *a == Some(true) || *b == Some(true)).collect();
             let mut keep = vec![false; e - s];
-            for (a, b) in runs(&unexplained).into_iter().filter(|(a, b)| b - a >= 2 * w) {
+            for (mut a, mut b) in runs(&short).into_iter().filter(|(a, b)| b - a >= 2 * w) {
+                // on through where the motion is too slow to tell (the damper turns, or rests)
+                while a > 0 && !followed[a - 1] {
+                    a -= 1;
+                }
+                while b < e - s && !followed[b] {
+                    b += 1;
+                }
                 keep[a.saturating_sub(w / 2)..(b + w / 2).min(e - s)].iter_mut().for_each(|m| *m = true);
             }
             dropout[s..e].iter_mut().zip(&keep).for_each(|(d, k)| *d = *k);
@@ -704,43 +714,67 @@ fn inconsistent(l: &[f64], f: &[f64], fs: f64, taken: &[bool]) -> Vec<(usize, us
     out
 }
 
-/// The length's rate over ±`w`/4 samples (so that the length's noise barely moves it), and the
-/// force's correlation with it over the whole record.
-fn motion(l: &[f64], f: &[f64], w: usize) -> (Vec<f64>, f64) {
+/// The force the motion makes over the record, two ways: at each sample, the median force of
+/// the record's samples in the same cell of the length and its rate over ±`w`/4 samples (so
+/// that the length's noise barely moves it), 16 × 16 cells at the two's quantiles; and the
+/// rate times the force's least-squares slope on it through zero. A gas spring or an end stop
+/// makes the force depend on where the rod is, a valve on how fast it moves, and none of them
+/// linearly, which the cells follow; a force sensor's zero that drifts moves the force at rest
+/// from one end of the record to the other, which the cells mix and the slope leaves at zero.
+/// A dropout is too short to move the medians of its cells.
+fn motion_force(l: &[f64], f: &[f64], w: usize) -> (Vec<f64>, Vec<f64>) {
+    const CELLS: usize = 16;
     let n = l.len();
     let h = (w / 4).max(1);
     let rate: Vec<f64> = (0..n).map(|k| l[(k + h).min(n - 1)] - l[k.saturating_sub(h)]).collect();
-    let all: Vec<usize> = (0..n).collect();
-    let whole = correlation(&all, f, &rate);
-    (rate, whole)
+    let edges = |x: &[f64]| {
+        let mut s = x.to_vec();
+        s.sort_by(f64::total_cmp);
+        (1..CELLS).map(|i| percentile(&s, i as f64 / CELLS as f64)).collect::<Vec<f64>>()
+    };
+    let (el, er) = (edges(l), edges(&rate));
+    let cell = |e: &[f64], x: f64| e.partition_point(|&b| b < x);
+    let at: Vec<usize> = (0..n).map(|k| cell(&el, l[k]) * CELLS + cell(&er, rate[k])).collect();
+    let mut members: Vec<Vec<f64>> = vec![Vec::new(); CELLS * CELLS];
+    for k in 0..n {
+        members[at[k]].push(f[k]);
+    }
+    let medians: Vec<f64> = members.into_iter().map(|m| if m.is_empty() { 0.0 } else { median(m) }).collect();
+    let (fr, rr) = rate.iter().zip(f).fold((0.0, 0.0), |(a, b), (r, f)| (a + f * r, b + r * r));
+    let beta = if rr > 0.0 { fr / rr } else { 0.0 };
+    (at.iter().map(|&c| medians[c]).collect(), rate.iter().map(|r| beta * r).collect())
 }
 
-/// The samples of a stretch where the force follows the length's `rate` as it does over the
-/// whole record (correlation `whole`): over the window of `w` samples centred on the sample
-/// (within the stretch), the force's least-squares slope on the rate through zero has that
-/// sign and more than four standard errors (a steady slow motion reads a steady force, a
-/// varying one a varying force; a dropout reads noise about zero, whatever the damper does).
-fn followed(f: &[f64], rate: &[f64], whole: f64, w: usize) -> Vec<usize> {
+/// Per sample of a stretch: how the force over the window of `w` samples centred on it
+/// (within the stretch) stands to the force the motion makes over the record (`made`,
+/// [`motion_force`]), by the reading's share of it and four standard errors of the noise
+/// `sigma` along it: `Some(false)` where it falls short (less than half of it, and less than
+/// all of it by four errors: a dropout reads noise about zero), `Some(true)` where it follows
+/// (half of it at least, and more than none by four errors: a slow damper under a noisy sensor
+/// reads its force within the band), `None` where the motion makes too little force to tell
+/// (a damper at rest, or turning).
+fn against_motion(f: &[f64], made: &[f64], sigma: f64, w: usize) -> Vec<Option<bool>> {
     let n = f.len();
-    // prefix sums of f², r², f·r: every window's slope in constant time
-    let mut p = vec![[0.0f64; 3]; n + 1];
+    // prefix sums of m² and f·m: every window's share in constant time
+    let mut p = vec![[0.0f64; 2]; n + 1];
     for k in 0..n {
-        let (a, b) = (f[k], rate[k]);
-        let q = p[k];
-        p[k + 1] = [q[0] + a * a, q[1] + b * b, q[2] + a * b];
+        p[k + 1] = [p[k][0] + made[k] * made[k], p[k][1] + f[k] * made[k]];
     }
     (0..n)
-        .filter(|&k| {
+        .map(|k| {
             let (lo, hi) = (k.saturating_sub(w / 2), (k + w / 2 + 1).min(n));
-            let m = (hi - lo) as f64;
-            let (ff, rr, fr) = (p[hi][0] - p[lo][0], p[hi][1] - p[lo][1], p[hi][2] - p[lo][2]);
-            if !(rr > 0.0) || m < 3.0 {
-                return false;
+            let (mm, fm) = (p[hi][0] - p[lo][0], p[hi][1] - p[lo][1]);
+            if !(mm > 0.0) {
+                return None;
             }
-            let beta = fr / rr;
-            let sigma2 = (ff - beta * fr).max(0.0) / (m - 1.0);
-            let se = (sigma2 / rr).sqrt();
-            whole * beta > 0.0 && beta.abs() > 4.0 * se
+            let (share, se) = (fm / mm, sigma / mm.sqrt());
+            if share < 0.5 && 1.0 - share > 4.0 * se {
+                Some(false)
+            } else if share >= 0.5 && share > 4.0 * se {
+                Some(true)
+            } else {
+                None
+            }
         })
         .collect()
 }

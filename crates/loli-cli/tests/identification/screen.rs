@@ -464,9 +464,46 @@ fn an_unseen_family_clean_is_not_flagged_and_clipped_is() {
 /// moves a few centimetres a second and its force stays within the sensor's zero band: the
 /// dropout rule had flagged five such stretches of the clean record (0.1–0.4 s each). The
 /// force there still follows the motion, a dropout's reading does not: the clean record gives
-/// nothing, and a dropout put beside such a calm stretch is flagged over all of it.
+/// nothing, and a dropout put beside such a calm stretch is flagged over all of it. Two more
+/// clean records of a random sweep of rig parameters that the rule had flagged: the seed's
+/// sweep at 3 kHz on a linear valve with 30 N of noise (the damper rests between its blocks,
+/// and a force at rest reads zero too: four stretches of 0.23–0.27 s), and a gas spring under
+/// a duty cycle with 60 N (its force crosses the band where the damping meets the spring).
 #[test]
 fn a_slow_damper_under_a_noisy_force_sensor_is_no_dropout() {
+    let more = [
+        (
+            RigConfig {
+                k_series: 2e5,
+                fs: 3000.0,
+                noise_length: 1e-6,
+                noise_force: 30.0,
+                valve: Valve::linear(1500.0),
+                ..Default::default()
+            },
+            Effects::default(),
+            118,
+            Excitation::Training,
+        ),
+        (
+            RigConfig {
+                k_series: 3e6,
+                fs: 2000.0,
+                noise_length: 5e-5,
+                noise_force: 60.0,
+                valve: Valve::linear(4000.0),
+                ..Default::default()
+            },
+            Effects { gas: Some(Default::default()), ..Default::default() },
+            105,
+            Excitation::Duty { duration: 60.0 },
+        ),
+    ];
+    for (i, (cfg, effects, seed, excitation)) in more.into_iter().enumerate() {
+        let r = record_with(&cfg, effects, seed, excitation);
+        let q = screen(&r, 10, (MEMORY_S * cfg.fs).ceil() as usize);
+        assert!(q.flags.iter().all(|f| f.kind == "outlier"), "clean record {i}: {:?}", q.flags);
+    }
     let cfg = RigConfig { k_series: 6e5, fs: 2500.0, noise_length: 30e-6, noise_force: 25.0, ..Default::default() };
     let effects = Effects { thermal: Some(Default::default()), end_stop: Some(Default::default()), ..Default::default() };
     let clean = record_with(&cfg, effects, 77, Excitation::Duty { duration: 80.0 });
