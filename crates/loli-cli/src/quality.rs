@@ -43,8 +43,8 @@
 //!   halves' means within four standard errors of the noise: a force that crosses zero slowly
 //!   moves through the band) and falls short of the force the motion makes (a force
 //!   dropout): a sample stays flagged only where, over the 50 ms around it, the force carries
-//!   less than half of what the motion makes over the record, and less than all of it by four
-//!   standard errors of the noise, both by the median force in its cell of the length and its
+//!   less than half of what the motion makes over the record (a force whose RMS is three times
+//!   the noise at least), and less than all of it by four standard errors of the noise, both by the median force in its cell of the length and its
 //!   rate (16 × 16 cells at their quantiles) and by the force's slope on the rate — a slow
 //!   damper under a noisy force sensor reads its force within the band — in stretches of two
 //!   windows at least, on through where the motion makes too little force to tell (a damper
@@ -553,7 +553,9 @@ fn saturated(x: &[f64], other: &[f64], taken: &[bool], levels: bool) -> Vec<(usi
         return Vec::new();
     }
     let Bands { noise: sigma, saturation: band, top, bottom, still } = Bands::of(x);
-    if !(band > 0.0) {
+    // a reading whose noise leaves fewer than four bands between its extremes holds no level
+    // that its own spread would not
+    if !(band > 0.0) || 4.0 * band > robust_range(x) {
         return Vec::new();
     }
     let (hi_band, lo_band) = (top - band, bottom + band);
@@ -621,7 +623,8 @@ fn inconsistent(l: &[f64], f: &[f64], fs: f64, taken: &[bool]) -> Vec<(usize, us
     for k in 0..rl.len() {
         if rl[k] <= bl {
             still[k..k + w].iter_mut().for_each(|m| *m = true);
-            if rf[k] > 0.25 * f_range {
+            // a sweep the force's noise cannot make (twice its still band)
+            if rf[k] > (0.25 * f_range).max(2.0 * bf) {
                 sweeps[k] = true;
             }
         }
@@ -749,7 +752,8 @@ fn motion_force(l: &[f64], f: &[f64], w: usize) -> (Vec<f64>, Vec<f64>) {
 /// (within the stretch) stands to the force the motion makes over the record (`made`,
 /// [`motion_force`]), by the reading's share of it and four standard errors of the noise
 /// `sigma` along it: `Some(false)` where it falls short (less than half of it, and less than
-/// all of it by four errors: a dropout reads noise about zero), `Some(true)` where it follows
+/// all of it by four errors, of a force whose RMS is three times the noise at least: a dropout
+/// reads noise about zero where the damper makes a force), `Some(true)` where it follows
 /// (half of it at least, and more than none by four errors: a slow damper under a noisy sensor
 /// reads its force within the band), `None` where the motion makes too little force to tell
 /// (a damper at rest, or turning).
@@ -768,7 +772,7 @@ fn against_motion(f: &[f64], made: &[f64], sigma: f64, w: usize) -> Vec<Option<b
                 return None;
             }
             let (share, se) = (fm / mm, sigma / mm.sqrt());
-            if share < 0.5 && 1.0 - share > 4.0 * se {
+            if share < 0.5 && 1.0 - share > 4.0 * se && mm > (hi - lo) as f64 * 9.0 * sigma * sigma {
                 Some(false)
             } else if share >= 0.5 && share > 4.0 * se {
                 Some(true)

@@ -464,7 +464,7 @@ fn an_unseen_family_clean_is_not_flagged_and_clipped_is() {
 /// moves a few centimetres a second and its force stays within the sensor's zero band: the
 /// dropout rule had flagged five such stretches of the clean record (0.1–0.4 s each). The
 /// force there still follows the motion, a dropout's reading does not: the clean record gives
-/// nothing, and a dropout put beside such a calm stretch is flagged over all of it. Two more
+/// nothing, and a dropout where the duty cycle is lively is flagged over all of it. Two more
 /// clean records of a random sweep of rig parameters that the rule had flagged: the seed's
 /// sweep at 3 kHz on a linear valve with 30 N of noise (the damper rests between its blocks,
 /// and a force at rest reads zero too: four stretches of 0.23–0.27 s), and a gas spring under
@@ -510,7 +510,7 @@ fn a_slow_damper_under_a_noisy_force_sensor_is_no_dropout() {
     let (margin, memory) = (10, (MEMORY_S * cfg.fs).ceil() as usize);
     let q = screen(&clean, margin, memory);
     assert!(q.flags.iter().all(|f| f.kind == "outlier"), "clean: {:?}", q.flags);
-    let stretch = (40.0 * cfg.fs) as usize..(40.267 * cfg.fs) as usize;
+    let stretch = (5.0 * cfg.fs) as usize..(5.267 * cfg.fs) as usize;
     let mut r = clean.clone();
     for k in stretch.clone() {
         r.f[k] = 0.5 * jitter(k);
