@@ -521,3 +521,56 @@ fn a_slow_damper_under_a_noisy_force_sensor_is_no_dropout() {
     // beyond it, no more than the calm motion next to it, where the force is as near zero
     assert!(hit[0].t_end - hit[0].t_start <= r.t[stretch.end - 1] - r.t[stretch.start] + 0.15, "{:?}", hit[0]);
 }
+
+/// Clean records of a random sweep of the rig's parameters (`loli rig` with every excitation,
+/// effect, valve, mount from 0.2 to 3 MN/m, sampling 0.5–5 kHz and force noise up to 60 N):
+/// the sixteen of 36 on which the screen had flagged something, or refused the record (its
+/// force "saturated" nearly throughout, its noise a quarter of its range), give nothing but
+/// isolated spikes. (excitation, duration s, effects, seed, fs Hz, mount N/m, force noise N,
+/// length noise m, v RMS m/s, linear valve N·s/m or 0 for the digressive one.)
+#[test]
+fn a_random_sweep_of_rig_parameters_screens_clean() {
+    let cases: [(&str, f64, &str, u64, f64, f64, f64, f64, f64, f64); 16] = [
+        ("duty", 30.0, "delay", 103, 5000.0, 2.000000e+05, 60.0, 2.000000e-05, 0.3, 1500.0),
+        ("duty", 60.0, "gas", 105, 2000.0, 3.000000e+06, 60.0, 5.000000e-05, 0.5, 4000.0),
+        ("random", 60.0, "gas,thermal", 106, 1000.0, 2.000000e+05, 60.0, 5.000000e-06, 0.15, 0.0),
+        ("duty", 60.0, "semiactive,thermal", 108, 500.0, 3.000000e+06, 60.0, 2.000000e-05, 0.5, 4000.0),
+        ("training", 60.0, "endstop,friction", 114, 500.0, 2.000000e+05, 60.0, 5.000000e-06, 0.15, 0.0),
+        ("duty", 60.0, "thermal", 116, 3000.0, 4.000000e+05, 30.0, 5.000000e-06, 0.3, 0.0),
+        ("duty", 30.0, "thermal", 117, 2000.0, 1.000000e+06, 60.0, 5.000000e-05, 0.5, 0.0),
+        ("training", 60.0, "", 118, 3000.0, 2.000000e+05, 30.0, 1.000000e-06, 0.08, 1500.0),
+        ("random", 30.0, "semiactive,thermal", 121, 1000.0, 2.000000e+05, 60.0, 5.000000e-05, 0.08, 0.0),
+        ("training", 30.0, "semiactive,thermal", 123, 5000.0, 4.000000e+05, 60.0, 5.000000e-06, 0.15, 4000.0),
+        ("training", 60.0, "drift", 125, 1000.0, 3.000000e+06, 30.0, 2.000000e-05, 0.5, 0.0),
+        ("duty", 60.0, "drift", 126, 1000.0, 2.000000e+05, 60.0, 2.000000e-05, 0.08, 0.0),
+        ("training", 30.0, "drift", 127, 800.0, 1.000000e+06, 30.0, 5.000000e-06, 0.08, 1500.0),
+        ("training", 60.0, "thermal", 130, 5000.0, 2.000000e+05, 60.0, 2.000000e-05, 0.3, 4000.0),
+        ("random", 60.0, "thermal", 131, 500.0, 1.000000e+06, 15.0, 1.000000e-06, 0.08, 1500.0),
+        ("duty", 60.0, "delay", 133, 500.0, 3.000000e+06, 60.0, 1.000000e-06, 0.5, 1500.0),
+    ];
+    for (ex, duration, effects, seed, fs, k_series, noise_force, noise_length, v_rms, linear) in cases {
+        let mut fx = Effects::default();
+        for e in effects.split(',').filter(|e| !e.is_empty()) {
+            match e {
+                "gas" => fx.gas = Some(Default::default()),
+                "thermal" => fx.thermal = Some(Default::default()),
+                "endstop" => fx.end_stop = Some(Default::default()),
+                "friction" => fx.friction = Some(Default::default()),
+                "delay" => fx.sensor_delay = Some(0.002),
+                "semiactive" => fx.semi_active = Some(Default::default()),
+                "drift" => fx.sensor_drift = Some(5.0),
+                other => panic!("{other}"),
+            }
+        }
+        let valve = if linear > 0.0 { Valve::linear(linear) } else { Valve::default() };
+        let cfg = RigConfig { fs, k_series, noise_force, noise_length, valve, ..Default::default() };
+        let excitation = match ex {
+            "training" => Excitation::Training,
+            "random" => Excitation::Random { duration, v_rms },
+            _ => Excitation::Duty { duration },
+        };
+        let r = record_with(&cfg, fx, seed, excitation);
+        let q = screen(&r, 10, (MEMORY_S * fs).ceil() as usize);
+        assert!(q.flags.iter().all(|f| f.kind == "outlier"), "seed {seed}: {:?}", q.flags);
+    }
+}
