@@ -528,9 +528,11 @@ fn a_slow_damper_under_a_noisy_force_sensor_is_no_dropout() {
 /// force "saturated" nearly throughout, its noise a quarter of its range), give nothing but
 /// isolated spikes. (excitation, duration s, effects, seed, fs Hz, mount N/m, force noise N,
 /// length noise m, v RMS m/s, linear valve N·s/m or 0 for the digressive one.)
+type SweepCase = (&'static str, f64, &'static str, u64, f64, f64, f64, f64, f64, f64);
+
 #[test]
 fn a_random_sweep_of_rig_parameters_screens_clean() {
-    let cases: [(&str, f64, &str, u64, f64, f64, f64, f64, f64, f64); 16] = [
+    let cases: [SweepCase; 16] = [
         ("duty", 30.0, "delay", 103, 5000.0, 2.000000e+05, 60.0, 2.000000e-05, 0.3, 1500.0),
         ("duty", 60.0, "gas", 105, 2000.0, 3.000000e+06, 60.0, 5.000000e-05, 0.5, 4000.0),
         ("random", 60.0, "gas,thermal", 106, 1000.0, 2.000000e+05, 60.0, 5.000000e-06, 0.15, 0.0),
