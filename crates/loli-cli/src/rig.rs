@@ -362,6 +362,26 @@ impl Controls {
 }
 
 pub fn simulate(cfg: &RigConfig, ex: Excitation) -> RigOutput {
+    // RK4 on the series spring is stable only while a substep is short against c/k_s, and a
+    // digressive valve's slope c falls at speed: where the force leaves any bound the valve
+    // sets (ten times its force at the fastest motion, the control's gain included), the
+    // substeps are halved until it does not. A run that stays bounded is the run as it was.
+    let base = cfg.substeps.max(1);
+    let mut substeps = base;
+    loop {
+        let (out, hydraulic) = simulate_with(&RigConfig { substeps, ..cfg.clone() }, ex);
+        let v_max = out.v_true.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let gain = cfg.effects.semi_active.map_or(1.0, |sa| 1.0 + sa.beta.abs() * sa.u_max.abs());
+        let bound = 10.0 * gain * cfg.valve.force(v_max).abs().max(cfg.valve.force(-v_max).abs());
+        if (hydraulic.is_finite() && hydraulic <= bound) || substeps >= 64 * base {
+            return out;
+        }
+        substeps *= 2;
+    }
+}
+
+/// [`simulate`] at the configuration's substeps; also returns the largest hydraulic force.
+fn simulate_with(cfg: &RigConfig, ex: Excitation) -> (RigOutput, f64) {
     let mut rng = rand::rngs::StdRng::seed_from_u64(cfg.seed);
     let motion = Motion::new(ex, &mut rng);
     let fx = &cfg.effects;
@@ -424,6 +444,7 @@ pub fn simulate(cfg: &RigConfig, ex: Excitation) -> RigOutput {
     let mut u_meas = Vec::new();
     let mut l_rev = 0.0;
     let mut last_sign = 0.0;
+    let mut hydraulic = 0.0f64;
     for k in 0..n {
         let t = k as f64 / cfg.fs;
         if k > 0 {
@@ -444,6 +465,7 @@ pub fn simulate(cfg: &RigConfig, ex: Excitation) -> RigOutput {
             }
         }
         let (l, v, a) = motion.eval(t);
+        hydraulic = if y[0].is_finite() { hydraulic.max(y[0].abs()) } else { f64::INFINITY };
         let mut f = y[0];
         if let Some(g) = fx.gas {
             f += -(g.preload - g.stiffness * l);
@@ -497,7 +519,7 @@ pub fn simulate(cfg: &RigConfig, ex: Excitation) -> RigOutput {
         }
         out.states.push(("T_oil_true".into(), temp));
     }
-    out
+    (out, hydraulic)
 }
 
 fn add(y: &[f64; 3], k: &[f64; 3], h: f64) -> [f64; 3] {
@@ -516,6 +538,26 @@ fn interp(t: &[f64], x: &[f64], at: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A 3 MN/m mount sampled at 500 Hz under fast random motion: with ten substeps a sample
+    /// RK4 left its stability region where the digressive valve's slope falls (the force
+    /// reached 4e22 N); the substeps halve until the force stays the valve's, and the same
+    /// run with twice as many again agrees with it.
+    #[test]
+    fn a_stiff_mount_at_a_low_rate_stays_stable() {
+        let cfg = RigConfig { fs: 500.0, k_series: 3e6, noise_length: 0.0, noise_force: 0.0, ..Default::default() };
+        let ex = Excitation::Random { duration: 10.0, v_rms: 0.5 };
+        let out = simulate(&cfg, ex);
+        let v_max = out.v_true.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let f_max = out.f_true.iter().fold(0.0f64, |m, f| m.max(f.abs()));
+        assert!(f_max.is_finite() && f_max <= 1.5 * cfg.valve.force(v_max).abs().max(cfg.valve.force(-v_max).abs()), "{f_max} N");
+        let (fine, _) = simulate_with(&RigConfig { substeps: 160, ..cfg.clone() }, ex);
+        let err = out.f_true.iter().zip(&fine.f_true).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+        assert!(err <= 1e-3 * f_max, "{err} N against {f_max} N");
+        // at the default rate nothing changes: ten substeps, as before
+        let (ten, _) = simulate_with(&RigConfig::default(), ex);
+        assert_eq!(simulate(&RigConfig::default(), ex).f, ten.f);
+    }
 
     #[test]
     fn maxwell_element_matches_its_closed_form_harmonic_response() {
