@@ -700,16 +700,8 @@ pub fn bench(a: BenchArgs) -> Result<()> {
 pub fn rig(a: RigArgs) -> Result<()> {
     let mut fx = Effects::default();
     for e in &a.effects {
-        match e.as_str() {
-            "gas" => fx.gas = Some(Default::default()),
-            "thermal" => fx.thermal = Some(Default::default()),
-            "endstop" => fx.end_stop = Some(Default::default()),
-            "friction" => fx.friction = Some(Default::default()),
-            "delay" => fx.sensor_delay = Some(0.002),
-            "semiactive" => fx.semi_active = Some(Default::default()),
-            "drift" => fx.sensor_drift = Some(5.0),
-            "" | "none" => {}
-            other => bail!("--effects: unknown effect '{other}' (expected gas, thermal, endstop, friction, delay, semiactive, drift)"),
+        if let Err(expected) = fx.enable(e) {
+            bail!("--effects: unknown effect '{e}' (expected {expected})");
         }
     }
     fx.temperature_column = a.temperature_column;

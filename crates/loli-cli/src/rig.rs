@@ -147,6 +147,25 @@ pub struct Effects {
     pub sensor_drift: Option<f64>,
 }
 
+impl Effects {
+    /// Switches on the effect `loli rig --effects` names, at its defaults (`""`/`none`: none);
+    /// the names expected otherwise.
+    pub fn enable(&mut self, name: &str) -> Result<(), &'static str> {
+        match name {
+            "gas" => self.gas = Some(Default::default()),
+            "thermal" => self.thermal = Some(Default::default()),
+            "endstop" => self.end_stop = Some(Default::default()),
+            "friction" => self.friction = Some(Default::default()),
+            "delay" => self.sensor_delay = Some(0.002),
+            "semiactive" => self.semi_active = Some(Default::default()),
+            "drift" => self.sensor_drift = Some(5.0),
+            "" | "none" => {}
+            _ => return Err("gas, thermal, endstop, friction, delay, semiactive, drift"),
+        }
+        Ok(())
+    }
+}
+
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Excitation {
     /// The seed's training signal: harmonic blocks 0.5–10 Hz, about 35 s.

@@ -552,17 +552,8 @@ fn a_random_sweep_of_rig_parameters_screens_clean() {
     ];
     for (ex, duration, effects, seed, fs, k_series, noise_force, noise_length, v_rms, linear) in cases {
         let mut fx = Effects::default();
-        for e in effects.split(',').filter(|e| !e.is_empty()) {
-            match e {
-                "gas" => fx.gas = Some(Default::default()),
-                "thermal" => fx.thermal = Some(Default::default()),
-                "endstop" => fx.end_stop = Some(Default::default()),
-                "friction" => fx.friction = Some(Default::default()),
-                "delay" => fx.sensor_delay = Some(0.002),
-                "semiactive" => fx.semi_active = Some(Default::default()),
-                "drift" => fx.sensor_drift = Some(5.0),
-                other => panic!("{other}"),
-            }
+        for e in effects.split(',') {
+            fx.enable(e).expect("an effect loli rig knows");
         }
         let valve = if linear > 0.0 { Valve::linear(linear) } else { Valve::default() };
         let cfg = RigConfig { fs, k_series, noise_force, noise_length, valve, ..Default::default() };
