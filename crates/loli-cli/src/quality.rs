@@ -34,7 +34,10 @@
 //!   held so far (a noisy saturated sensor dips out briefly). Or, in the length, however
 //!   short, a level held flat there: a sensor at its range limit reads the limit plus its noise
 //!   at every peak that would pass it, each such stretch shorter than the motion's own longest
-//!   dwell ([`held_flat`]);
+//!   dwell ([`held_flat`]). A force stretch the `inconsistent` rules below find parted from
+//!   the motion is `saturated` when it reads within the saturation band at or beyond the 99th
+//!   (1st) percentile of the rest of the record (`held_at_extreme`): a noisy sensor latched
+//!   at its limit dwells no longer there than its wide band lets the force dwell anywhere;
 //! - `inconsistent`: over a sustained stretch (at least two 50 ms windows) force and
 //!   kinematics disagree physically: the force sweeps more than a quarter of its robust range
 //!   while the length stays within its noise band (six times its noise, at least two
@@ -58,17 +61,27 @@
 //!   that shift, and by five robust spreads of its own steps (no noise steps so far), within
 //!   half a window of it (a sensor's zero jumps; a control, a temperature or
 //!   an end stop changes the force no faster than the motion and the valve let it), and stays
-//!   so until it steps back. The flag runs from that one-sample step to the one back (each the
+//!   so until it steps back — or, under a noisy sensor whose own steps hide half the shift in
+//!   one sample, the first fit's residual steps by it over m samples on either side (each
+//!   side's line carried to the step, m making five standard errors half the shift, at most a
+//!   stroke) where the motion goes on as before (its RMS speed over the windows on either side
+//!   within a factor two: a sweep that changes its amplitude between blocks changes the fit's
+//!   error as sharply). The flag runs from that one-sample step to the one back (each the
 //!   largest of its sign within half a window of the windows' edge), to the sample; or, from a
 //!   start found to the sample, to the first one-sample step back after which the residual is
 //!   where it was before the start (up to the next such step of either sign) and before which
 //!   it stayed shifted: an offset shorter than the windows mixes with what lies beyond it in
-//!   their medians. The flag carries its evidence.
+//!   their medians. The flag carries its evidence. Or the force reads far quieter than its
+//!   sensor does anywhere else while the damper moves (`quiet`: a dead or held channel,
+//!   however small the force the motion makes there).
 //! - `jump`: the length steps within one or two samples, where no motion can (its step less
 //!   the local slope — the median step of the 2·`w` samples around, `w` the ±5 ms on either
 //!   side, at least 5 and at most 50 — exceeds 8 robust spreads of that quantity and 4 times its 99.9th
 //!   percentile over the record: a jump is rarer than one sample in a thousand), the two
-//!   sides of the step stay apart (not a spike: that is an `outlier`), and the reading stays
+//!   sides of the step stay apart (not a spike: that is an `outlier`) — each side's straight
+//!   line over those samples, carried to the step, apart by half the step and the difference
+//!   of their slopes per sample (a step against a fast stroke is one, a reading running into
+//!   its range limit is a kink) —, and the reading stays
 //!   shifted until a step back of at least a quarter of the size (a held reading returns to
 //!   where the signal has gone meanwhile), or to the end of the record (a
 //!   step within `w` samples of a stretch flagged by the rules before is that stretch's edge:
@@ -490,6 +503,35 @@ impl Bands {
     }
 }
 
+/// Whether `x[a..b]` reads within the saturation band (its 5th to 95th percentile, brief dips
+/// aside) at or beyond the 99th percentile of the rest of the column (or the 1st): a range
+/// limit, not a level the signal passes through.
+fn held_at_extreme(x: &[f64], a: usize, b: usize, bands: &Bands) -> Option<String> {
+    let mut held = x[a..b].to_vec();
+    held.sort_by(|p, q| p.total_cmp(q));
+    let (h5, mid, h95) = (percentile(&held, 0.05), percentile(&held, 0.5), percentile(&held, 0.95));
+    if h95 - h5 > bands.saturation {
+        return None;
+    }
+    let mut rest: Vec<f64> = x[..a].iter().chain(&x[b..]).copied().collect();
+    rest.sort_by(|p, q| p.total_cmp(q));
+    if rest.is_empty() {
+        return None;
+    }
+    let (r1, r99) = (percentile(&rest, 0.01), percentile(&rest, 0.99));
+    let at = if mid >= r99 {
+        "top"
+    } else if mid <= r1 {
+        "bottom"
+    } else {
+        return None;
+    };
+    Some(format!(
+        "held within {:.3e} at the {at} of its range (5th–95th percentile {h5:.3e} … {h95:.3e}; the rest of the record's 1st–99th {r1:.3e} … {r99:.3e})",
+        bands.saturation
+    ))
+}
+
 /// How far the running median of `x` (over a tenth of it, 5 to 51 samples) moves: what is left
 /// of a held reading's level once its noise and brief dips are taken out.
 fn level_wander(x: &[f64]) -> f64 {
@@ -880,7 +922,6 @@ fn offset_jumps(r: &Record, taken: &[bool]) -> Vec<(usize, usize, String)> {
     }
     let res: Vec<f64> = r.f.iter().zip(&pred).map(|(f, p)| f - p).collect();
     let spread = 1.4826 * median(idx.iter().map(|&k| res[k].abs()).collect());
-    let need = (0.05 * robust_range(&r.f)).max(4.0 * spread);
     let med_of = |lo: usize, hi: usize, pick: &dyn Fn(usize) -> bool| -> Option<f64> {
         let xs: Vec<f64> = (lo..hi).filter(|&k| !taken[k] && pick(k)).map(|k| res[k]).collect();
         (xs.len() >= 10).then(|| median(xs))
@@ -889,6 +930,7 @@ fn offset_jumps(r: &Record, taken: &[bool]) -> Vec<(usize, usize, String)> {
     let step_at = |k: usize| -> Option<f64> { Some(med_of(k, k + w, &|_| true)? - med_of(k - w, k, &|_| true)?) };
     let stride = (w / 8).max(1);
     let points: Vec<(usize, f64)> = (w..n - w).step_by(stride).filter_map(|k| step_at(k).map(|d| (k, d))).collect();
+    let need = (0.05 * robust_range(&r.f)).max(4.0 * spread);
     let mut jumps: Vec<(usize, f64)> = Vec::new();
     let mut i = 0;
     while i < points.len() {
@@ -916,6 +958,34 @@ fn offset_jumps(r: &Record, taken: &[bool]) -> Vec<(usize, usize, String)> {
     let largest_step = |k: usize, sign: f64| -> Option<usize> {
         (k.saturating_sub(w / 2)..(k + w / 2).min(fexcess.len())).max_by(|&x, &y| (fexcess[x] * sign).total_cmp(&(fexcess[y] * sign)))
     };
+    // Under a noisy sensor one sample's step cannot show half the shift above the noise's own
+    // steps; over m samples on either side it can: each side's line carried to the step
+    // differs by half the shift at least, within half a window, where m makes five standard
+    // errors of that difference (σ√(8/m) for two lines of m samples) half the shift, and m is
+    // at most an eighth of a window (a quarter of a stroke: the motion changes the force no
+    // faster than that, and the lines take out its slope).
+    let sigma_f = noise(&r.f);
+    let sharp = |k: usize, d: f64| -> bool {
+        let m = (800.0 * sigma_f * sigma_f / (d * d)).ceil().max(2.0) as usize;
+        if m > w / 8 || k < w / 2 + m || k + w / 2 + m > n {
+            return false;
+        }
+        (k - w / 2..k + w / 2).any(|j| {
+            let at = j as f64 + 0.5;
+            let (after, _) = line_at(&r.f[j + 1..j + 1 + m], j + 1, at);
+            let (before, _) = line_at(&r.f[j + 1 - m..j + 1], j + 1 - m, at);
+            (after - before) * d.signum() >= 0.5 * d.abs()
+        })
+    };
+    // A step where the motion goes on as before: the RMS speed over the windows on either side
+    // within a factor two (a sweep that changes its amplitude between blocks changes the first
+    // fit's error with it, as sharply and alike for both strokes: 3.5× at such a change, at
+    // most 1.6× across the offsets of a random sweep of rig parameters)
+    let rms = |lo: usize, hi: usize| (v[lo..hi].iter().map(|x| x * x).sum::<f64>() / (hi - lo) as f64).sqrt();
+    let steady = |k: usize| -> bool {
+        let (b, a) = (rms(k - w, k), rms(k, (k + w).min(n)));
+        a.min(b) > 0.0 && a.max(b) <= 2.0 * a.min(b)
+    };
     let mut out = Vec::new();
     let mut used_until = 0;
     for &(k0, d) in &jumps {
@@ -929,14 +999,19 @@ fn offset_jumps(r: &Record, taken: &[bool]) -> Vec<(usize, usize, String)> {
             ("slower", &|k| v[k].abs() < vabs_med),
             ("faster", &|k| v[k].abs() >= vabs_med),
         ];
-        let shifts: Option<Vec<f64>> = groups.iter().map(|(_, g)| Some(med_of(k0, k0 + w, g)? - med_of(k0 - w, k0, g)?)).collect();
-        let Some(shifts) = shifts else { continue };
+        // (a group the windows hold too few samples of, the faster half in a slow block of a
+        // sweep, is left out; both strokes are needed)
+        let shifts: Vec<Option<f64>> = groups.iter().map(|(_, g)| Some(med_of(k0, k0 + w, g)? - med_of(k0 - w, k0, g)?)).collect();
+        if shifts[0].is_none() || shifts[1].is_none() {
+            continue;
+        }
+        let (groups, shifts): (Vec<_>, Vec<f64>) = groups.iter().zip(&shifts).filter_map(|(g, s)| s.map(|s| (g, s))).unzip();
         // a sensor's zero jumps from one sample to the next: the force itself steps by at
         // least half the shift near k0 (a control, a temperature or an end stop changes the
         // force as fast as the motion and the valve let it, and no faster)
         let Some(j) = largest_step(k0, d.signum()) else { continue };
         let thr = (0.5 * d.abs()).max(floor);
-        if !(fexcess[j] * d.signum() >= thr) {
+        if !((fexcess[j] * d.signum() >= thr || sharp(k0, d)) && steady(k0)) {
             continue;
         }
         let (lo, hi) = shifts.iter().fold((f64::INFINITY, 0.0f64), |(l, h), s| (l.min(s.abs()), h.max(s.abs())));
@@ -1004,6 +1079,85 @@ fn offset_jumps(r: &Record, taken: &[bool]) -> Vec<(usize, usize, String)> {
     out
 }
 
+/// `inconsistent` (or `saturated` at an extreme): the force reads far quieter than its sensor
+/// does anywhere else, while the damper moves. Over 50 ms windows (every quarter window) the
+/// force's sample-to-sample noise is below a quarter of its median over the record, in windows
+/// where the length leaves its still band, for two windows at least; and the stretch's median
+/// window noise is below a quarter of the sensor's floor, the 1st percentile of every other
+/// window's (at rest or not: a smooth force decaying as the rig stops is as quiet as the
+/// sensor reads at rest, and no quieter). A dead or held channel (a dropout to zero, a reading
+/// latched at its range limit, a frozen value) reads below that floor however small the force
+/// the motion makes there.
+fn quiet(f: &[f64], l: &[f64], fs: f64, taken: &[bool]) -> Vec<(usize, usize, String)> {
+    let n = f.len();
+    let w = ((0.05 * fs).round() as usize).max(11);
+    if n < 8 * w {
+        return Vec::new();
+    }
+    let stride = (w / 4).max(1);
+    let starts: Vec<usize> = (0..=n - w).step_by(stride).collect();
+    let local: Vec<f64> = starts.iter().map(|&k| noise(&f[k..k + w])).collect();
+    let mut sorted = local.clone();
+    sorted.sort_by(|a, b| a.total_cmp(b));
+    let typical = percentile(&sorted, 0.5);
+    let still = Bands::of(l).still;
+    let rl = window_ranges(l, w);
+    let quiet_at: Vec<bool> = starts.iter().zip(&local).map(|(&k, &q)| q < 0.25 * typical && rl[k] > still).collect();
+    let mut mask = vec![false; n];
+    for (i, &k) in starts.iter().enumerate() {
+        if quiet_at[i] {
+            mask[k..k + w].iter_mut().for_each(|m| *m = true);
+        }
+    }
+    let l_range = robust_range(l);
+    let mut out = Vec::new();
+    for (a, b) in runs(&mask) {
+        let (lo, hi) = range_of(&l[a..b]);
+        let already = taken[a..b].iter().filter(|t| **t).count();
+        if b - a < 2 * w || hi - lo <= 0.1 * l_range || already * 2 >= b - a {
+            continue;
+        }
+        let inside: Vec<f64> = starts.iter().zip(&local).filter(|(&k, _)| k >= a && k + w <= b).map(|(_, &q)| q).collect();
+        // the quiet windows overhang the quiet reading by up to half a window: its edges are
+        // where the reading leaves its level by more than ten of its own noise
+        let level_noise = median(inside.clone());
+        let held = median(f[a..b].to_vec());
+        let off = |k: usize| (f[k] - held).abs() > 10.0 * level_noise;
+        let (mut a, mut b) = (a, b);
+        while a < b && off(a) {
+            a += 1;
+        }
+        while b > a && off(b - 1) {
+            b -= 1;
+        }
+        if b - a < w {
+            continue;
+        }
+        let mut outside: Vec<f64> = starts.iter().zip(&local).filter(|(&k, _)| k + w <= a || k >= b).map(|(_, &q)| q).collect();
+        if inside.is_empty() || outside.len() < 100 {
+            continue;
+        }
+        outside.sort_by(|a, b| a.total_cmp(b));
+        let floor = percentile(&outside, 0.01);
+        let level = median(inside);
+        if !(level < 0.25 * floor) {
+            continue;
+        }
+        out.push((
+            a,
+            b,
+            format!(
+                "the force read {:+.3e} with a sample-to-sample noise of {level:.3e} over {} samples while the length moved by {:.3e}, {:.0}× below the quietest its sensor reads elsewhere ({floor:.3e}, the 1st percentile of 50 ms windows): a dead or held channel",
+                median(f[a..b].to_vec()),
+                b - a,
+                hi - lo,
+                floor / level.max(f64::MIN_POSITIVE),
+            ),
+        ));
+    }
+    out
+}
+
 /// The steps on either side that make a step's local slope: ±5 ms, at least 5 and at most 50
 /// (a median over more than a hundred steps per sample would cost more than the screen is
 /// worth at tens of kHz, and 50 steps still make a local slope).
@@ -1029,6 +1183,22 @@ fn step_excess(x: &[f64], w: usize) -> Vec<f64> {
             d[k] - *around.select_nth_unstable_by(mid, |a, b| a.total_cmp(b)).1
         })
         .collect()
+}
+
+/// The least-squares line through `x` (sample `first + i` at `x[i]`): its value at sample
+/// position `at`, and its slope per sample.
+fn line_at(x: &[f64], first: usize, at: f64) -> (f64, f64) {
+    let m = x.len() as f64;
+    let c = first as f64 + 0.5 * (m - 1.0);
+    let mean = x.iter().sum::<f64>() / m;
+    let (mut sxy, mut sxx) = (0.0, 0.0);
+    for (i, v) in x.iter().enumerate() {
+        let d = first as f64 + i as f64 - c;
+        sxy += d * (v - mean);
+        sxx += d * d;
+    }
+    let slope = if sxx > 0.0 { sxy / sxx } else { 0.0 };
+    (mean + slope * (at - c), slope)
 }
 
 /// `jump` (see the module's doc): stretches over which the length reads shifted by a step no
@@ -1061,11 +1231,18 @@ fn jumps(x: &[f64], force: &[f64], fs: f64, taken: &[bool]) -> Vec<(usize, usize
         let size = excess[k] + if two { excess[k + 1] } else { 0.0 };
         let end = k + if two { 2 } else { 1 };
         let (b0, a0) = (k.saturating_sub(w), (end + w + 1).min(n));
-        let before = median(x[b0..=k].to_vec());
-        let after = median(x[end..a0].to_vec());
+        // each side's straight line carried to the step: a step against a fast stroke leaves
+        // them apart by the step, not the stroke, and a kink (a reading running into its range
+        // limit) leaves them together
+        // (apart by more than the two slopes differ per sample: where the step falls within
+        // its sample is not known)
+        let at = 0.5 * (k + end) as f64;
+        let ((right, sr), (left, sl)) = (line_at(&x[end..a0], end, at), line_at(&x[b0..=k], b0, at));
+        let apart = right - left;
+        let kink = (sr - sl).abs();
         // a step at the edge of a stretch flagged already (a frozen reading let go) is that one's
         let flagged_near = taken[b0..a0].contains(&true);
-        if !flagged_near && (after - before).abs() >= 0.5 * size.abs() && (after - before).signum() == size.signum() {
+        if !flagged_near && apart.abs() >= 0.5 * size.abs() + kink && apart.signum() == size.signum() {
             steps.push((end, size, end - k));
         }
         k = end;
@@ -1212,12 +1389,28 @@ pub fn screen(r: &Record, margin: usize, memory: usize) -> Quality {
             s.flag_run("saturated", column, a, b, Some(evidence), false);
         }
     }
+    // a force that parts from the motion while held at an extreme of its range is a sensor at
+    // its range limit, whichever rule saw it part
+    let fbands = Bands::of(&r.f);
+    let force_kind = |a: usize, b: usize, evidence: String| match held_at_extreme(&r.f, a, b, &fbands) {
+        Some(note) => ("saturated", format!("{evidence}; {note}")),
+        None => ("inconsistent", evidence),
+    };
     for (a, b, which, evidence) in inconsistent(&r.l, &r.f, r.fs, &s.bad.clone()) {
-        let column = if which == "length" { &r.length_column } else { &r.force_column };
-        s.flag_run("inconsistent", column, a, b, Some(evidence), true);
+        if which == "length" {
+            s.flag_run("inconsistent", &r.length_column, a, b, Some(evidence), true);
+        } else {
+            let (kind, evidence) = force_kind(a, b, evidence);
+            s.flag_run(kind, &r.force_column, a, b, Some(evidence), true);
+        }
     }
     for (a, b, evidence) in offset_jumps(r, &s.bad.clone()) {
-        s.flag_run("inconsistent", &r.force_column, a, b, Some(evidence), true);
+        let (kind, evidence) = force_kind(a, b, evidence);
+        s.flag_run(kind, &r.force_column, a, b, Some(evidence), true);
+    }
+    for (a, b, evidence) in quiet(&r.f, &r.l, r.fs, &s.bad.clone()) {
+        let (kind, evidence) = force_kind(a, b, evidence);
+        s.flag_run(kind, &r.force_column, a, b, Some(evidence), false);
     }
     for (a, b, kind, evidence) in jumps(&r.l, &r.f, r.fs, &s.bad.clone()) {
         s.flag_run(kind, &r.length_column, a, b, Some(evidence), false);

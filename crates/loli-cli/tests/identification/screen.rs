@@ -567,3 +567,92 @@ fn a_random_sweep_of_rig_parameters_screens_clean() {
         assert!(q.flags.iter().all(|f| f.kind == "outlier"), "seed {seed}: {:?}", q.flags);
     }
 }
+
+/// Faults put into clean records of the random sweep of rig parameters above, where the
+/// screen had missed them or named them wrongly (each at the same place, 0.6 s, as the
+/// three-family test puts them): a length offset against a fast stroke (the step had been
+/// missed, and the step back taken for a shift to the end of the record); a force latched at
+/// its range limit under a noisy sensor (flagged `inconsistent`, not `saturated`); a force
+/// dropout to zero where the motion makes too little force to tell (no flag: the reading goes
+/// quiet, which no sensor does); a force offset under a noisy sensor (its one-sample step
+/// within the noise's). (the sweep case, the stretch's first sample [s], the faults.)
+#[test]
+fn faults_on_a_random_sweep_of_rig_parameters_are_flagged_where_they_were_put() {
+    let cases: [(SweepCase, f64, &[&str]); 14] = [
+        (("duty", 30.0, "gas", 101, 500.0, 1.0e6, 1.0, 5.0e-5, 0.08, 4000.0), 17.364, &["length offset jump"]),
+        (("duty", 60.0, "endstop", 102, 2000.0, 3.0e6, 15.0, 2.0e-5, 0.3, 1500.0), 24.9945, &["force dropout to zero"]),
+        (
+            ("duty", 30.0, "delay", 103, 5000.0, 2.0e5, 60.0, 2.0e-5, 0.3, 1500.0),
+            8.4428,
+            &["force dropout to zero", "saturated force with noise"],
+        ),
+        (("duty", 60.0, "gas", 105, 2000.0, 3.0e6, 60.0, 5.0e-5, 0.5, 4000.0), 12.453, &["force offset jump"]),
+        (
+            ("random", 60.0, "gas,thermal", 106, 1000.0, 2.0e5, 60.0, 5.0e-6, 0.15, 0.0),
+            23.151,
+            &["force dropout to zero", "saturated force with noise"],
+        ),
+        (
+            ("duty", 60.0, "semiactive,thermal", 108, 500.0, 3.0e6, 60.0, 2.0e-5, 0.5, 4000.0),
+            16.024,
+            &["length offset jump", "saturated force with noise"],
+        ),
+        (("training", 60.0, "gas,thermal", 110, 500.0, 3.0e6, 15.0, 5.0e-6, 0.3, 4000.0), 7.49, &["length offset jump"]),
+        (("random", 60.0, "gas", 113, 1000.0, 4.0e5, 30.0, 5.0e-6, 0.5, 0.0), 42.369, &["force offset jump"]),
+        (
+            ("training", 60.0, "endstop,friction", 114, 500.0, 2.0e5, 60.0, 5.0e-6, 0.15, 0.0),
+            15.738,
+            &["force offset jump", "saturated force with noise"],
+        ),
+        (
+            ("duty", 30.0, "thermal", 117, 2000.0, 1.0e6, 60.0, 5.0e-5, 0.5, 0.0),
+            23.7855,
+            &["length offset jump", "saturated force with noise"],
+        ),
+        (
+            ("random", 30.0, "semiactive,thermal", 121, 1000.0, 2.0e5, 60.0, 5.0e-5, 0.08, 0.0),
+            12.362,
+            &["force dropout to zero", "saturated force with noise"],
+        ),
+        (("training", 60.0, "drift", 125, 1000.0, 3.0e6, 30.0, 2.0e-5, 0.5, 0.0), 25.078, &["length offset jump"]),
+        (
+            ("duty", 60.0, "drift", 126, 1000.0, 2.0e5, 60.0, 2.0e-5, 0.08, 0.0),
+            16.171,
+            &["force dropout to zero", "saturated force with noise"],
+        ),
+        (("training", 30.0, "drift", 127, 800.0, 1.0e6, 30.0, 5.0e-6, 0.08, 1500.0), 5.8675, &["saturated force with noise"]),
+    ];
+    let mut misses = Vec::new();
+    for ((ex, duration, effects, seed, fs, k_series, noise_force, noise_length, v_rms, linear), at, names) in cases {
+        let mut fx = Effects::default();
+        for e in effects.split(',') {
+            fx.enable(e).expect("an effect loli rig knows");
+        }
+        let valve = if linear > 0.0 { Valve::linear(linear) } else { Valve::default() };
+        let cfg = RigConfig { fs, k_series, noise_force, noise_length, valve, ..Default::default() };
+        let excitation = match ex {
+            "training" => Excitation::Training,
+            "random" => Excitation::Random { duration, v_rms },
+            _ => Excitation::Duty { duration },
+        };
+        let clean = record_with(&cfg, fx, seed, excitation);
+        let (margin, memory) = (10, (MEMORY_S * fs).ceil() as usize);
+        let first = (at * fs).round() as usize;
+        let stretch = first..first + (0.6 * fs) as usize;
+        for (name, kind, column, inject) in faults().into_iter().filter(|f| names.contains(&f.0)) {
+            let mut r = clean.clone();
+            inject(&mut r, stretch.clone());
+            let q = screen(&r, margin, memory);
+            let hit = q
+                .flags
+                .iter()
+                .any(|f| f.kind == kind && f.column == column && f.t_end >= r.t[stretch.start] && f.t_start <= r.t[stretch.end - 1]);
+            let out_in = stretch.clone().filter(|&k| !q.keep[k]).count();
+            let elsewhere = q.excluded - out_in;
+            if !hit || out_in * 10 < stretch.len() * 8 || elsewhere > 2 * (stretch.len() + memory) {
+                misses.push(format!("seed {seed}, {name}: {out_in} of {} left out, {elsewhere} elsewhere: {:?}", stretch.len(), q.flags));
+            }
+        }
+    }
+    assert!(misses.is_empty(), "{}", misses.join("\n"));
+}
