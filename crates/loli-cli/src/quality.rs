@@ -1053,7 +1053,12 @@ fn offset_jumps(r: &Record, taken: &[bool]) -> Vec<(usize, usize, String)> {
         let back = pre.and_then(|pre| {
             let steps: Vec<usize> = (start + 1..fexcess.len()).filter(|&j| fexcess[j].abs() >= thr).collect();
             steps.iter().enumerate().filter(|(_, &j)| -fexcess[j] * inside >= thr).find_map(|(i, &j)| {
-                let next = steps.get(i + 1).map_or(n, |&x| x + 1).clamp(j + 11, (j + 1 + w).min(n));
+                // (a step back within ten samples of the record's end has too little after it)
+                let last = (j + 1 + w).min(n);
+                if j + 11 > last {
+                    return None;
+                }
+                let next = steps.get(i + 1).map_or(n, |&x| x + 1).clamp(j + 11, last);
                 let (held, then) = (med_of(start, j + 1, &|_| true)?, med_of(j + 1, next, &|_| true)?);
                 ((held - then) * inside >= 0.5 * d.abs() && (then - pre).abs() <= 0.5 * d.abs()).then_some(j + 1)
             })
