@@ -62,11 +62,11 @@
 //!   half a window of it (a sensor's zero jumps; a control, a temperature or
 //!   an end stop changes the force no faster than the motion and the valve let it), and stays
 //!   so until it steps back — or, under a noisy sensor whose own steps hide half the shift in
-//!   one sample, the first fit's residual steps by it over m samples on either side (each
-//!   side's line carried to the step, m making five standard errors half the shift, at most a
-//!   stroke) where the motion goes on as before (its RMS speed over the windows on either side
-//!   within a factor two: a sweep that changes its amplitude between blocks changes the fit's
-//!   error as sharply). The flag runs from that one-sample step to the one back (each the
+//!   one sample, the force steps by it over m samples on either side (each side's line carried
+//!   to the step, m making five standard errors half the shift, at most a quarter of a
+//!   stroke) —, where the motion goes on as before (its RMS speed over the windows on either
+//!   side within a factor two: a sweep that changes its amplitude between blocks changes the
+//!   fit's error as sharply). The flag runs from that one-sample step to the one back (each the
 //!   largest of its sign within half a window of the windows' edge), to the sample; or, from a
 //!   start found to the sample, to the first one-sample step back after which the residual is
 //!   where it was before the start (up to the next such step of either sign) and before which
