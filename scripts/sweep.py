@@ -410,7 +410,19 @@ def main(argv=None):
             now = [f for f in pending if f in ready]
             pending = [f for f in pending if f in left]
             for fut in now:
-                rows = fut.result()
+                # A task whose worker dies after it finished (a Ctrl-C to the process group
+                # reaches the workers too) loses its result and is run again; with no worker
+                # left, never: `result()` without a bound waited for it without end (seen in a
+                # CI run). Once a stop is asked, such a task stays undone.
+                rows = None
+                while rows is None:
+                    try:
+                        rows = fut.result(timeout=1.0)
+                    except TimeoutError:
+                        if stop.is_set():
+                            break
+                if rows is None:
+                    break
                 write_parquet_atomic(rows, parts / f"batch-{next_part:05d}.parquet")
                 next_part += 1
                 done += len(rows)
