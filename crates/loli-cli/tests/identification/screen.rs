@@ -530,6 +530,22 @@ fn a_slow_damper_under_a_noisy_force_sensor_is_no_dropout() {
 /// length noise m, v RMS m/s, linear valve N·s/m or 0 for the digressive one.)
 type SweepCase = (&'static str, f64, &'static str, u64, f64, f64, f64, f64, f64, f64);
 
+/// The clean record of one sweep case, as `loli rig` makes it.
+fn sweep_record((ex, duration, effects, seed, fs, k_series, noise_force, noise_length, v_rms, linear): SweepCase) -> Record {
+    let mut fx = Effects::default();
+    for e in effects.split(',') {
+        fx.enable(e).expect("an effect loli rig knows");
+    }
+    let valve = if linear > 0.0 { Valve::linear(linear) } else { Valve::default() };
+    let cfg = RigConfig { fs, k_series, noise_force, noise_length, valve, ..Default::default() };
+    let excitation = match ex {
+        "training" => Excitation::Training,
+        "random" => Excitation::Random { duration, v_rms },
+        _ => Excitation::Duty { duration },
+    };
+    record_with(&cfg, fx, seed, excitation)
+}
+
 #[test]
 fn a_random_sweep_of_rig_parameters_screens_clean() {
     let cases: [SweepCase; 16] = [
@@ -550,19 +566,9 @@ fn a_random_sweep_of_rig_parameters_screens_clean() {
         ("random", 60.0, "thermal", 131, 500.0, 1.000000e+06, 15.0, 1.000000e-06, 0.08, 1500.0),
         ("duty", 60.0, "delay", 133, 500.0, 3.000000e+06, 60.0, 1.000000e-06, 0.5, 1500.0),
     ];
-    for (ex, duration, effects, seed, fs, k_series, noise_force, noise_length, v_rms, linear) in cases {
-        let mut fx = Effects::default();
-        for e in effects.split(',') {
-            fx.enable(e).expect("an effect loli rig knows");
-        }
-        let valve = if linear > 0.0 { Valve::linear(linear) } else { Valve::default() };
-        let cfg = RigConfig { fs, k_series, noise_force, noise_length, valve, ..Default::default() };
-        let excitation = match ex {
-            "training" => Excitation::Training,
-            "random" => Excitation::Random { duration, v_rms },
-            _ => Excitation::Duty { duration },
-        };
-        let r = record_with(&cfg, fx, seed, excitation);
+    for case in cases {
+        let (seed, fs) = (case.3, case.4);
+        let r = sweep_record(case);
         let q = screen(&r, 10, (MEMORY_S * fs).ceil() as usize);
         assert!(q.flags.iter().all(|f| f.kind == "outlier"), "seed {seed}: {:?}", q.flags);
     }
@@ -623,19 +629,9 @@ fn faults_on_a_random_sweep_of_rig_parameters_are_flagged_where_they_were_put() 
         (("training", 30.0, "drift", 127, 800.0, 1.0e6, 30.0, 5.0e-6, 0.08, 1500.0), 5.8675, &["saturated force with noise"]),
     ];
     let mut misses = Vec::new();
-    for ((ex, duration, effects, seed, fs, k_series, noise_force, noise_length, v_rms, linear), at, names) in cases {
-        let mut fx = Effects::default();
-        for e in effects.split(',') {
-            fx.enable(e).expect("an effect loli rig knows");
-        }
-        let valve = if linear > 0.0 { Valve::linear(linear) } else { Valve::default() };
-        let cfg = RigConfig { fs, k_series, noise_force, noise_length, valve, ..Default::default() };
-        let excitation = match ex {
-            "training" => Excitation::Training,
-            "random" => Excitation::Random { duration, v_rms },
-            _ => Excitation::Duty { duration },
-        };
-        let clean = record_with(&cfg, fx, seed, excitation);
+    for (case, at, names) in cases {
+        let (seed, fs) = (case.3, case.4);
+        let clean = sweep_record(case);
         let (margin, memory) = (10, (MEMORY_S * fs).ceil() as usize);
         let first = (at * fs).round() as usize;
         let stretch = first..first + (0.6 * fs) as usize;
