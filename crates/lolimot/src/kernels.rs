@@ -249,7 +249,10 @@ fn children_body<S: Simd, const D: usize, const P: usize>(
         }
         // Column and row blocks sized so the accumulators stay in registers: 32 vector
         // registers where a vector holds 8 lanes (AVX-512), 16 where it holds 4 (AVX2), where
-        // the wide blocks spilled. The tiling never changes an element's order of additions.
+        // the wide blocks spilled (on AVX2, 3 × 4 accumulators with their 3 term vectors and
+        // the broadcast weight take all 16 and spill one, whose chain then runs through the
+        // stack: 2 × 6 leaves one free, 5–8 % faster fits). The tiling never changes an
+        // element's order of additions.
         let qv = q / lanes::<S>();
         let mut v0 = 0;
         while v0 < qv {
@@ -266,8 +269,7 @@ fn children_body<S: Simd, const D: usize, const P: usize>(
             } else {
                 match qv - v0 {
                     1 => product::<S, 1, 8>(sd, &x, len, v0, &w, &mut acc, rows),
-                    2 => product::<S, 2, 6>(sd, &x, len, v0, &w, &mut acc, rows),
-                    _ => product::<S, 3, 4>(sd, &x, len, v0, &w, &mut acc, rows),
+                    _ => product::<S, 2, 6>(sd, &x, len, v0, &w, &mut acc, rows),
                 }
             };
             v0 += take;
