@@ -1086,13 +1086,21 @@ fn offset_jumps(r: &Record, taken: &[bool]) -> Vec<(usize, usize, String)> {
 
 /// `inconsistent` (or `saturated` at an extreme): the force reads far quieter than its sensor
 /// does anywhere else, while the damper moves. Over 50 ms windows (every quarter window) the
-/// force's sample-to-sample noise is below a quarter of its median over the record, in windows
-/// where the length leaves its still band, for two windows at least; and the stretch's median
-/// window noise is below a quarter of the sensor's floor, the 1st percentile of every other
-/// window's (at rest or not: a smooth force decaying as the rig stops is as quiet as the
-/// sensor reads at rest, and no quieter). A dead or held channel (a dropout to zero, a reading
-/// latched at its range limit, a frozen value) reads below that floor however small the force
-/// the motion makes there.
+/// force's sample-to-sample noise is below [`QUIET`] times its median over the record, in
+/// windows where the length leaves its still band, for two windows at least; and the noise
+/// pooled over the whole stretch is below [`QUIET`] times the sensor's floor, the 1st
+/// percentile of the same estimate over every other stretch of the same length (at rest or
+/// not: a smooth force decaying as the rig stops is as quiet as the sensor reads at rest, and
+/// no quieter). A dead or held channel (a dropout to zero, a reading latched at its range
+/// limit, a frozen value) reads below that floor however small the force the motion makes
+/// there.
+///
+/// Half: on the 36 clean records of the random sweep of rig families (0.5–5 kHz, force noise
+/// 1–60 N) and the measured MR record the quietest stretch that passes the windows reads 0.73×
+/// the floor or more (the MR record's rig stop 1.5×); a force latched at its range limit with
+/// a third of the sensor's noise on it reads 0.23–0.26×.
+const QUIET: f64 = 0.5;
+
 fn quiet(f: &[f64], l: &[f64], fs: f64, taken: &[bool]) -> Vec<(usize, usize, String)> {
     let n = f.len();
     let w = ((0.05 * fs).round() as usize).max(11);
@@ -1107,7 +1115,7 @@ fn quiet(f: &[f64], l: &[f64], fs: f64, taken: &[bool]) -> Vec<(usize, usize, St
     let typical = percentile(&sorted, 0.5);
     let still = Bands::of(l).still;
     let rl = window_ranges(l, w);
-    let quiet_at: Vec<bool> = starts.iter().zip(&local).map(|(&k, &q)| q < 0.25 * typical && rl[k] > still).collect();
+    let quiet_at: Vec<bool> = starts.iter().zip(&local).map(|(&k, &q)| q < QUIET * typical && rl[k] > still).collect();
     let mut mask = vec![false; n];
     for (i, &k) in starts.iter().enumerate() {
         if quiet_at[i] {
@@ -1138,21 +1146,27 @@ fn quiet(f: &[f64], l: &[f64], fs: f64, taken: &[bool]) -> Vec<(usize, usize, St
         if b - a < w {
             continue;
         }
-        let mut outside: Vec<f64> = starts.iter().zip(&local).filter(|(&k, _)| k + w <= a || k >= b).map(|(_, &q)| q).collect();
+        // the run's noise pooled over all its samples, against the same estimate over every
+        // stretch of its length elsewhere: the quietest of those is what the sensor reads at
+        // its quietest, measured as precisely as the run is (a 50 ms window's estimate scatters
+        // by ±15–25 %, so its 1st percentile sits well below the sensor's real floor)
+        let m = b - a;
+        let step = m.div_ceil(8).max(1);
+        let mut outside: Vec<f64> = (0..=n - m).step_by(step).filter(|&k| k + m <= a || k >= b).map(|k| noise(&f[k..k + m])).collect();
         if inside.is_empty() || outside.len() < 100 {
             continue;
         }
         outside.sort_by(|a, b| a.total_cmp(b));
         let floor = percentile(&outside, 0.01);
-        let level = median(inside);
-        if !(level < 0.25 * floor) {
+        let level = noise(&f[a..b]);
+        if !(level < QUIET * floor) {
             continue;
         }
         out.push((
             a,
             b,
             format!(
-                "the force read {:+.3e} with a sample-to-sample noise of {level:.3e} over {} samples while the length moved by {:.3e}, {:.0}× below the quietest its sensor reads elsewhere ({floor:.3e}, the 1st percentile of 50 ms windows): a dead or held channel",
+                "the force read {:+.3e} with a sample-to-sample noise of {level:.3e} over {} samples while the length moved by {:.3e}, {:.0}× below the quietest its sensor reads elsewhere ({floor:.3e}, the 1st percentile over every stretch of that length elsewhere): a dead or held channel",
                 median(f[a..b].to_vec()),
                 b - a,
                 hi - lo,
