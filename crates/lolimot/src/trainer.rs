@@ -74,6 +74,15 @@ fn build_model(leaves: &[Leaf], lo: &[f64], hi: &[f64], k_sigma: f64) -> LoliMod
 /// Points per parallel task: one chunk's arrays stay in a core's L2 cache through the passes of
 /// a trial split. A fixed partition makes the result independent of the number of threads.
 const CHUNK: usize = 2048;
+/// Points per block of the drift bound (a divisor of `CHUNK`): consecutive samples of a record
+/// lie close together in input space, so a local model's Gaussian and a split's change of the
+/// errors share few blocks unless their regions meet.
+const BLOCK: usize = 32;
+
+/// The largest value in each block of `BLOCK` points.
+fn block_peaks(mu: &[f64]) -> Vec<f64> {
+    mu.chunks(BLOCK).map(|b| b.iter().copied().fold(0.0, f64::max)).collect()
+}
 
 #[derive(Debug, Clone)]
 struct Leaf {
@@ -453,11 +462,12 @@ fn apply_n<const D: usize, const P: usize>(
     v: [&[f64]; 3],
     near: (&[f64], &[f64]),
     fresh: &[usize],
+    peaks: &[Vec<f64>],
     st: &mut State,
 ) {
     let v = [weights::<P>(v[0]), weights::<P>(v[1]), weights::<P>(v[2])];
     let (nlo, nhi): ([f64; D], [f64; D]) = (std::array::from_fn(|j| near.0[j]), std::array::from_fn(|j| near.1[j]));
-    let per_chunk: Vec<[f64; 3]> =
+    let per_chunk: Vec<([f64; 3], Vec<f64>)> =
         st.s.par_chunks_mut(CHUNK)
             .zip(st.num.par_chunks_mut(CHUNK))
             .zip(st.w.par_chunks_mut(CHUNK))
@@ -470,21 +480,37 @@ fn apply_n<const D: usize, const P: usize>(
                 let sse =
                     kernels::update::<D, P>(z, [&tr.y[r.clone()], &mu[0][r.clone()], &mu[1][r.clone()], &mu[2][r.clone()]], &v, s, num, w);
                 let (mut dn, mut df) = (0.0, 0.0);
+                let mut blocks = vec![0.0; w.len().div_ceil(BLOCK)];
                 for (k, (new, old)) in w.iter().zip(old.iter()).enumerate() {
                     let d = (new - old).abs();
+                    blocks[k / BLOCK] += d;
                     if (0..D).all(|j| z[j][k] >= nlo[j] && z[j][k] <= nhi[j]) {
                         dn += d;
                     } else {
                         df += d;
                     }
                 }
-                [sse, dn, df]
+                ([sse, dn, df], blocks)
             })
             .collect();
-    st.sse = per_chunk.iter().map(|c| c[0]).sum();
-    let (dn, df): (f64, f64) = (per_chunk.iter().map(|c| c[1]).sum(), per_chunk.iter().map(|c| c[2]).sum());
+    st.sse = per_chunk.iter().map(|c| c.0[0]).sum();
+    let (dn, df): (f64, f64) = (per_chunk.iter().map(|c| c.0[1]).sum(), per_chunk.iter().map(|c| c.0[2]).sum());
+    let blocks: Vec<f64> = per_chunk.into_iter().flat_map(|c| c.1).collect();
     st.local.resize(leaves.len(), -1.0);
     st.drift.resize(leaves.len(), f64::INFINITY);
+    // Σ μ_i |Δw| is also at most Σ over blocks of μ_i's peak there times Σ |Δw| there: far
+    // tighter where the record visits the split's region in few blocks, as a time series does
+    let by_blocks: Vec<f64> = (0..leaves.len())
+        .into_par_iter()
+        .map(|i| {
+            let relevant = leaves[i].splittable && !fresh.contains(&i) && st.drift[i] < f64::INFINITY;
+            if relevant {
+                peaks[i].iter().zip(&blocks).map(|(p, b)| p * b).sum()
+            } else {
+                f64::INFINITY
+            }
+        })
+        .collect();
     for (i, leaf) in leaves.iter().enumerate() {
         if !leaf.splittable {
             st.local[i] = -1.0;
@@ -496,7 +522,7 @@ fn apply_n<const D: usize, const P: usize>(
                 e += g.h[j] * gap * gap;
             }
             // a NaN (a non-finite w) makes the drift infinite: the loss is computed again
-            let step = 2.0 * ((-e).exp() * dn + df);
+            let step = 2.0 * ((-e).exp() * dn + df).min(by_blocks[i]);
             st.drift[i] = if step >= 0.0 { st.drift[i] + step } else { f64::INFINITY };
         }
     }
@@ -629,6 +655,7 @@ impl ValidLolimotParams {
         let mut mu0 = vec![0.0; n];
         by_inputs!(d, gaussian_n(&tr, &root, &mut mu0));
         let mut leaves = vec![root];
+        let mut peaks = vec![block_peaks(&mu0)];
         let mut mus = vec![mu0];
         let mut pool = Pool { n, free: Vec::new() };
         let mut st = State { s: vec![0.0; n], num: vec![0.0; n], w: vec![0.0; n], sse: 0.0, local: Vec::new(), drift: Vec::new() };
@@ -646,6 +673,7 @@ impl ValidLolimotParams {
                     [&leaves[0].w, &wz, &wz],
                     (&leaves[0].lo, &leaves[0].hi),
                     &[0],
+                    &peaks,
                     &mut st
                 )
             );
@@ -692,6 +720,8 @@ impl ValidLolimotParams {
             leaves.push(b);
             mus.push(mu_b);
             let last = leaves.len() - 1;
+            peaks[worst] = block_peaks(&mus[worst]);
+            peaks.push(block_peaks(&mus[last]));
             // Only the parent and its two children change the per-point sums.
             by_inputs!(
                 d,
@@ -703,6 +733,7 @@ impl ValidLolimotParams {
                     [&leaves[worst].w, &leaves[last].w, &parent.w],
                     (&near.0, &near.1),
                     &[worst, last],
+                    &peaks,
                     &mut st
                 )
             );
