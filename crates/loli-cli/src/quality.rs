@@ -1122,9 +1122,24 @@ fn quiet(f: &[f64], l: &[f64], fs: f64, taken: &[bool]) -> Vec<(usize, usize, St
             mask[k..k + w].iter_mut().for_each(|m| *m = true);
         }
     }
+    // two moving quiet stretches joined by windows as quiet where the length stands still are
+    // one reading: a dead channel stays dead while the damper pauses (alone, a quiet stretch at
+    // rest is no fault: a rig at rest may read quieter than anywhere it moves)
+    let hushed: Vec<bool> = local.iter().map(|&q| q < QUIET * typical).collect();
+    let mut joined: Vec<(usize, usize)> = Vec::new();
+    for (a, b) in runs(&mask) {
+        if let Some(last) = joined.last_mut() {
+            let gap = starts.iter().zip(&hushed).filter(|(&k, _)| k + w > last.1 && k < a);
+            if gap.clone().count() > 0 && gap.clone().all(|(_, &h)| h) {
+                last.1 = b;
+                continue;
+            }
+        }
+        joined.push((a, b));
+    }
     let l_range = robust_range(l);
     let mut out = Vec::new();
-    for (a, b) in runs(&mask) {
+    for (a, b) in joined {
         let (lo, hi) = range_of(&l[a..b]);
         let already = taken[a..b].iter().filter(|t| **t).count();
         if b - a < 2 * w || hi - lo <= 0.1 * l_range || already * 2 >= b - a {

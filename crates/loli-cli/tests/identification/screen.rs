@@ -582,11 +582,11 @@ fn a_random_sweep_of_rig_parameters_screens_clean() {
 /// third of the sensor's noise on it not at all: a 50 ms window's noise scatters so widely
 /// that the quietest windows elsewhere read nearly as quiet); a force dropout to zero where the
 /// motion makes too little force to tell (no flag: the reading goes quiet, which no sensor
-/// does); a force offset under a noisy sensor (its one-sample step
+/// does; or, where the length stands still within it, two flags covering 71 %); a force offset under a noisy sensor (its one-sample step
 /// within the noise's). (the sweep case, the stretch's first sample [s], the faults.)
 #[test]
 fn faults_on_a_random_sweep_of_rig_parameters_are_flagged_where_they_were_put() {
-    let cases: [(SweepCase, f64, &[&str]); 15] = [
+    let cases: [(SweepCase, f64, &[&str]); 16] = [
         (("duty", 30.0, "gas", 101, 500.0, 1.0e6, 1.0, 5.0e-5, 0.08, 4000.0), 17.364, &["length offset jump"]),
         (("duty", 60.0, "endstop", 102, 2000.0, 3.0e6, 15.0, 2.0e-5, 0.3, 1500.0), 24.9945, &["force dropout to zero"]),
         (
@@ -623,6 +623,7 @@ fn faults_on_a_random_sweep_of_rig_parameters_are_flagged_where_they_were_put() 
             &["force dropout to zero", "saturated force with noise"],
         ),
         (("training", 60.0, "none", 118, 3000.0, 2.0e5, 30.0, 1.0e-6, 0.08, 1500.0), 19.576, &["saturated force with noise"]),
+        (("training", 30.0, "semiactive,thermal", 123, 5000.0, 4.0e5, 60.0, 5.0e-6, 0.15, 4000.0), 13.3974, &["force dropout to zero"]),
         (
             ("training", 60.0, "drift", 125, 1000.0, 3.0e6, 30.0, 2.0e-5, 0.5, 0.0),
             25.078,
