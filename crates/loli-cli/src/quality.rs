@@ -1115,22 +1115,22 @@ fn quiet(f: &[f64], l: &[f64], fs: f64, taken: &[bool]) -> Vec<(usize, usize, St
     let typical = percentile(&sorted, 0.5);
     let still = Bands::of(l).still;
     let rl = window_ranges(l, w);
-    let quiet_at: Vec<bool> = starts.iter().zip(&local).map(|(&k, &q)| q < QUIET * typical && rl[k] > still).collect();
+    let hushed: Vec<bool> = local.iter().map(|&q| q < QUIET * typical).collect();
     let mut mask = vec![false; n];
     for (i, &k) in starts.iter().enumerate() {
-        if quiet_at[i] {
+        if hushed[i] && rl[k] > still {
             mask[k..k + w].iter_mut().for_each(|m| *m = true);
         }
     }
     // two moving quiet stretches joined by windows as quiet where the length stands still are
     // one reading: a dead channel stays dead while the damper pauses (alone, a quiet stretch at
     // rest is no fault: a rig at rest may read quieter than anywhere it moves)
-    let hushed: Vec<bool> = local.iter().map(|&q| q < QUIET * typical).collect();
     let mut joined: Vec<(usize, usize)> = Vec::new();
     for (a, b) in runs(&mask) {
         if let Some(last) = joined.last_mut() {
-            let gap = starts.iter().zip(&hushed).filter(|(&k, _)| k + w > last.1 && k < a);
-            if gap.clone().count() > 0 && gap.clone().all(|(_, &h)| h) {
+            // the windows k = i·stride that overlap the gap: k + w > its start, k < its end
+            let (i0, i1) = ((last.1 + 1).saturating_sub(w).div_ceil(stride), a.div_ceil(stride).min(hushed.len()));
+            if i0 < i1 && hushed[i0..i1].iter().all(|&h| h) {
                 last.1 = b;
                 continue;
             }

@@ -582,8 +582,9 @@ fn a_random_sweep_of_rig_parameters_screens_clean() {
 /// third of the sensor's noise on it not at all: a 50 ms window's noise scatters so widely
 /// that the quietest windows elsewhere read nearly as quiet); a force dropout to zero where the
 /// motion makes too little force to tell (no flag: the reading goes quiet, which no sensor
-/// does; or, where the length stands still within it, two flags covering 71 %); a force offset under a noisy sensor (its one-sample step
-/// within the noise's). (the sweep case, the stretch's first sample [s], the faults.)
+/// does; or, where the length stands still within it, two flags covering 71 %); a force
+/// offset under a noisy sensor (its one-sample step within the noise's). (the sweep case, the
+/// stretch's first sample [s], the faults.)
 #[test]
 fn faults_on_a_random_sweep_of_rig_parameters_are_flagged_where_they_were_put() {
     let cases: [(SweepCase, f64, &[&str]); 16] = [
