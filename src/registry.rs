@@ -89,4 +89,18 @@ mod tests {
         }
         assert!(super::by_guid("{00000000-0000-0000-0000-000000000000}").is_none());
     }
+
+    /// FMI 2.0 lets a value reference repeat across types, but masters key results by it alone
+    /// (PyFMI's in-memory results gave z1 the Integer newton_iterations' values): every
+    /// variable has its own, as FMI 3.0 requires.
+    #[test]
+    fn value_references_are_unique_across_types() {
+        for m in super::MODELS {
+            let mut vrs: Vec<u32> = m.variables.iter().map(|v| v.vr).collect();
+            vrs.sort_unstable();
+            let n = vrs.len();
+            vrs.dedup();
+            assert_eq!(vrs.len(), n, "{}: a value reference is shared", m.id);
+        }
+    }
 }

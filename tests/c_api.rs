@@ -9,14 +9,15 @@ use std::ffi::{CStr, CString};
 use std::path::{Path, PathBuf};
 use std::sync::{Mutex, OnceLock};
 
-/// Collects what the FMUs log (through fmi-sys' C logger shim and the `log` crate).
+/// Collects what the FMUs log (through fmi-sys' C logger shim and the `log` crate), each
+/// message after its status as the shim's level (`WARN` for fmi2Warning).
 struct Capture(Mutex<Vec<(String, String)>>);
 impl log::Log for Capture {
     fn enabled(&self, _: &log::Metadata) -> bool {
         true
     }
     fn log(&self, r: &log::Record) {
-        self.0.lock().unwrap().push((r.target().to_string(), r.args().to_string()));
+        self.0.lock().unwrap().push((r.target().to_string(), format!("{} {}", r.level(), r.args())));
     }
     fn flush(&self) {}
 }
@@ -263,7 +264,7 @@ fn every_declared_variable_is_served() {
                     }
                     Kind::Boolean => fmi2Status_fmi2OK,
                 };
-                assert!(st <= fmi2Status_fmi2Warning, "{}: {}", v.name, messages(&name));
+                assert_eq!(st, fmi2Status_fmi2OK, "{}: {}", v.name, messages(&name));
             }
         }
         unsafe { fmi2FreeInstance(c) };
@@ -405,14 +406,34 @@ fn model_exchange_runs_its_own_call_sequence_and_refuses_the_other() {
         // a quarter period on, the harmonic road has risen: the tyre pushes the wheel up
         assert_eq!(fmi2SetTime(c, 0.125), fmi2Status_fmi2OK);
         let mut dx = vec![0.0; nx];
-        // (a Warning: the road's jump from rest drives the damper beyond its training box)
-        assert!(fmi2GetDerivatives(c, dx.as_mut_ptr(), nx) <= fmi2Status_fmi2Warning);
+        // the road's jump from rest drives the damper beyond its training box: the logger
+        // gets a Warning, the call returns OK (PyFMI stops at any other status)
+        assert_eq!(fmi2GetDerivatives(c, dx.as_mut_ptr(), nx), fmi2Status_fmi2OK);
+        let m = messages("me_seq");
+        assert!(m.lines().any(|l| l.starts_with("WARN") && l.contains("outside the training box")), "{m}");
         let z0 = 0.005 * (2.0 * std::f64::consts::PI * 2.0 * 0.125).sin();
         let vr = [loli_fmu::registry::quarter_car::real::Z1_DDOT];
         let mut z1dd = [0.0];
         assert_eq!(fmi2GetReal(c, vr.as_ptr(), 1, z1dd.as_mut_ptr()), fmi2Status_fmi2OK);
         assert_eq!(dx[2], z1dd[0]);
         assert!(dx[2] > 0.0 && z0 > 0.0);
+        // a state set through fmi2SetReal is the state fmi2SetContinuousStates sets
+        let z1 = [loli_fmu::registry::quarter_car::real::Z1];
+        assert_eq!(fmi2SetReal(c, z1.as_ptr(), 1, [1e-3].as_ptr()), fmi2Status_fmi2OK);
+        let mut by_vr = vec![0.0; nx];
+        assert_eq!(fmi2GetContinuousStates(c, by_vr.as_mut_ptr(), nx), fmi2Status_fmi2OK);
+        let i = loli_fmu::registry::quarter_car::STATES.iter().position(|s| s.0 == z1[0]).unwrap();
+        let mut by_states = x.clone();
+        by_states[i] = 1e-3;
+        assert_eq!(by_vr, by_states);
+        let mut dx_vr = vec![0.0; nx];
+        assert_eq!(fmi2GetDerivatives(c, dx_vr.as_mut_ptr(), nx), fmi2Status_fmi2OK);
+        assert_eq!(fmi2SetContinuousStates(c, by_states.as_ptr(), nx), fmi2Status_fmi2OK);
+        let mut dx_states = vec![0.0; nx];
+        assert_eq!(fmi2GetDerivatives(c, dx_states.as_mut_ptr(), nx), fmi2Status_fmi2OK);
+        assert_eq!(dx_vr, dx_states);
+        assert!(dx_vr[2] < dx[2], "raised by 1 mm, the wheel is pushed up less");
+        assert_eq!(fmi2SetContinuousStates(c, x.as_ptr(), nx), fmi2Status_fmi2OK);
         let (mut enter, mut term) = (1, 1);
         assert_eq!(fmi2CompletedIntegratorStep(c, 1, &mut enter, &mut term), fmi2Status_fmi2OK);
         assert_eq!((enter, term), (0, 0));
@@ -433,6 +454,15 @@ fn model_exchange_runs_its_own_call_sequence_and_refuses_the_other() {
     unsafe {
         assert_eq!(fmi2SetTime(cs, 0.1), fmi2Status_fmi2Error);
         assert!(messages("cs_seq").contains("fmi2SetTime: Illegal call sequence: not allowed in state StepComplete"));
+        fmi2FreeInstance(cs);
+    }
+    // in co-simulation a state is an output like any other: not to be set
+    let cs = instantiate("cs_state", QC, &uri(&resources()));
+    init(cs);
+    unsafe {
+        let z1 = [loli_fmu::registry::quarter_car::real::Z1];
+        assert_eq!(fmi2SetReal(cs, z1.as_ptr(), 1, [1e-3].as_ptr()), fmi2Status_fmi2Error);
+        assert!(messages("cs_state").contains("variable z1 (Output) cannot be set"), "{}", messages("cs_state"));
         fmi2FreeInstance(cs);
     }
 }

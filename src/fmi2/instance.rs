@@ -227,16 +227,14 @@ impl Instance {
         false
     }
 
+    /// A warning (an input beyond the training box) goes to the logger with status Warning,
+    /// and the call still returns OK: the values are valid, and PyFMI raises on any status
+    /// but OK from a get, a set or a step, so a returned Warning would end its simulation.
     fn flush_warnings(&mut self) -> Status {
-        let w = self.model.take_warnings();
-        for m in &w {
+        for m in &self.model.take_warnings() {
             self.log(Status::Warning, "logStatusWarning", m);
         }
-        if w.is_empty() {
-            Status::Ok
-        } else {
-            Status::Warning
-        }
+        Status::Ok
     }
 
     pub fn set_debug_logging(&mut self, on: bool, categories: Vec<String>) -> Status {
@@ -366,6 +364,12 @@ impl Instance {
 
     pub fn set_real(&mut self, vrs: &[u32], vals: &[f64]) -> Status {
         for (vr, x) in vrs.iter().zip(vals) {
+            if let Some(i) = self.me_state_index(*vr) {
+                if let Err(s) = self.set_one_state(i, *x) {
+                    return s;
+                }
+                continue;
+            }
             match self.settable(self.f("fmi2SetReal"), Kind::Real, *vr) {
                 Ok(v) => {
                     if let Err(s) = self.in_range(self.f("fmi2SetReal"), v, *x) {
@@ -494,6 +498,33 @@ impl Instance {
             return Err(self.fail(Status::Error, &msg));
         }
         Ok(())
+    }
+
+    /// In Event and Continuous-Time Mode, a continuous state's index: fmi2SetReal on it sets
+    /// that state as fmi2SetContinuousStates (the standard's way) would, since masters that
+    /// perturb one state at a time do so (PyFMI's finite-difference Jacobian).
+    fn me_state_index(&self, vr: u32) -> Option<usize> {
+        let me = matches!(self.state, State::EventMode | State::ContinuousTimeMode);
+        if me {
+            self.states.iter().position(|&(x, _)| x == vr)
+        } else {
+            None
+        }
+    }
+
+    fn set_one_state(&mut self, i: usize, value: f64) -> Result<(), Status> {
+        let mut x = vec![0.0; self.states.len()];
+        for (o, &(vr, _)) in x.iter_mut().zip(self.states) {
+            *o = match self.model.get_real(vr) {
+                Ok(v) => v,
+                Err(e) => return Err(self.fail(Status::Error, &format!("{}: {e}", self.f("fmi2SetReal")))),
+            };
+        }
+        x[i] = value;
+        match self.model.set_states(&x) {
+            Ok(()) => Ok(()),
+            Err(e) => Err(self.fail(Status::Error, &format!("{}: {e}", self.f("fmi2SetReal")))),
+        }
     }
 
     pub fn set_continuous_states(&mut self, x: &[f64]) -> Status {

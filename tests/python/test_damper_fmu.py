@@ -199,8 +199,9 @@ def test_extrapolation_is_reported_once(fmus, default_params):
     for k in range(3):
         fmu.setReal([vr["v"]], [2 * hi + k])
         assert np.isfinite(fmu.getReal([vr["F"]])[0])
-    warnings = [m for s, _, m in log.messages if "outside the training box" in m]
-    assert len(warnings) == 1, log.text()
+    warnings = [(s, c) for s, c, m in log.messages if "outside the training box" in m]
+    # logged as a Warning (the calls return OK: tests/c_api.rs)
+    assert warnings == [(1, "logStatusWarning")], log.text()
     fmu.freeInstance()
 
 
