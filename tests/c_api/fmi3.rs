@@ -9,10 +9,15 @@ use std::ffi::{c_void, CStr, CString};
 use std::sync::Mutex;
 
 static LOG: Mutex<Vec<(usize, String)>> = Mutex::new(Vec::new());
+/// The messages logged with status fmi3Warning.
+static WARNED: Mutex<Vec<(usize, String)>> = Mutex::new(Vec::new());
 
 /// The FMI 3.0 logger: the instance environment is the leaked name of the instance.
-unsafe extern "C" fn log3(env: fmi3InstanceEnvironment, _status: fmi3Status, _category: fmi3String, message: fmi3String) {
+unsafe extern "C" fn log3(env: fmi3InstanceEnvironment, status: fmi3Status, _category: fmi3String, message: fmi3String) {
     let msg = unsafe { CStr::from_ptr(message) }.to_string_lossy().into_owned();
+    if status == fmi3Status_fmi3Warning {
+        WARNED.lock().unwrap().push((env as usize, msg.clone()));
+    }
     LOG.lock().unwrap().push((env as usize, msg));
 }
 
@@ -82,6 +87,26 @@ fn init(i: &Inst) {
         assert_eq!(fmi3EnterInitializationMode(i.c, false, 0.0, 0.0, false, 0.0), OK, "{}", i.messages());
         assert_eq!(fmi3ExitInitializationMode(i.c), OK, "{}", i.messages());
     }
+}
+
+/// An input beyond the training box: the logger gets a Warning once, the calls return OK
+/// (PyFMI raises on any other status).
+#[test]
+fn an_extrapolating_input_is_a_logged_warning_and_the_call_is_ok() {
+    let dm = model("damper");
+    let i = instantiate("warn3", DAMPER, false);
+    init(&i);
+    let (v, f) = ([vr3(dm)["v"]], [vr3(dm)["F"]]);
+    let mut out = [f64::NAN];
+    unsafe {
+        for k in 0..3 {
+            assert_eq!(fmi3SetFloat64(i.c, v.as_ptr(), 1, [50.0 + k as f64].as_ptr(), 1), OK);
+            assert_eq!(fmi3GetFloat64(i.c, f.as_ptr(), 1, out.as_mut_ptr(), 1), OK, "{}", i.messages());
+            assert!(out[0].is_finite());
+        }
+    }
+    let warned: Vec<String> = WARNED.lock().unwrap().iter().filter(|(e, _)| *e == i.env).map(|(_, m)| m.clone()).collect();
+    assert!(warned.len() == 1 && warned[0].contains("outside the training box"), "{warned:?}");
 }
 
 #[test]
