@@ -57,7 +57,9 @@
 //!   steps by more than 5 % of the force's robust range and four robust spreads of that
 //!   residual between two windows of two motion cycles each, by the same sign and within a
 //!   factor three in the four groups of the motion (each stroke; slower and faster than the
-//!   median speed), the force itself stepping from one sample to the next by at least half
+//!   median speed; windows widened up to four times where one holds a single stroke) — or by
+//!   less than four spreads but more than eight robust spreads of those window steps over the
+//!   record, within a factor 1.5 in the four groups —, the force itself stepping from one sample to the next by at least half
 //!   that shift, and by five robust spreads of its own steps (no noise steps so far), within
 //!   half a window of it (a sensor's zero jumps; a control, a temperature or
 //!   an end stop changes the force no faster than the motion and the valve let it), and stays
@@ -930,7 +932,14 @@ fn offset_jumps(r: &Record, taken: &[bool]) -> Vec<(usize, usize, String)> {
     let step_at = |k: usize| -> Option<f64> { Some(med_of(k, k + w, &|_| true)? - med_of(k - w, k, &|_| true)?) };
     let stride = (w / 8).max(1);
     let points: Vec<(usize, f64)> = (w..n - w).step_by(stride).filter_map(|k| step_at(k).map(|d| (k, d))).collect();
-    let need = (0.05 * robust_range(&r.f)).max(4.0 * spread);
+    // A step beyond four robust spreads of the residual (`strong`), or within them but beyond
+    // eight spreads of the windows' steps themselves: under a noisy sensor over a well-fitted
+    // force, the medians of w samples move far less than one sample does. Such a weak step
+    // must agree more closely across the strokes and speeds below.
+    let floor_range = 0.05 * robust_range(&r.f);
+    let step_spread = 1.4826 * median(points.iter().map(|p| p.1.abs()).collect());
+    let strong = floor_range.max(4.0 * spread);
+    let need = floor_range.max((4.0 * spread).min(8.0 * step_spread));
     let mut jumps: Vec<(usize, f64)> = Vec::new();
     let mut i = 0;
     while i < points.len() {
@@ -1001,7 +1010,18 @@ fn offset_jumps(r: &Record, taken: &[bool]) -> Vec<(usize, usize, String)> {
         ];
         // (a group the windows hold too few samples of, the faster half in a slow block of a
         // sweep, is left out; both strokes are needed)
-        let shifts: Vec<Option<f64>> = groups.iter().map(|(_, g)| Some(med_of(k0, k0 + w, g)? - med_of(k0 - w, k0, g)?)).collect();
+        // (in a slow block of a sweep two cycles of the median motion may hold one stroke
+        // only: the windows widen, up to four times, until both strokes are on both sides)
+        let group_shifts = |gw: usize| -> Vec<Option<f64>> {
+            let (lo, hi) = (k0.saturating_sub(gw), (k0 + gw).min(n));
+            groups.iter().map(|(_, g)| Some(med_of(k0, hi, g)? - med_of(lo, k0, g)?)).collect()
+        };
+        let mut gw = w;
+        let mut shifts = group_shifts(gw);
+        while (shifts[0].is_none() || shifts[1].is_none()) && gw < 4 * w {
+            gw *= 2;
+            shifts = group_shifts(gw);
+        }
         if shifts[0].is_none() || shifts[1].is_none() {
             continue;
         }
@@ -1015,7 +1035,11 @@ fn offset_jumps(r: &Record, taken: &[bool]) -> Vec<(usize, usize, String)> {
             continue;
         }
         let (lo, hi) = shifts.iter().fold((f64::INFINITY, 0.0f64), |(l, h), s| (l.min(s.abs()), h.max(s.abs())));
-        if !(shifts.iter().all(|s| s.signum() == d.signum()) && 3.0 * lo >= hi) {
+        // (a weak step within 1.5×: a block of the excitation the first fit misses shifts the
+        // two strokes' residuals apart, by 2× on a drift record of the sweep, where offsets of
+        // the sweep's families agree within 1.45×)
+        let agree = if d.abs() >= strong { 3.0 } else { 1.5 };
+        if !(shifts.iter().all(|s| s.signum() == d.signum()) && agree * lo >= hi) {
             continue;
         }
         // it lasts until the residual steps back by about as much, or to the end

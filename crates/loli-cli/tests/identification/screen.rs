@@ -583,11 +583,12 @@ fn a_random_sweep_of_rig_parameters_screens_clean() {
 /// that the quietest windows elsewhere read nearly as quiet); a force dropout to zero where the
 /// motion makes too little force to tell (no flag: the reading goes quiet, which no sensor
 /// does; or, where the length stands still within it, two flags covering 71 %); a force
-/// offset under a noisy sensor (its one-sample step within the noise's). (the sweep case, the
+/// offset under a noisy sensor (its one-sample step within the noise's), or within four
+/// spreads of the first fit's residual, or in a slow block of a sweep. (the sweep case, the
 /// stretch's first sample [s], the faults.)
 #[test]
 fn faults_on_a_random_sweep_of_rig_parameters_are_flagged_where_they_were_put() {
-    let cases: [(SweepCase, f64, &[&str]); 16] = [
+    let cases: [(SweepCase, f64, &[&str]); 19] = [
         (("duty", 30.0, "gas", 101, 500.0, 1.0e6, 1.0, 5.0e-5, 0.08, 4000.0), 17.364, &["length offset jump"]),
         (("duty", 60.0, "endstop", 102, 2000.0, 3.0e6, 15.0, 2.0e-5, 0.3, 1500.0), 24.9945, &["force dropout to zero"]),
         (
@@ -636,6 +637,12 @@ fn faults_on_a_random_sweep_of_rig_parameters_are_flagged_where_they_were_put() 
             &["force dropout to zero", "saturated force with noise"],
         ),
         (("training", 30.0, "drift", 127, 800.0, 1.0e6, 30.0, 5.0e-6, 0.08, 1500.0), 5.8675, &["saturated force with noise"]),
+        // a force offset within four spreads of the first fit's residual, and one in a slow
+        // block where two cycles of the median motion hold a single stroke (seed 211, of a
+        // second random sweep)
+        (("duty", 60.0, "thermal", 116, 3000.0, 4.0e5, 30.0, 5.0e-6, 0.3, 0.0), 56.233333333, &["force offset jump"]),
+        (("training", 60.0, "none", 118, 3000.0, 2.0e5, 30.0, 1.0e-6, 0.08, 1500.0), 10.007666666, &["force offset jump"]),
+        (("training", 30.0, "none", 211, 1000.0, 3.0e6, 1.0, 2.0e-5, 0.3, 1500.0), 7.35, &["force offset jump"]),
     ];
     let mut misses = Vec::new();
     for (case, at, names) in cases {
