@@ -467,6 +467,37 @@ fn model_exchange_runs_its_own_call_sequence_and_refuses_the_other() {
     }
 }
 
+/// Before initialization parameters and inputs read their values (PyFMI users read them right
+/// after `load_fmu`), an output is an error that names why, and a read leaves the instance
+/// usable.
+#[test]
+fn parameters_and_inputs_are_readable_before_initialization() {
+    use loli_fmu::registry::quarter_car::{integer, real, string};
+    let c = instantiate("read0", QC, &uri(&resources()));
+    unsafe {
+        let (m, mut x) = ([real::M2, real::Z0], [0.0; 2]);
+        assert_eq!(fmi2SetReal(c, m.as_ptr(), 1, [400.0].as_ptr()), fmi2Status_fmi2OK);
+        assert_eq!(fmi2GetReal(c, m.as_ptr(), 2, x.as_mut_ptr()), fmi2Status_fmi2OK, "{}", messages("read0"));
+        assert_eq!(x, [400.0, 0.0]);
+        let (r, mut k) = ([integer::ROAD], [0]);
+        assert_eq!(fmi2GetInteger(c, r.as_ptr(), 1, k.as_mut_ptr()), fmi2Status_fmi2OK);
+        assert_eq!(k[0], 1, "the harmonic road, the start value");
+        let (p, mut sp) = ([string::PARAMETER_FILE], [std::ptr::null::<std::ffi::c_char>()]);
+        assert_eq!(fmi2GetString(c, p.as_ptr(), 1, sp.as_mut_ptr()), fmi2Status_fmi2OK);
+        assert_eq!(CStr::from_ptr(sp[0]).to_str().unwrap(), "");
+        // the run after the reads is the run without them
+        init(c);
+        assert_eq!(fmi2DoStep(c, 0.0, 0.01, 1), fmi2Status_fmi2OK, "{}", messages("read0"));
+        fmi2FreeInstance(c);
+        let c = instantiate("read1", QC, &uri(&resources()));
+        let z1 = [real::Z1];
+        assert_eq!(fmi2GetReal(c, z1.as_ptr(), 1, x.as_mut_ptr()), fmi2Status_fmi2Error);
+        let m = messages("read1");
+        assert!(m.contains("z1 (Output) has no value before initialization"), "{m}");
+        fmi2FreeInstance(c);
+    }
+}
+
 /// The same checks through the FMI 3.0 exports (one test binary for both APIs).
 #[path = "c_api/fmi3.rs"]
 mod fmi3;

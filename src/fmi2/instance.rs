@@ -49,7 +49,8 @@ pub mod mask {
     pub const EXIT_INITIALIZATION_MODE: u32 = b(InitializationMode);
     pub const TERMINATE: u32 = b(StepComplete) | b(StepFailed) | ME;
     pub const RESET: u32 = SET_DEBUG_LOGGING;
-    pub const GET: u32 = b(InitializationMode) | b(StepComplete) | b(StepFailed) | b(Terminated) | b(Error) | ME;
+    /// (Instantiated: parameters and inputs only, see [`super::Instance::readable`])
+    pub const GET: u32 = b(Instantiated) | b(InitializationMode) | b(StepComplete) | b(StepFailed) | b(Terminated) | b(Error) | ME;
     pub const SET: u32 = b(Instantiated) | b(InitializationMode) | b(StepComplete) | ME;
     pub const ENTER_EVENT_MODE: u32 = ME;
     pub const NEW_DISCRETE_STATES: u32 = b(EventMode);
@@ -347,12 +348,30 @@ impl Instance {
         }
     }
 
+    /// Before initialization a parameter or an input has its value (its start, or what was
+    /// set), and reading it is allowed, though FMI 2.0 lists no getter there: PyFMI users read
+    /// parameters right after `load_fmu`, and an Error would leave the instance unusable for
+    /// the run that follows. Any other variable has no value yet.
+    fn readable(&mut self, function: &str, v: &Variable) -> Result<(), Status> {
+        if self.state == State::Instantiated && !matches!(v.causality, Causality::Parameter | Causality::Input) {
+            let msg = format!(
+                "{function}: {} ({:?}) has no value before initialization (only parameters and inputs can be read in state Instantiated)",
+                v.name, v.causality
+            );
+            return Err(self.fail(Status::Error, &msg));
+        }
+        Ok(())
+    }
+
     pub fn get_real(&mut self, vrs: &[u32], out: &mut [f64]) -> Status {
         for (vr, o) in vrs.iter().zip(out.iter_mut()) {
             let v = match self.check_vr(self.f("fmi2GetReal"), Kind::Real, *vr) {
                 Ok(v) => v,
                 Err(s) => return s,
             };
+            if let Err(s) = self.readable(self.f("fmi2GetReal"), v) {
+                return s;
+            }
             match self.model.get_real(*vr) {
                 Ok(x) if x.is_finite() => *o = x,
                 Ok(x) => return self.fail(Status::Error, &format!("{}: {} = {x} is not finite", self.f("fmi2GetReal"), v.name)),
@@ -387,8 +406,13 @@ impl Instance {
 
     pub fn get_integer(&mut self, vrs: &[u32], out: &mut [i32]) -> Status {
         for (vr, o) in vrs.iter().zip(out.iter_mut()) {
-            if let Err(s) = self.check_vr(self.f("fmi2GetInteger"), Kind::Integer, *vr) {
-                return s;
+            match self.check_vr(self.f("fmi2GetInteger"), Kind::Integer, *vr) {
+                Ok(v) => {
+                    if let Err(s) = self.readable(self.f("fmi2GetInteger"), v) {
+                        return s;
+                    }
+                }
+                Err(s) => return s,
             }
             match self.model.get_integer(*vr) {
                 Ok(x) => *o = x,
@@ -425,7 +449,8 @@ impl Instance {
     pub fn get_string(&mut self, vrs: &[u32]) -> Result<Vec<String>, Status> {
         let mut out = Vec::with_capacity(vrs.len());
         for vr in vrs {
-            self.check_vr(self.f("fmi2GetString"), Kind::String, *vr)?;
+            let v = self.check_vr(self.f("fmi2GetString"), Kind::String, *vr)?;
+            self.readable(self.f("fmi2GetString"), v)?;
             match self.model.get_string(*vr) {
                 Ok(s) => out.push(s),
                 Err(e) => return Err(self.fail(Status::Error, &format!("{}: {e}", self.f("fmi2GetString")))),

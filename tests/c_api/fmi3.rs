@@ -237,9 +237,13 @@ fn value_references_types_and_counts_are_checked() {
     }
     let i = instantiate("vr3e", DAMPER, false);
     unsafe {
-        let one = [v["v"]];
-        assert_eq!(fmi3GetFloat64(i.c, one.as_ptr(), 1, std::ptr::null_mut(), 1), ERROR, "Instantiated: not yet readable");
+        let (out, mut x) = ([v["F"]], [0.0]);
+        assert_eq!(fmi3GetFloat64(i.c, out.as_ptr(), 1, x.as_mut_ptr(), 1), ERROR, "Instantiated: an output is not yet readable");
+        assert!(i.messages().contains("F (Output) has no value before initialization"), "{}", i.messages());
         assert_eq!(fmi3Reset(i.c), OK);
+        let one = [v["v"]];
+        assert_eq!(fmi3GetFloat64(i.c, one.as_ptr(), 1, x.as_mut_ptr(), 1), OK, "Instantiated: an input reads its start");
+        assert_eq!(x[0], 0.0);
         init(&i);
         assert_eq!(fmi3GetFloat64(i.c, one.as_ptr(), 1, std::ptr::null_mut(), 1), ERROR);
         assert!(i.messages().contains("NULL"), "{}", i.messages());
