@@ -406,13 +406,10 @@ impl Instance {
 
     pub fn get_integer(&mut self, vrs: &[u32], out: &mut [i32]) -> Status {
         for (vr, o) in vrs.iter().zip(out.iter_mut()) {
-            match self.check_vr(self.f("fmi2GetInteger"), Kind::Integer, *vr) {
-                Ok(v) => {
-                    if let Err(s) = self.readable(self.f("fmi2GetInteger"), v) {
-                        return s;
-                    }
-                }
-                Err(s) => return s,
+            if let Err(s) =
+                self.check_vr(self.f("fmi2GetInteger"), Kind::Integer, *vr).and_then(|v| self.readable(self.f("fmi2GetInteger"), v))
+            {
+                return s;
             }
             match self.model.get_integer(*vr) {
                 Ok(x) => *o = x,
@@ -539,11 +536,9 @@ impl Instance {
 
     fn set_one_state(&mut self, i: usize, value: f64) -> Result<(), Status> {
         let mut x = vec![0.0; self.states.len()];
-        for (o, &(vr, _)) in x.iter_mut().zip(self.states) {
-            *o = match self.model.get_real(vr) {
-                Ok(v) => v,
-                Err(e) => return Err(self.fail(Status::Error, &format!("{}: {e}", self.f("fmi2SetReal")))),
-            };
+        match self.get_states(self.f("fmi2SetReal"), false, &mut x) {
+            Status::Ok => {}
+            s => return Err(s),
         }
         x[i] = value;
         match self.model.set_states(&x) {

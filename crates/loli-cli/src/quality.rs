@@ -59,8 +59,8 @@
 //!   factor three in the four groups of the motion (each stroke; slower and faster than the
 //!   median speed; windows widened up to four times where one holds a single stroke) — or by
 //!   less than four spreads but more than eight robust spreads of those window steps over the
-//!   record, within a factor 1.5 in the four groups —, the force itself stepping from one sample to the next by at least half
-//!   that shift, and by five robust spreads of its own steps (no noise steps so far), within
+//!   record, within a factor 1.5 in the four groups —, the force itself stepping from one
+//!   sample to the next by at least half that shift, and by five robust spreads of its own steps (no noise steps so far), within
 //!   half a window of it (a sensor's zero jumps; a control, a temperature or
 //!   an end stop changes the force no faster than the motion and the valve let it), and stays
 //!   so until it steps back — or, under a noisy sensor whose own steps hide half the shift in
